@@ -1,0 +1,65 @@
+"""onn_jax: oscillatory neural networks of O-neurons, trained by natural-gradient PSO.
+
+Shahbazi, Jamshidi, Monadjemi, Eslami Manoochehri, "Training oscillatory neural networks
+using natural gradient particle swarm optimization", Robotica.
+"""
+
+from onn_jax.network import (
+    BIPED_JOINTS,
+    NetworkSpec,
+    NetworkState,
+    NeuronInputs,
+    ONNParams,
+    check_params,
+    closed_form,
+    init_params,
+    network_init,
+    network_output,
+    network_phase,
+    network_step,
+    phase_offsets,
+    ravel_params,
+    simulate,
+    time_grid,
+    unravel_params,
+)
+from onn_jax.neuron import (
+    NeuronState,
+    neuron_init,
+    neuron_output,
+    neuron_step,
+    o_function,
+    o_function_dc,
+    phi,
+    psi,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BIPED_JOINTS",
+    "NetworkSpec",
+    "NetworkState",
+    "NeuronInputs",
+    "NeuronState",
+    "ONNParams",
+    "check_params",
+    "closed_form",
+    "init_params",
+    "network_init",
+    "network_output",
+    "network_phase",
+    "network_step",
+    "neuron_init",
+    "neuron_output",
+    "neuron_step",
+    "o_function",
+    "o_function_dc",
+    "phase_offsets",
+    "phi",
+    "psi",
+    "ravel_params",
+    "simulate",
+    "time_grid",
+    "unravel_params",
+]

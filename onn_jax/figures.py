@@ -1,0 +1,123 @@
+"""Figures of the paper's phenomena (Fig. 2: an O-neuron's response to input pulses).
+
+matplotlib is imported inside the plotting functions so that ``import onn_jax`` stays
+light.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from onn_jax.network import (
+    NetworkSpec,
+    NeuronInputs,
+    ONNParams,
+    closed_form,
+    simulate,
+    time_grid,
+)
+
+
+class PulseResponse(NamedTuple):
+    """One O-neuron driven by pulses on one input; arrays of shape ``(T,)``."""
+
+    t: np.ndarray
+    pulse: np.ndarray
+    output: np.ndarray  # O(a, c)
+    unperturbed: np.ndarray  # the same neuron without the pulses
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+
+def pulse_response(
+    which: str,
+    *,
+    v1: float = 2 * math.pi,
+    v2: float = 2.0,
+    duration: float = 8.0,
+    dt: float = 0.01,
+    T1: float = 5.0,
+    T2: float = 0.2,
+    pulses: tuple[tuple[float, float, float], ...] | None = None,
+) -> PulseResponse:
+    """Fig. 2: one O-neuron (``a0 = 1``) with two pulses on ``Pa``, ``Pb`` or ``Pc``.
+
+    ``pulses`` are ``(start_s, end_s, height)``; the defaults raise then lower the
+    amplitude (Pa), the frequency (Pb), or advance the phase by 1 rad then retard it by
+    0.5 rad (Pc, whose height is a phase increment per step).
+    """
+    if which not in ("pa", "pb", "pc"):
+        raise ValueError(f"which must be 'pa', 'pb' or 'pc', got {which!r}")
+    if pulses is None:
+        pulses = {
+            "pa": ((2.0, 2.5, 4.0), (5.0, 5.5, -1.5)),
+            "pb": ((2.0, 2.5, 20.0), (5.0, 5.5, -20.0)),
+            "pc": ((2.0, 2.5, 1.0 * dt / 0.5), (5.0, 5.5, -0.5 * dt / 0.5)),
+        }[which]
+    spec = NetworkSpec.single_joint(neurons=1, dt=dt, T1=T1, T2=T2, M1=10.0)
+    params = ONNParams(
+        w=jnp.ones((1, 1)),
+        v1=jnp.full((1, 1), v1),
+        v2=jnp.full((1, 1), v2),
+        bias=jnp.zeros((1,)),
+        d=jnp.zeros((0,)),
+    )
+    num_steps = round(duration / dt)
+    t = np.asarray(time_grid(spec, num_steps))
+    pulse = np.zeros(num_steps, np.float32)
+    for start, end, height in pulses:
+        pulse[(t >= start) & (t < end)] = height
+    inputs = NeuronInputs(**{which: jnp.asarray(pulse)[:, None, None]})
+    y, states = simulate(spec, params, num_steps, inputs, return_states=True)
+    y0 = closed_form(spec, params, t)
+    return PulseResponse(
+        t=t,
+        pulse=pulse,
+        output=np.asarray(y[:, 0]),
+        unperturbed=np.asarray(y0[:, 0]),
+        a=np.asarray(states.a[:, 0, 0]),
+        b=np.asarray(states.b[:, 0, 0]),
+        c=np.asarray(states.c[:, 0, 0]),
+    )
+
+
+def plot_simulation(
+    spec: NetworkSpec, params: ONNParams, num_steps: int, path: str, *, title: str = ""
+) -> None:
+    """Write a PNG: the network's outputs (top) and Fig. 2's pulse responses (below)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    y = np.asarray(simulate(spec, params, num_steps))
+    t = np.asarray(time_grid(spec, num_steps))
+    names = spec.joint_names or tuple(f"output {j}" for j in range(spec.num_joints))
+    fig, axes = plt.subplots(4, 1, figsize=(9, 11), constrained_layout=True)
+    for j, name in enumerate(names):
+        axes[0].plot(t, y[:, j], label=name)
+    axes[0].set(
+        xlabel="time (s)", ylabel="output (rad)", title=title or "network outputs"
+    )
+    axes[0].legend(fontsize="small", ncol=2)
+    labels = {
+        "pa": ("Pa pulses: amplitude returns to a0", "Pa (1/s)"),
+        "pb": ("Pb pulses: frequency returns to v1", "Pb (rad/s^2)"),
+        "pc": ("Pc pulses: the phase moves for good", "Pc (rad/step)"),
+    }
+    for ax, which in zip(axes[1:], ("pa", "pb", "pc"), strict=True):
+        r = pulse_response(which)
+        ax.plot(r.t, r.unperturbed, color="0.7", lw=1, label="no pulse")
+        ax.plot(r.t, r.output, color="C0", label="O(a, c)")
+        ax.set(xlabel="time (s)", ylabel="output", title=labels[which][0])
+        twin = ax.twinx()
+        twin.plot(r.t, r.pulse, color="C3", lw=1)
+        twin.set_ylabel(labels[which][1], color="C3")
+        ax.legend(fontsize="small", loc="lower left")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,34 @@
+"""Shared test set-up: CPU only, float32 by default, fixtures reused across tests."""
+
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import jax
+import pytest
+
+import onn_jax as oj
+
+
+@pytest.fixture(scope="session")
+def biped():
+    return oj.NetworkSpec.biped()
+
+
+@pytest.fixture(scope="session")
+def specs():
+    """Presets plus a chain 0 -> 1 -> 2 of joints, to cover d propagated along edges."""
+    return {
+        "single_joint": oj.NetworkSpec.single_joint(3),
+        "biped": oj.NetworkSpec.biped(),
+        "biped_master": oj.NetworkSpec.biped_master(),
+        "chain": oj.NetworkSpec(
+            num_joints=3, neurons_per_joint=2, inter_edges=((1, 2), (0, 1))
+        ),
+    }
+
+
+@pytest.fixture
+def key():
+    return jax.random.key(0)
