@@ -477,7 +477,12 @@ def phase_offsets(spec: NetworkSpec, params: ONNParams) -> Array:
 
 def _synapse(spec: NetworkSpec, params: ONNParams, o: Array) -> Array:
     """Eq. 7: limiter of the weighted sum of O-neuron outputs ``o: (..., J, N)``."""
-    return jnp.clip(jnp.sum(params.w * o, axis=-1) + params.bias, -spec.M1, spec.M1)
+    # A Python sum over the static N neurons: XLA's CPU backend runs a reduction over a
+    # minor axis of size 3 about ten times slower than these fused elementwise adds.
+    total = params.bias
+    for k in range(spec.neurons_per_joint):
+        total = total + params.w[..., k] * o[..., k]
+    return jnp.clip(total, -spec.M1, spec.M1)
 
 
 def network_init(spec: NetworkSpec, params: ONNParams) -> NetworkState:

@@ -55,10 +55,12 @@ O_FUNCTION_MAX_ERROR = 0.0196
 
 def _half_period(c: ArrayLike) -> tuple[Array, Array]:
     """Signed offset Psi from the centre of c's half period, and that half's sign s."""
-    x = jnp.mod(c, TWO_PI)
-    first_half = x < jnp.pi
-    psi = jnp.where(first_half, x - jnp.pi / 2, x - 3 * jnp.pi / 2)
-    sign = jnp.where(first_half, 1.0, -1.0).astype(psi.dtype)
+    # One floor of c / pi gives the half period and, by its parity, the sign: the same
+    # arithmetic as c mod 2 pi followed by a comparison, with one rounding fewer.
+    y = jnp.asarray(c) * (1.0 / jnp.pi)  # promotes integer phases to float
+    half = jnp.floor(y)  # index of the half period: x < pi for even, x >= pi for odd
+    psi = (y - half - 0.5) * jnp.pi
+    sign = 1.0 - 2.0 * (half - 2.0 * jnp.floor(0.5 * half))
     return psi, sign
 
 

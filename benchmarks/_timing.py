@@ -1,0 +1,69 @@
+"""Timing helper shared by the benchmarks: compile time apart from run time, JSON."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import json
+import os
+import platform
+import statistics
+import time
+
+import jax
+
+
+def environment() -> dict:
+    """Device, library versions and host facts to store beside every measurement."""
+    devices = jax.devices()
+    versions = {}
+    for name in ("jax", "jaxlib", "numpy", "optax", "chex", "mujoco", "mujoco-mjx"):
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "backend": jax.default_backend(),
+        "device_kind": devices[0].device_kind,
+        "device_count": len(devices),
+        "host_cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "versions": versions,
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def time_jitted(fn, *args, repeats: int = 3) -> dict:
+    """Compile ``jax.jit(fn)`` for ``args`` (timed apart), then time ``repeats`` runs.
+
+    Returns compile seconds, every run's seconds, and their median and minimum.
+    """
+    jitted = jax.jit(fn)
+    start = time.perf_counter()
+    compiled = jitted.lower(*args).compile()
+    compile_s = time.perf_counter() - start
+    jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations
+    runs = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        runs.append(time.perf_counter() - start)
+    return {
+        "compile_s": compile_s,
+        "run_s": runs,
+        "run_s_median": statistics.median(runs),
+        "run_s_min": min(runs),
+    }
+
+
+def write_result(name: str, payload: dict, directory: str | None = None) -> str:
+    """Write ``payload`` and :func:`environment` to ``results/<name>_<device>.json``."""
+    env = environment()
+    directory = directory or os.path.join(os.path.dirname(__file__), "results")
+    os.makedirs(directory, exist_ok=True)
+    device = env["device_kind"].lower().replace(" ", "-")
+    path = os.path.join(directory, f"{name}_{env['backend']}_{device}.json")
+    with open(path, "w") as f:
+        json.dump({"benchmark": name, "environment": env, **payload}, f, indent=2)
+    return path

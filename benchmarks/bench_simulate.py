@@ -1,0 +1,97 @@
+"""Throughput of ``simulate`` (Eq. 1-3, lax.scan) and ``closed_form`` (Eq. 11).
+
+
+The biped network (6 joints x 3 O-neurons), float32, ``--steps`` Euler steps, swarms of
+``--sizes`` particles. Two outputs are timed: the full ``(P, T, 6)`` trajectories, and
+the RMSE against a reference trajectory (what a fitness needs; nothing of size P T
+leaves the kernel). Throughput is neuron-steps per second, ``P T J N / run time``;
+compile time is reported apart. Results go to
+``benchmarks/results/simulate_<backend>_<device>.json``.
+
+    python benchmarks/bench_simulate.py [--sizes 256 1024 ...] [--steps 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _timing import time_jitted, write_result
+
+import onn_jax as oj
+
+# Naive lax.scan of this network, measured for the project (REFERENCES.md section 6).
+REFERENCE_NEURON_STEPS = {"cpu (2 cores)": 4.4e7, "H100": 6.7e10}
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--sizes", type=int, nargs="+", default=[256, 1024, 4096, 16384, 65536]
+    )
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", default=None, help="results directory")
+    args = parser.parse_args(argv)
+
+    spec = oj.NetworkSpec.biped()
+    t = oj.time_grid(spec, args.steps)
+    target = oj.closed_form(spec, oj.init_params(jax.random.key(1), spec), t)
+
+    def sim_full(p):
+        return oj.simulate(spec, p, args.steps)
+
+    def cf_full(p):
+        return oj.closed_form(spec, p, t)
+
+    def rmse(fn):
+        return lambda p: jnp.sqrt(jnp.mean((fn(p) - target) ** 2, axis=(-2, -1)))
+
+    kernels = {
+        "simulate_full": sim_full,
+        "simulate_rmse": rmse(sim_full),
+        "closed_form_full": cf_full,
+        "closed_form_rmse": rmse(cf_full),
+    }
+    rows = []
+    for size in args.sizes:
+        params = oj.init_params(jax.random.key(0), spec, (size,))
+        work = size * args.steps * spec.num_neurons
+        for name, fn in kernels.items():
+            timing = time_jitted(fn, params, repeats=args.repeats)
+            rate = work / timing["run_s_median"]
+            rows.append(
+                {
+                    "kernel": name,
+                    "particles": size,
+                    "neuron_steps": work,
+                    "neuron_steps_per_s": rate,
+                    **timing,
+                }
+            )
+            print(
+                f"{name:18s} P={size:7d} compile {timing['compile_s']:6.2f}s "
+                f"run {timing['run_s_median'] * 1e3:9.2f} ms  "
+                f"{rate:.3e} neuron-steps/s",
+                flush=True,
+            )
+    path = write_result(
+        "simulate",
+        {
+            "network": "biped, 6 joints x 3 neurons, float32",
+            "steps": args.steps,
+            "reference_naive_scan_neuron_steps_per_s": REFERENCE_NEURON_STEPS,
+            "results": rows,
+        },
+        args.out,
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
