@@ -1,0 +1,46 @@
+"""The onn-jax command line: --help, and simulate writing a real PNG."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from onn_jax import cli
+from onn_jax.figures import pulse_response
+
+
+def test_simulate_writes_png(tmp_path):
+    out = tmp_path / "sub" / "sim.png"
+    assert cli.main(["simulate", "--out", str(out), "--steps", "50"]) == 0
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_help_lists_simulate():
+    result = subprocess.run(
+        [sys.executable, "-m", "onn_jax.cli", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "simulate" in result.stdout
+
+
+def test_bad_arguments_exit_nonzero(capsys):
+    with pytest.raises(SystemExit) as err:
+        cli.main(["simulate", "--preset", "nope"])
+    assert err.value.code == 2
+    assert cli.main(["simulate", "--steps", "0"]) == 2
+
+
+def test_fig2_pulse_responses_show_the_papers_phenomena():
+    pa, pb, pc = (pulse_response(w) for w in ("pa", "pb", "pc"))
+    late = pa.t > 7.0
+    assert pa.a.max() > 1.1 and abs(pa.a[-1] - 1) < 1e-4  # amplitude returns
+    assert pb.b.max() > 7.0 and abs(pb.b[-1] - 2 * np.pi) < 1e-3  # frequency returns
+    # Pa leaves the phase alone: the output rejoins the unperturbed one.
+    np.testing.assert_allclose(pa.output[late], pa.unperturbed[late], atol=1e-3)
+    # Pc moves the phase for good: +1 then -0.5 rad.
+    np.testing.assert_allclose(pc.c[-1] - (2.0 + 2 * np.pi * pc.t[-1]), 0.5, atol=1e-4)
+    assert np.abs(pc.output[late] - pc.unperturbed[late]).max() > 0.3
