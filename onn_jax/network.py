@@ -646,8 +646,7 @@ def closed_form(spec: NetworkSpec, params: ONNParams, t: ArrayLike) -> Array:
     Returns:
       ``batch + (T, J)``.
     """
-    batch = check_params(spec, params)
-    del batch
+    check_params(spec, params)
     t = jnp.asarray(t)
     if t.ndim != 1:
         raise ValueError(f"t must have shape (T,), got {t.shape}")
