@@ -4,6 +4,13 @@ Shahbazi, Jamshidi, Monadjemi, Eslami Manoochehri, "Training oscillatory neural 
 using natural gradient particle swarm optimization", Robotica.
 """
 
+from onn_jax.natural_gradient import (
+    ENACResult,
+    enac_natural_gradient,
+    exact_natural_gradient,
+    natural_gradient_ascent,
+    natural_gradient_preconditioner,
+)
 from onn_jax.network import (
     BIPED_JOINTS,
     NetworkSpec,
@@ -38,6 +45,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BIPED_JOINTS",
+    "ENACResult",
     "NetworkSpec",
     "NetworkState",
     "NeuronInputs",
@@ -45,7 +53,11 @@ __all__ = [
     "ONNParams",
     "check_params",
     "closed_form",
+    "enac_natural_gradient",
+    "exact_natural_gradient",
     "init_params",
+    "natural_gradient_ascent",
+    "natural_gradient_preconditioner",
     "network_init",
     "network_output",
     "network_phase",

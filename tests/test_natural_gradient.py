@@ -1,0 +1,270 @@
+"""Natural gradients: closed forms, eNAC convergence, covariance, optax composition."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import onn_jax as oj
+from onn_jax import natural_gradient as ng
+from onn_jax import policy
+
+SIGMA = 0.3
+
+
+@pytest.fixture(scope="module")
+def linear():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(40, 5)).astype(np.float32)
+    theta = rng.normal(size=5).astype(np.float32)
+    y = rng.normal(size=40).astype(np.float32)
+    a_j = jnp.asarray(a)
+
+    def mean_fn(th):
+        return a_j @ th
+
+    return mean_fn, a, theta, y
+
+
+def exact_linear(a, theta, y, sigma):
+    a, theta, y = (np.asarray(x, np.float64) for x in (a, theta, y))
+    return 2 * sigma**2 * np.linalg.solve(a.T @ a, a.T @ (y - a @ theta))
+
+
+# One joint of 3 O-neurons, Eq. 11 as a function of the flat parameters (d = 10).
+SPEC = oj.NetworkSpec.single_joint(3, M1=10.0)
+T_GRID = oj.time_grid(SPEC, 200)
+
+
+def onn_mean(theta):
+    params = oj.unravel_params(SPEC, theta)
+    return oj.network._closed_form_single(SPEC, params, T_GRID)[:, 0]
+
+
+def onn_target():
+    true = oj.ONNParams(
+        w=jnp.array([[0.8, 0.3, -0.2]]),
+        v1=jnp.array([[2 * math.pi, 4 * math.pi, 6 * math.pi]]),
+        v2=jnp.array([[0.3, 1.2, -0.7]]),
+        bias=jnp.array([0.1]),
+        d=jnp.zeros(0),
+    )
+    return oj.ravel_params(true)
+
+
+def test_gaussian_policy_log_prob_and_eq13():
+    rng = np.random.default_rng(1)
+    u, mean = rng.normal(size=(2, 30, 2))
+    expected = np.sum(
+        -0.5 * ((u - mean) / SIGMA) ** 2 - np.log(SIGMA * np.sqrt(2 * np.pi))
+    )
+    np.testing.assert_allclose(
+        policy.gaussian_log_prob(u, mean, SIGMA), expected, rtol=1e-5
+    )
+    theta = onn_target() + 0.05
+    g = onn_mean(theta)
+    u = g + SIGMA * jax.random.normal(jax.random.key(0), g.shape)
+    psi = policy.grad_log_prob(onn_mean, theta, u, SIGMA)
+    jac = jax.jacfwd(onn_mean)(theta)
+    np.testing.assert_allclose(psi, jac.T @ (u - g) / SIGMA**2, rtol=2e-4, atol=1e-3)
+
+
+def test_mean_gradient_matches_eq15_analytic_form():
+    theta = onn_target()
+    p = oj.unravel_params(SPEC, theta)
+    t = np.asarray(T_GRID)
+    c = np.asarray(p.v1[0])[None, :] * t[:, None] + np.asarray(p.v2[0])[None, :]
+    keep = np.all(np.abs(np.mod(c, np.pi) - np.pi / 2) < np.pi / 2 - 1e-3, axis=1)
+    jac = np.asarray(jax.jacfwd(onn_mean)(theta))[keep]
+    w = np.asarray(p.w[0])
+    do_dc = np.asarray(oj.o_function_dc(1.0, c))[keep]
+    for k in range(3):
+        np.testing.assert_allclose(
+            jac[:, 3 * k], oj.o_function(1.0, c[keep, k]), atol=1e-5
+        )
+        np.testing.assert_allclose(
+            jac[:, 3 * k + 1], t[keep] * w[k] * do_dc[:, k], rtol=1e-3, atol=1e-4
+        )
+        np.testing.assert_allclose(jac[:, 3 * k + 2], w[k] * do_dc[:, k], atol=1e-5)
+    np.testing.assert_allclose(jac[:, 9], 1.0)  # the bias
+
+
+def test_rewards_one_and_many_joints():
+    u = jnp.array([[1.0, 2.0], [0.0, 1.0]])
+    y = jnp.zeros((2, 2))
+    np.testing.assert_allclose(policy.step_rewards(u, y), [-5.0, -1.0])
+    np.testing.assert_allclose(policy.step_rewards(u[:, 0], y[:, 0]), [-1.0, 0.0])
+    assert float(policy.episode_return(u, y)) == -6.0
+
+
+def test_exact_natural_gradient_of_linear_mean_is_scaled_gauss_newton(linear):
+    mean_fn, a, theta, y = linear
+    got = oj.exact_natural_gradient(mean_fn, theta, y, SIGMA)
+    np.testing.assert_allclose(
+        got, exact_linear(a, theta, y, SIGMA), rtol=1e-4, atol=1e-5
+    )
+
+
+def test_enac_converges_to_exact_at_inverse_sqrt_rate(linear):
+    mean_fn, a, theta, y = linear
+    exact = exact_linear(a, theta, y, SIGMA)
+    errors = []
+    for m in (100, 1000, 10_000):
+        keys = jax.random.split(jax.random.key(3), 8)
+        ests = [oj.enac_natural_gradient(k, mean_fn, theta, y, SIGMA, m) for k in keys]
+        rel = [
+            np.linalg.norm(e.natural_gradient - exact) / np.linalg.norm(exact)
+            for e in ests
+        ]
+        errors.append(float(np.mean(rel)))
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 0.05
+    slope = np.polyfit(np.log10([100, 1000, 10_000]), np.log10(errors), 1)[0]
+    assert -0.7 < slope < -0.3  # 1/sqrt(M)
+
+
+def test_enac_baseline_is_the_expected_return(linear):
+    mean_fn, a, theta, y = linear
+    res = oj.enac_natural_gradient(jax.random.key(0), mean_fn, theta, y, SIGMA, 20_000)
+    resid = y - a @ theta
+    # E[R] = -sum (y - g)^2 - T sigma^2: the regression's intercept.
+    expected = -np.sum(resid**2) - len(y) * SIGMA**2
+    np.testing.assert_allclose(res.baseline, expected, rtol=0.01)
+
+
+def test_regression_equals_corrected_closed_form():
+    rng = np.random.default_rng(4)
+    with jax.enable_x64(True):
+        psi = jnp.asarray(rng.normal(size=(50, 6)))
+        returns = jnp.asarray(rng.normal(size=50) + psi @ rng.normal(size=6))
+        reg = ng.enac_regression(psi, returns)
+        closed = ng.enac_closed_form(psi, returns)
+        np.testing.assert_allclose(
+            closed.natural_gradient, reg.natural_gradient, rtol=1e-9
+        )
+        np.testing.assert_allclose(closed.baseline, reg.baseline, rtol=1e-9)
+
+
+def test_natural_gradient_is_covariant_and_vanilla_is_not():
+    with jax.enable_x64(True):
+        theta = onn_target() + 0.03
+        y = onn_mean(onn_target())
+        b = jnp.eye(10) + 0.3 * jax.random.normal(jax.random.key(5), (10, 10))
+        phi = jnp.linalg.solve(b, theta)
+
+        def mean_phi(ph):
+            return onn_mean(b @ ph)
+
+        step_theta = oj.exact_natural_gradient(onn_mean, theta, y, SIGMA)
+        step_phi = oj.exact_natural_gradient(mean_phi, phi, y, SIGMA)
+        np.testing.assert_allclose(b @ step_phi, step_theta, rtol=1e-6, atol=1e-9)
+
+        def ret(f, x):
+            return -jnp.sum((f(x) - y) ** 2)
+
+        vanilla_theta = jax.grad(ret, 1)(onn_mean, theta)
+        vanilla_phi = jax.grad(ret, 1)(mean_phi, phi)
+        gap = jnp.linalg.norm(b @ vanilla_phi - vanilla_theta)
+        assert gap > 0.1 * jnp.linalg.norm(vanilla_theta)
+
+
+def test_natural_gradient_beats_vanilla_gradient_on_sum_of_sines():
+    target = onn_target()
+    y = onn_mean(target)
+    theta0 = target + 0.04 * jax.random.normal(jax.random.key(6), target.shape)
+    steps = 3  # Gauss-Newton reaches float32 rounding (3e-7) after that
+    natural = oj.natural_gradient_ascent(
+        None, onn_mean, theta0, y, SIGMA, 1 / (2 * SIGMA**2), steps, damping=1e-6
+    )
+    rmse = np.asarray(natural.rmse)
+    assert np.all(np.diff(rmse) < 0), rmse  # monotone
+    assert rmse[-1] < 0.05 * rmse[0]
+
+    def vanilla(lr):
+        loss_grad = jax.grad(lambda th: jnp.sum((onn_mean(th) - y) ** 2))
+        th = theta0
+        for _ in range(steps):
+            th = th - lr * loss_grad(th)
+        return float(jnp.sqrt(jnp.mean((onn_mean(th) - y) ** 2)))
+
+    best = min(vanilla(lr) for lr in (1e-5, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2))
+    assert rmse[-1] < 0.5 * best
+
+
+def test_enac_ascent_also_reduces_rmse():
+    target = onn_target()
+    y = onn_mean(target)
+    theta0 = target + 0.03 * jax.random.normal(jax.random.key(7), target.shape)
+    res = oj.natural_gradient_ascent(
+        jax.random.key(8),
+        onn_mean,
+        theta0,
+        y,
+        SIGMA,
+        0.5 / (2 * SIGMA**2),
+        5,
+        estimator="enac",
+        num_episodes=2000,
+    )
+    assert float(res.rmse[-1]) < 0.5 * float(res.rmse[0])
+
+
+def test_singular_fisher_falls_back_without_nan():
+    def mean_fn(th):  # th[2] does not enter: J has a zero column
+        return jnp.stack([th[0] + th[1], th[0] - th[1], 2 * th[0]])
+
+    got = oj.exact_natural_gradient(mean_fn, jnp.ones(3), jnp.zeros(3), SIGMA)
+    assert np.all(np.isfinite(got)) and float(got[2]) == 0.0
+    damped = oj.exact_natural_gradient(mean_fn, jnp.ones(3), jnp.zeros(3), SIGMA, 1e-3)
+    assert np.all(np.isfinite(damped))
+
+
+def test_optax_preconditioner_composes_to_a_natural_gradient_step(linear):
+    mean_fn, a, theta, y = linear
+    lr = 0.1
+    opt = optax.chain(
+        ng.natural_gradient_preconditioner(mean_fn, SIGMA), optax.scale(-lr)
+    )
+    state = opt.init(jnp.asarray(theta))
+    grads = jax.grad(lambda th: jnp.sum((mean_fn(th) - y) ** 2))(jnp.asarray(theta))
+    updates, _ = opt.update(grads, state, jnp.asarray(theta))
+    expected = lr * exact_linear(a, theta, y, SIGMA)
+    np.testing.assert_allclose(updates, expected, rtol=1e-3, atol=1e-5)
+
+
+def test_swarm_vmap_equals_loop_and_does_not_recompile():
+    swarm = onn_target() + 0.05 * jax.random.normal(jax.random.key(9), (4, 10))
+    y = onn_mean(onn_target())
+    batched = oj.exact_natural_gradient(onn_mean, swarm, y, SIGMA, 1e-6)
+    for i in range(4):
+        one = oj.exact_natural_gradient(onn_mean, swarm[i], y, SIGMA, 1e-6)
+        np.testing.assert_allclose(batched[i], one, rtol=1e-4, atol=1e-5)
+    size = ng._exact_jit._cache_size()
+    oj.exact_natural_gradient(onn_mean, swarm + 0.01, y, SIGMA, 1e-6)
+    assert ng._exact_jit._cache_size() == size
+    res = oj.enac_natural_gradient(jax.random.key(1), onn_mean, swarm, y, SIGMA, 64)
+    assert res.natural_gradient.shape == (4, 10) and res.baseline.shape == (4,)
+    size = ng._enac_jit._cache_size()
+    oj.enac_natural_gradient(jax.random.key(2), onn_mean, swarm + 0.01, y, SIGMA, 64)
+    assert ng._enac_jit._cache_size() == size
+
+
+def test_bad_input_raises(linear):
+    mean_fn, _, theta, y = linear
+    with pytest.raises(ValueError, match="sigma"):
+        oj.exact_natural_gradient(mean_fn, theta, y, 0.0)
+    with pytest.raises(ValueError, match="y_teach must have the shape"):
+        oj.exact_natural_gradient(mean_fn, theta, y[:-1], SIGMA)
+    with pytest.raises(ValueError, match="theta contains NaN"):
+        oj.exact_natural_gradient(mean_fn, theta * np.nan, y, SIGMA)
+    with pytest.raises(ValueError, match="damping"):
+        oj.exact_natural_gradient(mean_fn, theta, y, SIGMA, -1.0)
+    with pytest.raises(ValueError, match="num_episodes must be >= d"):
+        oj.enac_natural_gradient(jax.random.key(0), mean_fn, theta, y, SIGMA, 5)
+    with pytest.raises(ValueError, match="estimator"):
+        oj.natural_gradient_ascent(
+            None, mean_fn, theta, y, SIGMA, 0.1, 3, estimator="x"
+        )
