@@ -22,8 +22,18 @@ def environment() -> dict:
             versions[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             versions[name] = None
+    cpu_model = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            names = [
+                ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")
+            ]
+        cpu_model = names[0] if names else cpu_model
+    except OSError:
+        pass
     return {
         "backend": jax.default_backend(),
+        "cpu_model": cpu_model,
         "device_kind": devices[0].device_kind,
         "device_count": len(devices),
         "host_cpus": os.cpu_count(),
