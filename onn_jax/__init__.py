@@ -10,6 +10,7 @@ from onn_jax.natural_gradient import (
     exact_natural_gradient,
     natural_gradient_ascent,
     natural_gradient_preconditioner,
+    network_natural_gradient,
 )
 from onn_jax.network import (
     BIPED_JOINTS,
@@ -59,6 +60,7 @@ __all__ = [
     "natural_gradient_ascent",
     "natural_gradient_preconditioner",
     "network_init",
+    "network_natural_gradient",
     "network_output",
     "network_phase",
     "network_step",

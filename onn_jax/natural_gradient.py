@@ -37,9 +37,10 @@ g_NG lines are as printed). The sampled estimate converges to the exact one at a
 Costs (per particle, T steps, J joints, d parameters): the Jacobian takes d forward-mode
 passes over the T J outputs (``O(d T J N)``), ``J^T J`` costs ``O(T J d^2)`` and the
 Cholesky ``O(d^3)``. The biped's open-loop outputs of joint j depend only on joint j's
-``3 N + 1`` parameters and the ``d`` values, so ``J`` is mostly zeros; exploiting that
-is left to the structured solver (see the issue's note), and d = 63 keeps the dense form
-cheap. eNAC adds ``O(M T J)`` sampling and ``O(M d^2)`` for the regression.
+``3 N + 1`` parameters and the ``d`` of the edge into it, so ``J`` is mostly zeros:
+:func:`network_natural_gradient` solves one small block per joint instead. The
+matrix-free ``solver="cg"`` needs only Fisher-vector products (a jvp and a vjp each),
+for large d. eNAC adds ``O(M T J)`` sampling and ``O(M d^2)`` for the regression.
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ from jax import Array
 from jax.flatten_util import ravel_pytree
 from jax.typing import ArrayLike
 
+from onn_jax import network
+from onn_jax.network import NetworkSpec, time_grid, unravel_params
+from onn_jax.neuron import o_function
 from onn_jax.policy import episode_return
 
 
@@ -67,7 +71,6 @@ class ENACResult(NamedTuple):
 
 
 # -- solves
-# ---------------------------------------------------------------------------------
 
 
 def psd_solve(matrix: Array, rhs: Array) -> Array:
@@ -132,7 +135,6 @@ def _enac_single(mean_fn, num_episodes, key, theta, y_teach, sigma):
 
 
 # -- validation and batching
-# ----------------------------------------------------------------
 
 
 def _check(mean_fn, theta, y_teach, sigma):
@@ -165,34 +167,98 @@ def _check(mean_fn, theta, y_teach, sigma):
     return theta, y_teach, sigma_value
 
 
-def _over_batch(fn, num_batch_dims, in_axes):
-    for _ in range(num_batch_dims):
-        fn = jax.vmap(fn, in_axes=in_axes)
-    return fn
+def _per_particle(fn, theta, batch_size, *args):
+    """``fn(theta_i, *args_i)`` for every particle of ``theta (..., d)``.
+
+    ``args`` are ``(value, batched)`` pairs. With ``batch_size`` the batch is flattened
+    and walked by ``lax.map`` in chunks of that many particles (vmapped inside a chunk),
+    which bounds the memory of per-particle Jacobians; otherwise one vmap.
+    """
+    batch = theta.shape[:-1]
+    if not batch:
+        return fn(theta, *(value for value, _ in args))
+    size = math.prod(batch)
+    flat = [theta.reshape(size, -1)]
+    flat += [
+        value.reshape((size,) + value.shape[len(batch) :]) for value, b in args if b
+    ]
+
+    def one(xs):
+        it = iter(xs[1:])
+        return fn(xs[0], *(next(it) if b else value for value, b in args))
+
+    if batch_size is None or batch_size >= size:
+        out = jax.vmap(one)(flat)
+    else:
+        out = jax.lax.map(one, flat, batch_size=batch_size)
+    return jax.tree.map(lambda x: x.reshape(batch + x.shape[1:]), out)
 
 
-@functools.partial(jax.jit, static_argnums=(0,))
-def _exact_jit(mean_fn, theta, y_teach, sigma, damping):
-    fn = functools.partial(_exact_single, mean_fn)
-    return _over_batch(fn, theta.ndim - 1, (0, None, None, None))(
-        theta, y_teach, sigma, damping
+def _cg_single(mean_fn, theta, y_teach, sigma, damping, tol, maxiter):
+    """Matrix-free CG on ``(J^T J / sigma^2 + damping I) x = 2 J^T r`` by jvp/vjp."""
+    g, jvp = jax.linearize(mean_fn, theta)
+    vjp = jax.linear_transpose(jvp, theta)
+
+    def fisher_vp(v):
+        return vjp(jvp(v))[0] / sigma**2 + damping * v
+
+    rhs = 2.0 * vjp(y_teach - g)[0]
+    return jax.scipy.sparse.linalg.cg(fisher_vp, rhs, tol=tol, maxiter=maxiter)[0]
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _exact_jit(mean_fn, solver, batch_size, cg_maxiter, theta, y_teach, sigma, damping):
+    if solver == "cholesky":
+        fn = functools.partial(_exact_single, mean_fn)
+    else:
+
+        def fn(th, y, s, lam):
+            return _cg_single(mean_fn, th, y, s, lam, 1e-6, cg_maxiter)
+
+    return _per_particle(
+        fn, theta, batch_size, (y_teach, False), (sigma, False), (damping, False)
     )
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _enac_jit(mean_fn, num_episodes, keys, theta, y_teach, sigma):
-    fn = functools.partial(_enac_single, mean_fn, num_episodes)
-    return _over_batch(fn, theta.ndim - 1, (0, 0, None, None))(
-        keys, theta, y_teach, sigma
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _enac_jit(mean_fn, num_episodes, batch_size, keys, theta, y_teach, sigma):
+    def fn(th, k, y, s):
+        return _enac_single(mean_fn, num_episodes, k, th, y, s)
+
+    return _per_particle(
+        fn, theta, batch_size, (keys, True), (y_teach, False), (sigma, False)
     )
+
+
+def _check_batch_size(batch_size):
+    if batch_size is not None and (
+        isinstance(batch_size, bool) or int(batch_size) != batch_size or batch_size < 1
+    ):
+        raise ValueError(
+            f"batch_size must be a positive integer or None, got {batch_size!r}"
+        )
+    return None if batch_size is None else int(batch_size)
+
+
+def _check_damping(damping):
+    if not (math.isfinite(float(damping)) and float(damping) >= 0):
+        raise ValueError(f"damping must be >= 0 and finite, got {damping}")
+    return float(damping)
 
 
 # -- public estimators
-# -------------------------------------------------------------------------
 
 
 def exact_natural_gradient(
-    mean_fn, theta: ArrayLike, y_teach: ArrayLike, sigma: float, damping: float = 0.0
+    mean_fn,
+    theta: ArrayLike,
+    y_teach: ArrayLike,
+    sigma: float,
+    damping: float = 0.0,
+    *,
+    solver: str = "cholesky",
+    batch_size: int | None = None,
+    cg_maxiter: int | None = None,
 ) -> Array:
     """Exact natural gradient ``F^-1 grad J`` of the Gaussian policy (module docstring).
 
@@ -200,18 +266,29 @@ def exact_natural_gradient(
       mean_fn: pure function ``theta (d,) -> mean trajectory (T,) or (T, J)``; it is a
         static argument of the compiled solve, so pass the same function object to
         avoid recompiles.
-      theta: ``(d,)`` or a swarm ``(..., d)`` (vmapped, one gradient per particle).
+      theta: ``(d,)`` or a swarm ``(..., d)`` (one gradient per particle).
       y_teach: teaching signal, the shape of ``mean_fn(theta)``.
       sigma: exploration standard deviation, > 0.
       damping: Tikhonov term added to ``F``, >= 0.
+      solver: ``"cholesky"`` forms ``J`` by ``jax.jacfwd`` (``O(T J d)`` memory, best
+        for small d); ``"cg"`` is matrix-free conjugate gradients on Fisher-vector
+        products by jvp/vjp (``O(T J + d)`` memory, for large d; needs damping > 0
+        unless ``J`` has full column rank).
+      batch_size: particles per chunk for a swarm (``lax.map``); None vmaps the whole
+        swarm at once.
+      cg_maxiter: iteration cap of ``"cg"`` (default: JAX's, ``10 d``).
 
     Returns:
       ``2 sigma^2 (J^T J + sigma^2 damping I)^-1 J^T (y_teach - g)``, shaped like theta.
     """
     theta, y_teach, sigma = _check(mean_fn, theta, y_teach, sigma)
-    if not (math.isfinite(float(damping)) and float(damping) >= 0):
-        raise ValueError(f"damping must be >= 0 and finite, got {damping}")
-    return _exact_jit(mean_fn, theta, y_teach, sigma, float(damping))
+    damping = _check_damping(damping)
+    if solver not in ("cholesky", "cg"):
+        raise ValueError(f"solver must be 'cholesky' or 'cg', got {solver!r}")
+    batch_size = _check_batch_size(batch_size)
+    return _exact_jit(
+        mean_fn, solver, batch_size, cg_maxiter, theta, y_teach, sigma, damping
+    )
 
 
 def enac_natural_gradient(
@@ -221,6 +298,8 @@ def enac_natural_gradient(
     y_teach: ArrayLike,
     sigma: float,
     num_episodes: int,
+    *,
+    batch_size: int | None = None,
 ) -> ENACResult:
     """Sampled natural gradient by episodic natural actor-critic (Algorithm 2).
 
@@ -232,6 +311,8 @@ def enac_natural_gradient(
       key: PRNG key; split into one key per particle for a swarm.
       mean_fn, theta, y_teach, sigma: as :func:`exact_natural_gradient`.
       num_episodes: ``M >= d + 1`` (the regression has ``d + 1`` unknowns); static.
+      batch_size: particles per chunk for a swarm; each particle holds ``M T J``
+        samples, so large swarms need chunks.
 
     Returns:
       ``ENACResult(natural_gradient (..., d), baseline (...))``.
@@ -247,11 +328,152 @@ def enac_natural_gradient(
         )
     batch = theta.shape[:-1]
     keys = jax.random.split(key, math.prod(batch)).reshape(batch) if batch else key
-    return _enac_jit(mean_fn, int(num_episodes), keys, theta, y_teach, sigma)
+    batch_size = _check_batch_size(batch_size)
+    return _enac_jit(
+        mean_fn, int(num_episodes), batch_size, keys, theta, y_teach, sigma
+    )
+
+
+# -- the oscillatory network, exploiting its structure
+
+
+def _joint_output(spec, block, shift, t):
+    """One joint's output ``(T,)`` from its ``3 N + 1`` parameters and shift D_j."""
+    n = spec.neurons_per_joint
+    neurons = block[: 3 * n].reshape(n, 3)
+    w, v1, v2 = neurons[:, 0], neurons[:, 1], neurons[:, 2]
+    theta0 = v2 + network._safe_ratio(v1, v1[:1]) * shift
+    o = o_function(1.0, v1 * t[:, None] + theta0)
+    total = block[3 * n]
+    for k in range(n):
+        total = total + w[k] * o[:, k]
+    return jnp.clip(total, -spec.M1, spec.M1)
+
+
+def _is_shallow(spec) -> bool:
+    """No inter-joint leader follows another joint: then each d touches one joint."""
+    followers = {j for _, j in spec.inter_edges}
+    return all(i not in followers for i, _ in spec.inter_edges)
+
+
+def _structured_single(spec, theta, y_teach, t, sigma, damping):
+    jn, n, ne = spec.num_joints, spec.neurons_per_joint, spec.num_edges
+    b = 3 * n + 1
+    blocks = theta[: jn * b].reshape(jn, b)
+    edge_of = np.full(jn, -1)
+    for e, (_, j) in enumerate(spec.inter_edges):
+        edge_of[j] = e
+    has_edge = edge_of >= 0
+    d_full = jnp.concatenate([theta[jn * b :], jnp.zeros(1, theta.dtype)])
+    shifts = d_full[np.where(has_edge, edge_of, ne)]  # D_j = d of the edge into j
+
+    def per_joint(block, shift, y_j, has):
+        z = jnp.concatenate([block, shift[None]])
+
+        def f(zz):
+            return _joint_output(spec, zz[:b], zz[b], t)
+
+        g = f(z)
+        jac = jax.jacfwd(f)(z) * jnp.where(has, 1.0, jnp.arange(b + 1) < b)
+        gram = jac.T @ jac / sigma**2
+        # A root joint has no d: a unit diagonal keeps its (unused) row solvable.
+        pad = jnp.where(has, 0.0, (jnp.arange(b + 1) == b).astype(jac.dtype))
+        fisher = gram + jnp.diag(damping + pad)
+        return psd_solve(fisher, 2.0 * jac.T @ (y_j - g))
+
+    x = jax.vmap(per_joint)(blocks, shifts, y_teach.T, jnp.asarray(has_edge))
+    x_d = x[np.where(has_edge)[0], b][np.argsort(edge_of[has_edge])]
+    return jnp.concatenate([x[:, :b].reshape(-1), x_d])
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _network_ng_jit(spec, batch_size, theta, y_teach, t, sigma, damping):
+    if _is_shallow(spec):
+        fn = functools.partial(_structured_single, spec)
+    else:
+
+        def fn(th, y, tt, s, lam):
+            def mean(th_):
+                return network._closed_form_single(spec, unravel_params(spec, th_), tt)
+
+            return _exact_single(mean, th, y, s, lam)
+
+    return _per_particle(
+        fn,
+        theta,
+        batch_size,
+        (y_teach, False),
+        (t, False),
+        (sigma, False),
+        (damping, False),
+    )
+
+
+def network_natural_gradient(
+    spec: NetworkSpec,
+    theta: ArrayLike,
+    y_teach: ArrayLike,
+    sigma: float,
+    damping: float = 0.0,
+    *,
+    t: ArrayLike | None = None,
+    batch_size: int | None = None,
+) -> Array:
+    """Exact natural gradient for an open-loop network's Eq. 11 outputs, by structure.
+
+    The mean is :func:`onn_jax.closed_form` of the flat parameters
+    (:func:`onn_jax.ravel_params` layout). Joint j's outputs depend only on its own
+    ``3 N + 1`` parameters and on the ``d`` of the edge into it, so when no joint
+    leader itself follows another joint (the biped presets), ``F`` is block-diagonal
+    with one ``(3 N + 2)``-sized block per joint: each block's Jacobian is a
+    ``jax.jacfwd`` with ``3 N + 2`` tangents over ``T`` steps of ``N`` neurons, and the
+    solve is a Cholesky of that block. Cost per particle ``O(J T (3N + 2)^2)``, against
+    ``O(T J d^2)`` for the dense solve (d = 63 for the biped: about 6 times less
+    Jacobian work and memory, and about 30 times less Fisher algebra). Deeper graphs use
+    the dense solve. Matches :func:`exact_natural_gradient` on the same mean.
+
+    Args:
+      spec: the network.
+      theta: flat parameters ``(..., P)``, ``P = spec.num_params``.
+      y_teach: teaching signal ``(T, J)``.
+      sigma, damping: as :func:`exact_natural_gradient`.
+      t: sample times ``(T,)``; default ``time_grid(spec, T)``.
+      batch_size: particles per chunk for a swarm (``lax.map``).
+
+    Returns:
+      ``(..., P)``.
+    """
+    theta = jnp.asarray(theta)
+    if theta.ndim < 1 or theta.shape[-1] != spec.num_params:
+        raise ValueError(
+            f"theta must have shape (..., {spec.num_params}) for this spec, got "
+            f"{theta.shape}"
+        )
+    y_teach = jnp.asarray(y_teach, theta.dtype)
+    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
+        raise ValueError(
+            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
+        )
+    t = time_grid(spec, y_teach.shape[0], theta.dtype) if t is None else jnp.asarray(t)
+    if t.shape != (y_teach.shape[0],):
+        raise ValueError(f"t must have shape ({y_teach.shape[0]},), got {t.shape}")
+
+    def mean_shape_check(th):
+        return network._closed_form_single(spec, unravel_params(spec, th), t)
+
+    _check(mean_shape_check, theta, y_teach, sigma)
+    return _network_ng_jit(
+        spec,
+        _check_batch_size(batch_size),
+        theta,
+        y_teach,
+        t.astype(theta.dtype),
+        float(sigma),
+        _check_damping(damping),
+    )
 
 
 # -- optax
-# ------------------------------------------------------------------------------------
 
 
 def natural_gradient_preconditioner(
@@ -289,7 +511,6 @@ def natural_gradient_preconditioner(
 
 
 # -- ablation: natural-gradient ascent, one particle
-# -----------------------------------------
 
 
 class AscentResult(NamedTuple):
@@ -320,6 +541,7 @@ def natural_gradient_ascent(
     ``num_episodes`` episodes per step). The loop is one ``lax.scan``.
     """
     theta0, y_teach, sigma = _check(mean_fn, theta0, y_teach, sigma)
+    damping = _check_damping(damping)
     if theta0.ndim != 1:
         raise ValueError(f"theta0 must have shape (d,), got {theta0.shape}")
     if estimator not in ("exact", "enac"):

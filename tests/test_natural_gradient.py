@@ -268,3 +268,72 @@ def test_bad_input_raises(linear):
         oj.natural_gradient_ascent(
             None, mean_fn, theta, y, SIGMA, 0.1, 3, estimator="x"
         )
+
+
+@pytest.mark.parametrize("name", ["biped", "biped_master", "chain"])
+def test_structured_network_gradient_equals_dense_solve(specs, name):
+    spec = specs[name]
+    with jax.enable_x64(True):
+        swarm = oj.ravel_params(
+            oj.init_params(jax.random.key(0), spec, (3,), dtype=jnp.float64)
+        )
+        t = oj.time_grid(spec, 200, jnp.float64)
+        target = oj.init_params(jax.random.key(1), spec, dtype=jnp.float64)
+        y = oj.closed_form(spec, target, t)
+
+        def mean(th):
+            return oj.closed_form(spec, oj.unravel_params(spec, th), t)
+
+        dense = oj.exact_natural_gradient(mean, swarm, y, SIGMA, 1e-4)
+        structured = oj.network_natural_gradient(spec, swarm, y, SIGMA, 1e-4)
+        chunked = oj.network_natural_gradient(spec, swarm, y, SIGMA, 1e-4, batch_size=2)
+        scale = float(jnp.max(jnp.abs(dense)))
+        np.testing.assert_allclose(structured, dense, atol=1e-8 * scale)
+        np.testing.assert_allclose(chunked, structured, atol=1e-12 * scale)
+
+
+def test_matrix_free_cg_matches_cholesky():
+    with jax.enable_x64(True):
+        swarm = onn_target() + 0.05 * jax.random.normal(jax.random.key(3), (2, 10))
+        y = onn_mean(onn_target())
+        chol = oj.exact_natural_gradient(onn_mean, swarm, y, SIGMA, 1e-3)
+        cg = oj.exact_natural_gradient(
+            onn_mean, swarm, y, SIGMA, 1e-3, solver="cg", cg_maxiter=500
+        )
+        np.testing.assert_allclose(
+            cg, chol, rtol=1e-4, atol=1e-6 * float(jnp.abs(chol).max())
+        )
+        chunked = oj.exact_natural_gradient(
+            onn_mean, swarm, y, SIGMA, 1e-3, batch_size=1
+        )
+        np.testing.assert_allclose(chunked, chol, rtol=1e-10)
+
+
+def test_chunked_enac_equals_vmapped_enac():
+    with jax.enable_x64(True):  # the same samples: only rounding may differ
+        swarm = onn_target() + 0.05 * jax.random.normal(jax.random.key(3), (3, 10))
+        y = onn_mean(onn_target())
+        key = jax.random.key(4)
+        whole = oj.enac_natural_gradient(key, onn_mean, swarm, y, SIGMA, 32)
+        chunked = oj.enac_natural_gradient(
+            key, onn_mean, swarm, y, SIGMA, 32, batch_size=2
+        )
+        np.testing.assert_allclose(
+            chunked.natural_gradient, whole.natural_gradient, rtol=1e-8
+        )
+        np.testing.assert_allclose(chunked.baseline, whole.baseline, rtol=1e-10)
+
+
+def test_network_gradient_bad_input(biped):
+    theta = oj.ravel_params(oj.init_params(jax.random.key(0), biped))
+    y = jnp.zeros((50, 6))
+    with pytest.raises(ValueError, match=r"theta must have shape \(\.\.\., 63\)"):
+        oj.network_natural_gradient(biped, theta[:-1], y, SIGMA)
+    with pytest.raises(ValueError, match=r"y_teach must have shape \(T, 6\)"):
+        oj.network_natural_gradient(biped, theta, y[:, :5], SIGMA)
+    with pytest.raises(ValueError, match="sigma"):
+        oj.network_natural_gradient(biped, theta, y, -1.0)
+    with pytest.raises(ValueError, match="batch_size"):
+        oj.network_natural_gradient(biped, theta, y, SIGMA, batch_size=0)
+    with pytest.raises(ValueError, match="solver"):
+        oj.exact_natural_gradient(lambda th: th, theta, theta, SIGMA, solver="lu")
