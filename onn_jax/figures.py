@@ -121,3 +121,56 @@ def plot_simulation(
         ax.legend(fontsize="small", loc="lower left")
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def support_polygon(gait) -> tuple[np.ndarray, np.ndarray]:
+    """Front and back edge (m) of the support polygon along the walk, each ``(T,)``.
+
+    One sole in single support, the span of both soles in double support.
+    """
+    from onn_jax.gaits import nao
+
+    left, right = gait.feet_x[:, 0], gait.feet_x[:, 1]
+    back = np.where(
+        gait.support == 1,
+        left,
+        np.where(gait.support == 2, right, np.minimum(left, right)),
+    )
+    front = np.where(
+        gait.support == 1,
+        left,
+        np.where(gait.support == 2, right, np.maximum(left, right)),
+    )
+    return front + nao.FOOT_FRONT, back - nao.FOOT_BACK
+
+
+def plot_gait(gait, path: str) -> None:
+    """Write a PNG: joint angles, and CoM, ZMP and support polygon, over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(
+        3, 1, figsize=(9, 10), constrained_layout=True, sharex=True
+    )
+    for j, name in enumerate(gait.joint_names):
+        axes[0].plot(gait.t, np.degrees(gait.joints[:, j]), label=name)
+    start, stop = gait.steady
+    for ax in axes:
+        ax.axvspan(gait.t[start], gait.t[stop - 1], color="0.93", zorder=0)
+    axes[0].set(ylabel="angle (deg)", title="joint angles (grey: steady-state cycles)")
+    axes[0].legend(fontsize="small", ncol=2)
+    front, back = support_polygon(gait)
+    axes[1].fill_between(gait.t, back, front, color="C2", alpha=0.25, label="support")
+    axes[1].plot(gait.t, gait.zmp_ref, "k--", lw=1, label="ZMP reference")
+    axes[1].plot(gait.t, gait.zmp, "C3", label="ZMP (cart-table)")
+    axes[1].plot(gait.t, gait.com, "C0", label="CoM")
+    axes[1].set(ylabel="position along walk (m)", title="CoM, ZMP and support polygon")
+    axes[1].legend(fontsize="small")
+    axes[2].plot(gait.t, gait.feet_z[:, 0] * 1e3, label="left ankle")
+    axes[2].plot(gait.t, gait.feet_z[:, 1] * 1e3, label="right ankle")
+    axes[2].set(xlabel="time (s)", ylabel="height (mm)", title="swing feet")
+    axes[2].legend(fontsize="small")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,34 @@
+"""Reference walking trajectories: a NAO-sized preview-control gait, files, patterns."""
+
+from onn_jax.gaits.files import (
+    Trajectory,
+    TrajectoryError,
+    detect_period,
+    load_trajectory,
+    resample,
+    save_trajectory,
+    validate_trajectory,
+)
+from onn_jax.gaits.ik import GaitLimitError, ReachError, sagittal_fk, sagittal_ik
+from onn_jax.gaits.patterns import Pattern, pattern_suite
+from onn_jax.gaits.walk import Gait, JointLimitError, nao_walk, steady_cycles
+
+__all__ = [
+    "Gait",
+    "GaitLimitError",
+    "JointLimitError",
+    "Pattern",
+    "ReachError",
+    "Trajectory",
+    "TrajectoryError",
+    "detect_period",
+    "load_trajectory",
+    "nao_walk",
+    "pattern_suite",
+    "resample",
+    "sagittal_fk",
+    "sagittal_ik",
+    "save_trajectory",
+    "steady_cycles",
+    "validate_trajectory",
+]
