@@ -13,7 +13,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/onn-jax simulate --out demo/onn_simulate.png
+	$(BIN)/onn-jax train --out demo/train
+	@echo "demo outputs: demo/train/ (metrics.json, params.npz, history.csv, fit.png, learning_curve.png)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import sys
 
@@ -53,6 +54,157 @@ def _gait(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_stages(text: str) -> tuple[tuple[str, int], ...]:
+    stages = []
+    for item in text.split(","):
+        name, _, iters = item.partition(":")
+        if not iters.strip().isdigit():
+            raise ValueError(f"--stages items are NAME:ITERATIONS, got {item!r}")
+        stages.append((name.strip(), int(iters)))
+    return tuple(stages)
+
+
+def _load_teaching_signal(args, spec):
+    """(t, y, period, source) from --trajectory or the built-in gait."""
+    import numpy as np
+
+    from onn_jax.gaits import load_trajectory, nao_walk, resample, steady_cycles
+    from onn_jax.gaits.files import detect_period
+
+    if args.trajectory:
+        traj = resample(load_trajectory(args.trajectory), spec.dt)
+        period, _ = detect_period(traj.t, traj.values)
+        return traj.t, traj.values, period, args.trajectory
+    gait = nao_walk(dt=spec.dt, num_cycles=max(args.cycles, 1))
+    t, y = steady_cycles(gait, args.cycles)
+    return np.asarray(t), np.asarray(y), gait.period, "built-in NAO gait (nao_walk)"
+
+
+def _train(args: argparse.Namespace) -> int:
+    import json
+
+    import jax
+    import numpy as np
+    from tqdm import tqdm
+
+    from onn_jax.figures import plot_fit, plot_learning_curve
+    from onn_jax.fitness import harmonic_fit, overall_rmse
+    from onn_jax.network import NetworkSpec, closed_form
+    from onn_jax.pso import PSOHyperparams
+    from onn_jax.train import TrainConfig, train
+
+    if args.particles < 1 or args.cycles < 1:
+        raise ValueError("--particles and --cycles must be positive")
+    spec = getattr(NetworkSpec, args.preset)()
+    t, y, period, source = _load_teaching_signal(args, spec)
+    stages = _parse_stages(args.stages)
+    config = TrainConfig(
+        num_particles=args.particles,
+        stages=stages,
+        target_rmse=args.target,
+        estimator=args.estimator,
+        sigma=args.sigma,
+    )
+    c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[args.estimator]
+    c3 = c3 if args.c3 is None else args.c3
+    hp = PSOHyperparams.paper(c3=c3) if args.pso == "paper" else None
+    hp = hp or PSOHyperparams.constriction(c3=c3)
+    total = sum(n for _, n in stages)
+    with tqdm(total=total, desc="NG-PSO", unit="it", disable=args.quiet) as bar:
+
+        def progress(stage, iteration, rmse):
+            bar.set_postfix_str(f"{stage}: best RMSE {rmse:.4f} rad")
+            bar.update(iteration - bar.n)
+
+        result = train(
+            jax.random.key(args.seed),
+            spec,
+            t,
+            y,
+            config,
+            hp,
+            period=period,
+            callback=progress,
+        )
+    out = args.out
+    os.makedirs(out, exist_ok=True)
+    outputs = np.asarray(closed_form(spec, result.params, t))
+    _, yard = harmonic_fit(t, y, period, spec.neurons_per_joint)
+    yard_all = float(overall_rmse(yard))
+    names = spec.joint_names or tuple(f"joint_{j}" for j in range(spec.num_joints))
+    device = jax.devices()[0]
+    versions = {}
+    for name in ("jax", "jaxlib", "numpy", "optax"):
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    metrics = {
+        "rmse_rad": result.rmse,
+        "rmse_per_joint_rad": dict(
+            zip(names, map(float, result.rmse_per_joint), strict=True)
+        ),
+        "yardstick_rmse_rad": yard_all,
+        "yardstick": f"least squares of a bias + {spec.neurons_per_joint} harmonics of "
+        f"the period {period:.4f} s, per joint",
+        "ratio_to_yardstick": result.rmse / yard_all if yard_all > 0 else None,
+        "iterations": result.iterations,
+        "wall_time_s": result.wall_time,
+        "device": f"{device.platform}: {device.device_kind}",
+        "versions": versions,
+        "config": {
+            "preset": args.preset,
+            "trajectory": source,
+            "samples": len(t),
+            "period_s": period,
+            "seed": args.seed,
+            "particles": args.particles,
+            "stages": stages,
+            "target_rmse": args.target,
+            "estimator": args.estimator,
+            "sigma": args.sigma,
+            "pso": args.pso,
+            "hyperparameters": hp._asdict(),
+        },
+    }
+    with open(os.path.join(out, "metrics.json"), "w") as f:
+        json.dump(metrics, f, indent=2, default=float)
+    np.savez(
+        os.path.join(out, "params.npz"),
+        **{k: np.asarray(v) for k, v in result.params._asdict().items()},
+    )
+    with open(os.path.join(out, "history.csv"), "w") as f:
+        f.write(",".join(["iteration", "stage", "rmse", *names]) + "\n")
+        for k, row in enumerate(result.history):
+            total_k = float(np.sqrt(np.mean(row**2)))
+            cells = [str(k + 1), result.history_stage[k], f"{total_k:.6g}"]
+            f.write(",".join(cells + [f"{x:.6g}" for x in row]) + "\n")
+    plot_fit(
+        t,
+        y,
+        outputs,
+        names,
+        os.path.join(out, "fit.png"),
+        title=f"NG-PSO fit, RMSE {result.rmse:.4f} rad (yardstick {yard_all:.4f})",
+    )
+    plot_learning_curve(
+        result.history,
+        result.history_stage,
+        names,
+        os.path.join(out, "learning_curve.png"),
+    )
+    print(
+        f"RMSE {result.rmse:.4f} rad ({result.rmse / yard_all:.2f} x the "
+        f"{yard_all:.4f} "
+        f"yardstick) after {result.iterations} iterations in {result.wall_time:.1f} s"
+    )
+    print(
+        "wrote metrics.json, params.npz, history.csv, fit.png and learning_curve.png "
+        f"to {out}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="onn-jax",
@@ -89,6 +241,36 @@ def build_parser() -> argparse.ArgumentParser:
     gait.add_argument("--dt", type=float, default=0.01, help="s")
     gait.add_argument("--cycles", type=int, default=4, help="steady gait cycles")
     gait.set_defaults(func=_gait)
+    tr = sub.add_parser(
+        "train",
+        help="train the network on the built-in gait or a trajectory file by NG-PSO",
+        description="Train an oscillatory network by natural-gradient PSO "
+        "(Algorithm 1) and write metrics.json, params.npz, history.csv, fit.png and "
+        "learning_curve.png.",
+    )
+    tr.add_argument(
+        "--trajectory", help="CSV or NPZ trajectory (default: built-in gait)"
+    )
+    tr.add_argument("--out", default="demo/train", help="output directory")
+    tr.add_argument("--preset", choices=("biped", "biped_master"), default="biped")
+    tr.add_argument("--particles", type=int, default=64, help="particles per joint")
+    tr.add_argument(
+        "--stages", default="bias:20,neurons:300,d:20", help="NAME:ITERS,... in order"
+    )
+    tr.add_argument(
+        "--estimator",
+        choices=("exact", "enac", "none"),
+        default="exact",
+        help="natural gradient term: exact, sampled eNAC, or none (plain PSO)",
+    )
+    tr.add_argument("--pso", choices=("constriction", "paper"), default="constriction")
+    tr.add_argument("--c3", type=float, default=None, help="natural-gradient weight")
+    tr.add_argument("--sigma", type=float, default=0.1, help="policy std (rad)")
+    tr.add_argument("--target", type=float, default=0.0, help="stop at this RMSE (rad)")
+    tr.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_train)
     return parser
 
 

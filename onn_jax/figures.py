@@ -174,3 +174,49 @@ def plot_gait(gait, path: str) -> None:
     axes[2].legend(fontsize="small")
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_fit(t, y_teach, outputs, names, path: str, *, title: str = "") -> None:
+    """Fig. 12: each joint's reference against the trained network's output (deg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    num = len(names)
+    rows = (num + 1) // 2
+    fig, axes = plt.subplots(rows, 2, figsize=(10, 2.6 * rows), constrained_layout=True)
+    for j, ax in enumerate(np.atleast_1d(axes).ravel()):
+        if j >= num:
+            ax.set_visible(False)
+            continue
+        ax.plot(t, np.degrees(y_teach[:, j]), "k", lw=2, alpha=0.4, label="reference")
+        ax.plot(t, np.degrees(outputs[:, j]), "C3", lw=1.2, label="network")
+        ax.set(title=names[j], xlabel="time (s)", ylabel="angle (deg)")
+        ax.legend(fontsize="small")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_learning_curve(history, stages, names, path: str) -> None:
+    """Fig. 11: each joint's best RMSE (rad) after every iteration, stages marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    history = np.asarray(history)
+    it = np.arange(1, len(history) + 1)
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    for j, name in enumerate(names):
+        ax.semilogy(it, history[:, j], label=name)
+    for k in range(1, len(stages)):
+        if stages[k] != stages[k - 1]:
+            ax.axvline(k + 0.5, color="0.6", ls=":")
+            ax.text(k + 1, ax.get_ylim()[1], stages[k], va="top", fontsize="small")
+    ax.set(xlabel="iteration", ylabel="best RMSE (rad)", title="learning curves")
+    ax.legend(fontsize="small", ncol=2)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

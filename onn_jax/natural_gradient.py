@@ -350,6 +350,27 @@ def _joint_output(spec, block, shift, t):
     return jnp.clip(total, -spec.M1, spec.M1)
 
 
+def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active):
+    """Exact natural gradient of one joint's output in its own coordinates.
+
+    ``z = [w_0, v1_0, v2_0, ..., bias, D]`` (``3 N + 2``) with ``D`` the joint's phase
+    shift (the ``d`` of its incoming edge), ``y_j (T,)``, ``t (T,)``. Coordinates with
+    ``active`` 0 are held fixed: their Jacobian columns are dropped and their entries
+    of the result are 0.
+    """
+    b = 3 * spec.neurons_per_joint + 1
+
+    def f(zz):
+        return _joint_output(spec, zz[:b], zz[b], t)
+
+    g = f(z)
+    jac = jax.jacfwd(f)(z) * active
+    gram = jac.T @ jac / sigma**2
+    # Inactive coordinates get a unit diagonal so that the block stays solvable.
+    fisher = gram + jnp.diag(damping * active + (1.0 - active))
+    return psd_solve(fisher, 2.0 * jac.T @ (y_j - g))
+
+
 def _is_shallow(spec) -> bool:
     """No inter-joint leader follows another joint: then each d touches one joint."""
     followers = {j for _, j in spec.inter_edges}
@@ -360,26 +381,15 @@ def _structured_single(spec, theta, y_teach, t, sigma, damping):
     jn, n, ne = spec.num_joints, spec.neurons_per_joint, spec.num_edges
     b = 3 * n + 1
     blocks = theta[: jn * b].reshape(jn, b)
-    edge_of = np.full(jn, -1)
-    for e, (_, j) in enumerate(spec.inter_edges):
-        edge_of[j] = e
+    edge_of = np.asarray(spec.incoming_edge())
     has_edge = edge_of >= 0
     d_full = jnp.concatenate([theta[jn * b :], jnp.zeros(1, theta.dtype)])
     shifts = d_full[np.where(has_edge, edge_of, ne)]  # D_j = d of the edge into j
 
     def per_joint(block, shift, y_j, has):
+        active = jnp.where(has, 1.0, jnp.arange(b + 1) < b).astype(theta.dtype)
         z = jnp.concatenate([block, shift[None]])
-
-        def f(zz):
-            return _joint_output(spec, zz[:b], zz[b], t)
-
-        g = f(z)
-        jac = jax.jacfwd(f)(z) * jnp.where(has, 1.0, jnp.arange(b + 1) < b)
-        gram = jac.T @ jac / sigma**2
-        # A root joint has no d: a unit diagonal keeps its (unused) row solvable.
-        pad = jnp.where(has, 0.0, (jnp.arange(b + 1) == b).astype(jac.dtype))
-        fisher = gram + jnp.diag(damping + pad)
-        return psd_solve(fisher, 2.0 * jac.T @ (y_j - g))
+        return joint_natural_gradient(spec, z, y_j, t, sigma, damping, active)
 
     x = jax.vmap(per_joint)(blocks, shifts, y_teach.T, jnp.asarray(has_edge))
     x_d = x[np.where(has_edge)[0], b][np.argsort(edge_of[has_edge])]

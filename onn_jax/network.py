@@ -251,6 +251,13 @@ class NetworkSpec:
             leader[follow_joint * n] = lead_joint * n
         return leader, leader != np.arange(self.num_neurons)
 
+    def incoming_edge(self) -> tuple[int, ...]:
+        """Index of the inter-joint edge into each joint, or -1 for a root joint."""
+        out = [-1] * self.num_joints
+        for e, (_, j) in enumerate(self.inter_edges):
+            out[j] = e
+        return tuple(out)
+
     def joint_order(self) -> tuple[tuple[int, int, int], ...]:
         """Inter-joint edges ``(edge, leader, follower)`` ordered leaders first."""
         order, done = [], {j for j in range(self.num_joints)}

@@ -1,0 +1,59 @@
+"""Imitation fitness: RMSE of the outputs against a reference, and a yardstick.
+
+    rmse_j = sqrt(mean_k (y_jk - y_teach,jk)^2),   rmse = sqrt(mean_j rmse_j^2)
+
+The yardstick for a trajectory of known period ``P`` is the least-squares fit of a bias
+plus ``N`` harmonics per joint,
+
+    y_j(t) ~ b_j + sum_{h=1..N} (a_jh cos(2 pi h t / P) + c_jh sin(2 pi h t / P)),
+
+which a network of ``N`` O-neurons per joint can hardly beat (its neurons are nearly
+sines, Eq. 5).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from onn_jax.network import NetworkSpec, ONNParams, _closed_form_single, check_params
+
+
+def joint_rmse(outputs: Array, y_teach: Array) -> Array:
+    """RMSE per joint: ``outputs (..., T, J)``, ``y_teach (T, J)``; ``(..., J)``."""
+    return jnp.sqrt(jnp.mean((outputs - y_teach) ** 2, axis=-2))
+
+
+def overall_rmse(per_joint: Array) -> Array:
+    """RMSE over all joints and steps from per-joint RMSEs ``(..., J)``."""
+    return jnp.sqrt(jnp.mean(per_joint**2, axis=-1))
+
+
+def closed_form_fitness(
+    spec: NetworkSpec, params: ONNParams, t: Array, y_teach: Array
+) -> Array:
+    """Per-joint RMSE of Eq. 11 against ``y_teach (T, J)``, ``batch + (J,)``."""
+    batch = check_params(spec, params)
+
+    def one(p):
+        return joint_rmse(_closed_form_single(spec, p, t), y_teach)
+
+    for _ in batch:
+        one = jax.vmap(one)
+    return one(params)
+
+
+def harmonic_fit(t, y, period: float, num_harmonics: int):
+    """Least-squares bias + harmonics fit; returns ``(fitted (T, J), rmse (J,))``."""
+    t = np.asarray(t, np.float64)
+    y = np.asarray(y, np.float64).reshape(len(t), -1)
+    omega = 2 * np.pi / period
+    cols = [np.ones_like(t)]
+    for h in range(1, num_harmonics + 1):
+        cols += [np.cos(h * omega * t), np.sin(h * omega * t)]
+    design = np.stack(cols, axis=1)
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    fitted = design @ coef
+    return fitted, np.sqrt(np.mean((fitted - y) ** 2, axis=0))

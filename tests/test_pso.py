@@ -1,0 +1,157 @@
+"""NG-PSO: convergence on test functions, presets, NaN handling, bounds."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from onn_jax.pso import (
+    CLIP,
+    PERIODIC,
+    REFLECT,
+    Bounds,
+    PSOHyperparams,
+    poli_stable,
+    swarm_init,
+    swarm_step,
+)
+
+
+def run(fitness, bounds, hp, iterations, key=0, particles=32, ng_fn=None, mask=None):
+    k_init, k_run = jax.random.split(jax.random.key(key))
+    state = swarm_init(k_init, particles, bounds, fitness, mask)
+
+    @jax.jit
+    def loop(state, keys):
+        def body(s, k):
+            s = swarm_step(k, s, hp, bounds, fitness, ng_fn, mask)
+            return s, s.gbest_fitness
+
+        return jax.lax.scan(body, state, keys)
+
+    return loop(state, jax.random.split(k_run, iterations))
+
+
+def sphere(p):
+    return jnp.sum((p - 0.5) ** 2, axis=-1)
+
+
+def rastrigin(p):
+    return 10 * p.shape[-1] + jnp.sum(p * p - 10 * jnp.cos(2 * jnp.pi * p), axis=-1)
+
+
+BOX5 = Bounds.box(np.full(5, -5.12), np.full(5, 5.12))
+
+
+def test_constriction_converges_on_a_quadratic():
+    state, hist = run(sphere, BOX5, PSOHyperparams(), 200)
+    assert float(state.gbest_fitness) < 1e-8
+    np.testing.assert_allclose(state.gbest, 0.5, atol=1e-4)
+    assert np.all(np.diff(np.asarray(hist)) <= 0)  # the global best never worsens
+
+
+def test_rastrigin_gets_close_to_the_global_minimum():
+    finals = [
+        float(
+            run(rastrigin, BOX5, PSOHyperparams(), 400, key=k, particles=64)[
+                0
+            ].gbest_fitness
+        )
+        for k in range(4)
+    ]
+    start = float(
+        jnp.mean(
+            rastrigin(
+                jax.random.uniform(
+                    jax.random.key(9), (64, 5), minval=-5.12, maxval=5.12
+                )
+            )
+        )
+    )
+    assert (
+        np.median(finals) < 5.0 < start
+    )  # a few local minima from 0, far below random
+
+
+def test_presets_and_stability_region():
+    paper = PSOHyperparams.paper()
+    assert paper.inertia == 1.0 and not poli_stable(paper.inertia, paper.c1, paper.c2)
+    default = PSOHyperparams()
+    assert poli_stable(default.inertia, default.c1, default.c2)
+    assert default == PSOHyperparams.constriction()
+    # Without inertia the velocities keep their energy: the paper's swarm never settles.
+    unclamped = paper._replace(v_max=1e6)
+    wide = Bounds.box(np.full(5, -1e6), np.full(5, 1e6))
+    s_paper, _ = run(sphere, wide, unclamped, 300)
+    s_default, _ = run(sphere, wide, default._replace(v_max=1e6), 300)
+    spread_paper = float(jnp.std(s_paper.position))
+    spread_default = float(jnp.std(s_default.position))
+    assert spread_default < 1e-3 < spread_paper
+
+
+def test_nan_fitness_never_becomes_best():
+    def poisoned(p):
+        f = sphere(p)
+        return jnp.where(p[:, 0] > 0, jnp.nan, f)  # the better half is NaN
+
+    state, _ = run(poisoned, BOX5, PSOHyperparams(), 100)
+    assert np.isfinite(float(state.gbest_fitness))
+    assert float(state.gbest[0]) <= 0
+    assert np.all(
+        np.isfinite(np.asarray(state.pbest_fitness))
+        | (np.asarray(state.pbest_fitness) == np.inf)
+    )
+    assert np.all(
+        np.asarray(state.pbest)[np.isfinite(np.asarray(state.pbest_fitness)), 0] <= 0
+    )
+
+
+@pytest.mark.parametrize("mode", [CLIP, REFLECT, PERIODIC])
+def test_bounds_are_respected(mode):
+    box = Bounds.box(np.full(3, -1.0), np.full(3, 1.0), mode)
+
+    def far_away(p):  # optimum outside the box pushes particles into the walls
+        return jnp.sum((p - 3.0) ** 2, axis=-1)
+
+    state, _ = run(far_away, box, PSOHyperparams(v_max=0.9), 60)
+    pos = np.asarray(state.position)
+    assert pos.min() >= -1.0 and pos.max() <= 1.0 + 1e-6
+    if mode == CLIP:
+        np.testing.assert_allclose(state.gbest, 1.0)
+
+
+def test_mask_freezes_dimensions():
+    mask = jnp.array([1.0, 0.0, 1.0, 0.0, 1.0])
+    k_init, _ = jax.random.split(jax.random.key(3))  # as run() splits it
+    state0 = swarm_init(k_init, 16, BOX5, sphere, mask)
+    state, _ = run(sphere, BOX5, PSOHyperparams(), 50, key=3, particles=16, mask=mask)
+    frozen = np.array([1, 3])
+    np.testing.assert_array_equal(state.position[:, frozen], state0.position[:, frozen])
+    np.testing.assert_array_equal(state.velocity[:, frozen], 0.0)
+    assert float(state.gbest_fitness) < 0.5 * float(state0.gbest_fitness)
+
+
+def test_gradient_term_speeds_up_convergence():
+    def ng(p):  # the Newton direction of the sphere
+        return 0.5 - p
+
+    def iterations_to(c3, seed, tol=1e-4, budget=60):
+        hp = PSOHyperparams(c3=c3)
+        hist = np.asarray(
+            run(sphere, BOX5, hp, budget, key=seed, particles=8, ng_fn=ng)[1]
+        )
+        return int(np.argmax(hist < tol)) + 1 if np.any(hist < tol) else budget + 1
+
+    natural = [iterations_to(0.3, seed) for seed in range(5)]
+    plain = [iterations_to(0.0, seed) for seed in range(5)]
+    assert np.median(natural) < np.median(plain), (natural, plain)
+    assert np.median(natural) <= 60
+
+
+def test_bad_bounds_raise():
+    with pytest.raises(ValueError, match="lower < upper"):
+        Bounds.box([0.0, 1.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="mode"):
+        Bounds.box([0.0], [1.0], mode=7)
+    with pytest.raises(ValueError, match="vectors of one length"):
+        Bounds.box([0.0, 1.0], [1.0])

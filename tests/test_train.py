@@ -1,0 +1,164 @@
+"""The training driver and `onn-jax train`: built-in gait, reproducibility, errors."""
+
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import onn_jax as oj
+from onn_jax import cli
+from onn_jax.fitness import harmonic_fit
+from onn_jax.gaits import nao_walk, steady_cycles
+from onn_jax.train import TrainConfig, train
+
+
+@pytest.fixture(scope="module")
+def walk():
+    gait = nao_walk()
+    t, y = steady_cycles(gait, 2)
+    return t, y, gait.period
+
+
+# CI size: 6 swarms of 48 particles, at most 240 iterations, 2 gait cycles (T = 200).
+CI_CONFIG = TrainConfig(
+    num_particles=48,
+    stages=(("bias", 10), ("neurons", 220), ("d", 10)),
+    target_rmse=0.04,
+)
+
+
+def test_training_the_biped_on_the_built_in_gait_reaches_005_rad(walk):
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    result = train(jax.random.key(0), spec, t, y, CI_CONFIG, period=period)
+    assert result.rmse < 0.05, result.rmse_per_joint
+    # The reported RMSE is that of the assembled parameters, through the public path.
+    outputs = oj.simulate(spec, result.params, len(t))
+    direct = float(jnp.sqrt(jnp.mean((outputs - y) ** 2)))
+    assert direct == pytest.approx(result.rmse, rel=1e-4)
+    _, yard = harmonic_fit(t, y, period, 3)
+    assert result.rmse > 0.9 * float(np.sqrt(np.mean(yard**2)))  # no better than LSQ
+    assert result.history.shape == (result.iterations, 6)
+    assert np.all(np.diff(result.history, axis=0) <= 0)  # bests never worsen
+
+
+def test_same_seed_same_result_and_different_seed_differs(walk):
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    small = TrainConfig(
+        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
+    )
+    a = train(jax.random.key(1), spec, t, y, small, period=period)
+    b = train(jax.random.key(1), spec, t, y, small, period=period)
+    c = train(jax.random.key(2), spec, t, y, small, period=period)
+    for x, z in zip(a.params, b.params, strict=True):
+        np.testing.assert_array_equal(x, z)
+    np.testing.assert_array_equal(a.history, b.history)
+    assert not np.array_equal(a.params.v1, c.params.v1)
+
+
+def sum_of_sines():
+    spec = oj.NetworkSpec.single_joint(3)
+    true = oj.ONNParams(
+        w=jnp.array([[0.6, 0.25, -0.15]]),
+        v1=jnp.array([[2 * math.pi, 4 * math.pi, 6 * math.pi]]),
+        v2=jnp.array([[0.3, 1.2, -0.7]]),
+        bias=jnp.array([0.1]),
+        d=jnp.zeros(0),
+    )
+    t = oj.time_grid(spec, 200)
+    return spec, np.asarray(t), np.asarray(oj.closed_form(spec, true, t))
+
+
+def test_natural_gradient_term_reaches_the_target_in_fewer_iterations():
+    spec, t, y = sum_of_sines()
+    budget = 200
+    config = dict(
+        num_particles=32,
+        stages=(("all", budget),),
+        target_rmse=2e-3,
+        chunk=10,
+        patience=budget,
+    )
+    iters = {"exact": [], "none": []}
+    for seed in range(4):
+        for est in iters:
+            r = train(
+                jax.random.key(seed),
+                spec,
+                t,
+                y,
+                TrainConfig(estimator=est, **config),
+                period=1.0,
+            )
+            iters[est].append(r.iterations if r.rmse <= 2e-3 else budget + 1)
+    # Measured: NG-PSO about 60-90 iterations, plain PSO about 120-170 or never.
+    assert np.median(iters["exact"]) < 0.8 * np.median(iters["none"]), iters
+    assert max(iters["exact"]) <= budget, iters
+
+
+def test_bad_training_input_raises(walk):
+    t, y, _ = walk
+    spec = oj.NetworkSpec.biped()
+    with pytest.raises(ValueError, match=r"y_teach must have shape \(T, J\)"):
+        train(jax.random.key(0), spec, t, y[:, :5])
+    with pytest.raises(ValueError, match="finite"):
+        train(jax.random.key(0), spec, t, np.where(y > 0.5, np.nan, y))
+    chain = oj.NetworkSpec(
+        num_joints=3, neurons_per_joint=2, inter_edges=((0, 1), (1, 2))
+    )
+    with pytest.raises(ValueError, match="deeper chain"):
+        train(jax.random.key(0), chain, t, y[:, :3])
+    with pytest.raises(ValueError, match="unknown stage"):
+        TrainConfig(stages=(("weights", 3),))
+    with pytest.raises(ValueError, match="estimator"):
+        TrainConfig(estimator="adam")
+    with pytest.raises(ValueError, match="frequency band"):
+        train(jax.random.key(0), spec, t, y, period=0.05)
+
+
+def test_cli_train_writes_every_output(tmp_path):
+    out = tmp_path / "run"
+    argv = [
+        "train",
+        "--out",
+        str(out),
+        "--particles",
+        "8",
+        "--stages",
+        "bias:4,neurons:12,d:4",
+        "--quiet",
+    ]
+    assert cli.main(argv) == 0
+    for name in (
+        "metrics.json",
+        "params.npz",
+        "history.csv",
+        "fit.png",
+        "learning_curve.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["rmse_per_joint_rad"]) == set(oj.BIPED_JOINTS)
+    assert metrics["iterations"] == 20
+    assert metrics["ratio_to_yardstick"] == pytest.approx(
+        metrics["rmse_rad"] / metrics["yardstick_rmse_rad"]
+    )
+    params = np.load(out / "params.npz")
+    assert params["w"].shape == (6, 3) and params["d"].shape == (3,)
+    lines = (out / "history.csv").read_text().splitlines()
+    assert len(lines) == 21 and lines[0].startswith("iteration,stage,rmse")
+
+
+def test_cli_train_bad_input_exits_nonzero_without_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("# units=rad\ntime,left_hip_pitch\n0,1\n0.01,2\n")
+    assert cli.main(["train", "--trajectory", str(bad), "--out", str(tmp_path)]) == 2
+    assert "missing" in capsys.readouterr().err
+    assert cli.main(["train", "--particles", "0", "--out", str(tmp_path)]) == 2
+    assert cli.main(["train", "--stages", "neurons", "--out", str(tmp_path)]) == 2
+    with pytest.raises(SystemExit):
+        cli.main(["train", "--estimator", "sgd"])
