@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import math
+import os
 import time
 from typing import NamedTuple
 
@@ -41,6 +43,7 @@ from onn_jax.pso import (
     PERIODIC,
     Bounds,
     PSOHyperparams,
+    SwarmState,
     swarm_init,
     swarm_step,
 )
@@ -291,6 +294,85 @@ def _validate(spec, t, y_teach):
     return t, y
 
 
+class _Progress(NamedTuple):
+    """Everything a resumed run needs: swarms, key, position in the stage loop."""
+
+    states: SwarmState
+    key: Array
+    stage: int
+    done: int
+    iterations: int
+    best_seen: np.ndarray
+    since: int
+    started: bool
+    history: np.ndarray
+    history_stage: tuple[str, ...]
+    elapsed: float
+
+
+def _fingerprint(spec, config, hp, t, y, bounds) -> str:
+    digest = hashlib.sha256()
+    digest.update(repr((spec, config, tuple(float(x) for x in hp))).encode())
+    for array in (t, y, *bounds):
+        digest.update(np.ascontiguousarray(np.asarray(array)).tobytes())
+    return digest.hexdigest()
+
+
+def save_checkpoint(path: str, progress: _Progress, fingerprint: str, start: float):
+    """Write the training state to ``path`` atomically (temporary file, then rename)."""
+    arrays = {f"state_{k}": np.asarray(v) for k, v in progress.states._asdict().items()}
+    tmp = f"{path}.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(
+            f,
+            **arrays,
+            key=np.asarray(jax.random.key_data(progress.key)),
+            counters=np.array(
+                [
+                    progress.stage,
+                    progress.done,
+                    progress.iterations,
+                    progress.since,
+                    int(progress.started),
+                ],
+                np.int64,
+            ),
+            best_seen=progress.best_seen,
+            history=progress.history,
+            history_stage=np.array(progress.history_stage, dtype=str),
+            elapsed=np.float64(progress.elapsed + time.perf_counter() - start),
+            fingerprint=np.array(fingerprint),
+        )
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str, fingerprint: str | None = None) -> _Progress:
+    """Read a checkpoint written by :func:`save_checkpoint`; refuse another run's."""
+    with np.load(path, allow_pickle=False) as data:
+        if fingerprint is not None and str(data["fingerprint"]) != fingerprint:
+            raise ValueError(
+                f"checkpoint {path} belongs to another run (spec, config, "
+                "hyperparameters or data differ): remove it or resume=False"
+            )
+        states = SwarmState(
+            **{k: jnp.asarray(data[f"state_{k}"]) for k in SwarmState._fields}
+        )
+        stage, done, iterations, since, started = (int(x) for x in data["counters"])
+        return _Progress(
+            states,
+            jax.random.wrap_key_data(jnp.asarray(data["key"])),
+            stage,
+            done,
+            iterations,
+            np.asarray(data["best_seen"]),
+            since,
+            bool(started),
+            np.asarray(data["history"]),
+            tuple(str(x) for x in data["history_stage"]),
+            float(data["elapsed"]),
+        )
+
+
 def assemble_params(spec: NetworkSpec, gbest: Array) -> ONNParams:
     """Network parameters from the joints' best ``z_j`` ``(J, 3 N + 2)``."""
     n, b = spec.neurons_per_joint, 3 * spec.neurons_per_joint + 1
@@ -318,6 +400,9 @@ def train(
     *,
     period: float | None = None,
     callback=None,
+    checkpoint: str | None = None,
+    checkpoint_every: int = 0,
+    resume: bool = False,
 ) -> TrainResult:
     """Train ``spec`` on ``y_teach (T, J)`` at times ``t (T,)`` by NG-PSO (Algorithm 1).
 
@@ -331,6 +416,14 @@ def train(
       period: the trajectory's period (s), for the default ``v1_range``; None detects
         it (:func:`onn_jax.gaits.detect_period`).
       callback: called after every chunk as ``callback(stage, iteration, rmse)``.
+      checkpoint: path of an ``.npz`` file for the full training state, written
+        atomically every ``checkpoint_every`` iterations (at chunk ends), at the end,
+        and on Ctrl-C (KeyboardInterrupt is re-raised after saving).
+      checkpoint_every: iterations between checkpoints (0: only at the end and on
+        Ctrl-C).
+      resume: continue from ``checkpoint`` if it exists. The run then continues
+        bit for bit as the uninterrupted one; a checkpoint of another run (other
+        spec, config, hyperparameters or data) is refused.
 
     Returns:
       :class:`TrainResult`.
@@ -347,50 +440,114 @@ def train(
     t_j = jnp.asarray(t, jnp.float32)
     y_j = jnp.asarray(y, jnp.float32)
     has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-    key, k_init = jax.random.split(key)
-    first_mask = jnp.asarray(
-        _stage_mask(spec, config.stages[0][0] if config.stages else "all")
-    )
-    states = _init_swarms(
-        spec, config.num_particles, k_init, bounds, t_j, y_j, first_mask, has_edge
-    )
-    history, stage_names, iterations = [], [], 0
-    for name, budget in config.stages:
-        mask = jnp.asarray(_stage_mask(spec, name))
-        states = states._replace(velocity=jnp.zeros_like(states.velocity))
-        done, best_seen, since = 0, np.asarray(states.gbest_fitness), 0
-        while done < budget:
-            length = min(config.chunk, budget - done)
-            key, k = jax.random.split(key)
+    fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
+    if resume and checkpoint is not None and os.path.exists(checkpoint):
+        progress = load_checkpoint(checkpoint, fingerprint)
+    else:
+        key, k_init = jax.random.split(key)
+        first = config.stages[0][0] if config.stages else "all"
+        states = _init_swarms(
+            spec,
+            config.num_particles,
+            k_init,
+            bounds,
+            t_j,
+            y_j,
+            jnp.asarray(_stage_mask(spec, first)),
+            has_edge,
+        )
+        progress = _Progress(
+            states,
+            key,
+            0,
+            0,
+            0,
+            np.asarray(states.gbest_fitness),
+            0,
+            False,
+            np.zeros((0, spec.num_joints), np.float32),
+            (),
+            0.0,
+        )
+    last_saved = progress.iterations
+    try:
+        while progress.stage < len(config.stages):
+            name, budget = config.stages[progress.stage]
+            mask = jnp.asarray(_stage_mask(spec, name))
+            if not progress.started:  # a stage starts at rest from the current bests
+                states = progress.states
+                progress = progress._replace(
+                    states=states._replace(velocity=jnp.zeros_like(states.velocity)),
+                    best_seen=np.asarray(states.gbest_fitness),
+                    since=0,
+                    started=True,
+                )
+            if progress.done >= budget:
+                progress = progress._replace(
+                    stage=progress.stage + 1, done=0, started=False
+                )
+                continue
+            length = min(config.chunk, budget - progress.done)
+            key, k = jax.random.split(progress.key)
             states, chunk_hist = _run_chunk(
-                spec, config, length, k, states, hp, bounds, t_j, y_j, mask, has_edge
+                spec,
+                config,
+                length,
+                k,
+                progress.states,
+                hp,
+                bounds,
+                t_j,
+                y_j,
+                mask,
+                has_edge,
             )
             chunk_hist = np.asarray(chunk_hist)
-            history.append(chunk_hist)
-            stage_names += [name] * length
-            done += length
-            iterations += length
             best = chunk_hist[-1]
-            if callback is not None:
-                callback(name, iterations, float(np.sqrt(np.mean(best**2))))
-            if np.all(best <= config.target_rmse):
-                break
+            best_seen, since = progress.best_seen, progress.since + length
             if np.any(best < best_seen - config.stall_tol):
                 best_seen, since = np.minimum(best, best_seen), 0
-            else:
-                since += length
-                if since >= config.patience:
-                    break
+            progress = _Progress(
+                states,
+                key,
+                progress.stage,
+                progress.done + length,
+                progress.iterations + length,
+                best_seen,
+                since,
+                True,
+                np.concatenate([progress.history, chunk_hist]),
+                progress.history_stage + (name,) * length,
+                progress.elapsed,
+            )
+            if np.all(best <= config.target_rmse) or since >= config.patience:
+                progress = progress._replace(
+                    stage=progress.stage + 1, done=0, started=False
+                )
+            if callback is not None:
+                callback(name, progress.iterations, float(np.sqrt(np.mean(best**2))))
+            due = (
+                checkpoint_every
+                and progress.iterations - last_saved >= checkpoint_every
+            )
+            if checkpoint is not None and due:
+                save_checkpoint(checkpoint, progress, fingerprint, start)
+                last_saved = progress.iterations
+    except KeyboardInterrupt:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, progress, fingerprint, start)
+        raise
+    if checkpoint is not None:
+        save_checkpoint(checkpoint, progress, fingerprint, start)
+    states = progress.states
     params = assemble_params(spec, states.gbest)
     per_joint = np.asarray(closed_form_fitness(spec, params, t_j, y_j))
-    wall = time.perf_counter() - start
-    hist = np.concatenate(history) if history else np.zeros((0, spec.num_joints))
     return TrainResult(
         params=params,
         rmse=float(overall_rmse(per_joint)),
         rmse_per_joint=per_joint,
-        history=hist,
-        history_stage=tuple(stage_names),
-        iterations=iterations,
-        wall_time=wall,
+        history=progress.history,
+        history_stage=progress.history_stage,
+        iterations=progress.iterations,
+        wall_time=progress.elapsed + time.perf_counter() - start,
     )

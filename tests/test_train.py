@@ -162,3 +162,59 @@ def test_cli_train_bad_input_exits_nonzero_without_traceback(tmp_path, capsys):
     assert cli.main(["train", "--stages", "neurons", "--out", str(tmp_path)]) == 2
     with pytest.raises(SystemExit):
         cli.main(["train", "--estimator", "sgd"])
+
+
+def test_resume_after_interrupt_equals_an_uninterrupted_run(walk, tmp_path):
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(
+        num_particles=8, stages=(("bias", 10), ("neurons", 30)), chunk=5
+    )
+    whole = train(jax.random.key(3), spec, t, y, config, period=period)
+    path = str(tmp_path / "ckpt.npz")
+
+    def interrupt(stage, iteration, rmse):
+        if iteration == 25:  # Ctrl-C in the middle of the neurons stage
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(
+            jax.random.key(3),
+            spec,
+            t,
+            y,
+            config,
+            period=period,
+            callback=interrupt,
+            checkpoint=path,
+            checkpoint_every=10,
+        )
+    resumed = train(
+        jax.random.key(3),
+        spec,
+        t,
+        y,
+        config,
+        period=period,
+        checkpoint=path,
+        resume=True,
+    )
+    assert resumed.iterations == whole.iterations == 40
+    for a, b in zip(whole.params, resumed.params, strict=True):
+        np.testing.assert_array_equal(a, b)  # bit for bit on the CPU
+    np.testing.assert_array_equal(whole.history, resumed.history)
+    assert resumed.history_stage == whole.history_stage
+    other = TrainConfig(
+        num_particles=8, stages=(("bias", 10), ("neurons", 31)), chunk=5
+    )
+    with pytest.raises(ValueError, match="another run"):
+        train(
+            jax.random.key(3),
+            spec,
+            t,
+            y,
+            other,
+            period=period,
+            checkpoint=path,
+            resume=True,
+        )
