@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.metadata
 import os
 import sys
@@ -109,6 +110,16 @@ def _train(args: argparse.Namespace) -> int:
     c3 = c3 if args.c3 is None else args.c3
     hp = PSOHyperparams.paper(c3=c3) if args.pso == "paper" else None
     hp = hp or PSOHyperparams.constriction(c3=c3)
+    if args.ablation == "pso":  # plain PSO: no natural-gradient term
+        config = dataclasses.replace(config, estimator="none")
+        hp = hp._replace(c3=0.0)
+    elif args.ablation == "ng-only":  # one particle, natural-gradient steps only
+        if args.estimator == "none":
+            raise ValueError("--ablation ng-only needs --estimator exact or enac")
+        config = dataclasses.replace(config, num_particles=1)
+        hp = PSOHyperparams(
+            inertia=0.0, c1=0.0, c2=0.0, c3=1.0 if args.c3 is None else c3
+        )
     total = sum(n for _, n in stages)
     with tqdm(total=total, desc="NG-PSO", unit="it", disable=args.quiet) as bar:
 
@@ -116,16 +127,29 @@ def _train(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f"{stage}: best RMSE {rmse:.4f} rad")
             bar.update(iteration - bar.n)
 
-        result = train(
-            jax.random.key(args.seed),
-            spec,
-            t,
-            y,
-            config,
-            hp,
-            period=period,
-            callback=progress,
-        )
+        checkpoint = os.path.join(args.out, "checkpoint.npz")
+        os.makedirs(args.out, exist_ok=True)
+        try:
+            result = train(
+                jax.random.key(args.seed),
+                spec,
+                t,
+                y,
+                config,
+                hp,
+                period=period,
+                callback=progress,
+                checkpoint=checkpoint,
+                checkpoint_every=args.checkpoint_every,
+                resume=args.resume,
+            )
+        except KeyboardInterrupt:
+            print(
+                f"\ninterrupted: state saved to {checkpoint}; rerun the same command "
+                "with --resume to continue",
+                file=sys.stderr,
+            )
+            return 130
     out = args.out
     os.makedirs(out, exist_ok=True)
     outputs = np.asarray(closed_form(spec, result.params, t))
@@ -164,6 +188,7 @@ def _train(args: argparse.Namespace) -> int:
             "estimator": args.estimator,
             "sigma": args.sigma,
             "pso": args.pso,
+            "ablation": args.ablation,
             "hyperparameters": hp._asdict(),
         },
     }
@@ -269,6 +294,24 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--target", type=float, default=0.0, help="stop at this RMSE (rad)")
     tr.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
     tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument(
+        "--ablation",
+        choices=("ng-pso", "pso", "ng-only"),
+        default="ng-pso",
+        help="NG-PSO, plain PSO (c3 = 0), or natural gradient only (one particle)",
+    )
+    tr.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=100,
+        metavar="N",
+        help="save DIR/checkpoint.npz every N iterations",
+    )
+    tr.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from DIR/checkpoint.npz bit for bit",
+    )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
     return parser

@@ -218,3 +218,24 @@ def test_resume_after_interrupt_equals_an_uninterrupted_run(walk, tmp_path):
             checkpoint=path,
             resume=True,
         )
+
+
+def test_cli_ablation_natural_gradient_only(tmp_path):
+    out = tmp_path / "ng"
+    argv = [
+        "train",
+        "--out",
+        str(out),
+        "--ablation",
+        "ng-only",
+        "--stages",
+        "bias:2,neurons:8",
+        "--quiet",
+    ]
+    assert cli.main(argv) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["ablation"] == "ng-only"
+    assert metrics["config"]["hyperparameters"]["c1"] == 0.0
+    assert (
+        cli.main([*argv[:-1], "--estimator", "none"]) == 2
+    )  # ng-only needs a gradient
