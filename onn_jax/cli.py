@@ -230,6 +230,82 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import itertools
+    import json
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from onn_jax.network import NetworkSpec
+    from onn_jax.pso import PSOHyperparams
+    from onn_jax.train import TrainConfig, sweep
+
+    if args.seeds < 1 or args.particles < 1:
+        raise ValueError("--seeds and --particles must be positive")
+    spec = getattr(NetworkSpec, args.preset)()
+    t, y, period, source = _load_teaching_signal(args, spec)
+    config = TrainConfig(
+        num_particles=args.particles,
+        stages=_parse_stages(args.stages),
+        estimator=args.estimator,
+        sigma=args.sigma,
+    )
+    grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
+    rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
+    keys = jnp.stack([jax.random.key(args.seed + r[0]) for r in rows])
+    cols = np.asarray([r[1:] for r in rows], np.float32)
+    hps = PSOHyperparams(
+        inertia=cols[:, 0], c1=cols[:, 1], c2=cols[:, 2], c3=cols[:, 3], v_max=0.2
+    )
+    result = sweep(
+        keys, spec, t, y, hps, config, target_rmse=args.target, period=period
+    )
+    os.makedirs(args.out, exist_ok=True)
+    table = []
+    for k, (seed, inertia, c1, c2, c3) in enumerate(rows):
+        reached = int(result.iterations_to_target[k])
+        table.append(
+            dict(
+                seed=args.seed + seed,
+                inertia=inertia,
+                c1=c1,
+                c2=c2,
+                c3=c3,
+                rmse=float(result.rmse[k]),
+                iterations_to_target=reached if reached > 0 else None,
+            )
+        )
+    with open(os.path.join(args.out, "sweep.json"), "w") as f:
+        json.dump(
+            {
+                "trajectory": source,
+                "target_rmse": args.target,
+                "estimator": args.estimator,
+                "sigma": args.sigma,
+                "particles": args.particles,
+                "stages": config.stages,
+                "runs": table,
+            },
+            f,
+            indent=2,
+        )
+    with open(os.path.join(args.out, "sweep.csv"), "w") as f:
+        f.write("seed,inertia,c1,c2,c3,rmse,iterations_to_target\n")
+        for r in table:
+            reached = (
+                "" if r["iterations_to_target"] is None else r["iterations_to_target"]
+            )
+            f.write(
+                f"{r['seed']},{r['inertia']:g},{r['c1']:g},{r['c2']:g},{r['c3']:g},"
+                f"{r['rmse']:.6g},{reached}\n"
+            )
+    print(f"{len(rows)} runs in one compiled call; wrote sweep.csv, sweep.json")
+    print(f"to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="onn-jax",
@@ -314,6 +390,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train)
+    sw = sub.add_parser(
+        "sweep",
+        help="many NG-PSO runs (seeds x c1, c2, c3, inertia) in one compiled call",
+        description="Run every combination of the given hyperparameters for each seed, "
+        "all vmapped into one compiled call, and write sweep.csv and sweep.json with "
+        "the final RMSE and the iterations to --target.",
+    )
+    sw.add_argument(
+        "--trajectory", help="CSV or NPZ trajectory (default: built-in gait)"
+    )
+    sw.add_argument("--out", default="demo/sweep", help="output directory")
+    sw.add_argument("--preset", choices=("biped", "biped_master"), default="biped")
+    sw.add_argument("--particles", type=int, default=32, help="particles per joint")
+    sw.add_argument("--stages", default="bias:10,neurons:100", help="NAME:ITERS,...")
+    sw.add_argument("--estimator", choices=("exact", "enac", "none"), default="exact")
+    sw.add_argument("--sigma", type=float, default=0.1)
+    sw.add_argument("--seeds", type=int, default=2, help="seeds per setting")
+    sw.add_argument("--seed", type=int, default=0, help="first seed")
+    sw.add_argument("--inertia", type=float, nargs="+", default=[0.7298])
+    sw.add_argument("--c1", type=float, nargs="+", default=[1.49618])
+    sw.add_argument("--c2", type=float, nargs="+", default=[1.49618])
+    sw.add_argument("--c3", type=float, nargs="+", default=[0.0, 0.5])
+    sw.add_argument("--target", type=float, default=0.05, help="RMSE target (rad)")
+    sw.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
+    sw.set_defaults(func=_sweep)
     return parser
 
 

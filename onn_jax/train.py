@@ -551,3 +551,91 @@ def train(
         iterations=progress.iterations,
         wall_time=progress.elapsed + time.perf_counter() - start,
     )
+
+
+class SweepResult(NamedTuple):
+    """One row per run: the swarm's final overall RMSE ``(K,)``, per joint ``(K, J)``,
+    the first iteration at which the overall best RMSE reached the target (-1: never),
+    and the overall best-RMSE history ``(K, iterations)``."""
+
+    rmse: np.ndarray
+    rmse_per_joint: np.ndarray
+    iterations_to_target: np.ndarray
+    history: np.ndarray
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _sweep_jit(spec, config, keys, hps, bounds, t, y, masks, has_edge):
+    def one(key, hp):
+        key, k_init = jax.random.split(key)
+        states = _init_swarms(
+            spec, config.num_particles, k_init, bounds, t, y, masks[0], has_edge
+        )
+        hist = []
+        for (_, budget), mask in zip(config.stages, masks, strict=True):
+            states = states._replace(velocity=jnp.zeros_like(states.velocity))
+            key, k = jax.random.split(key)
+            states, h = _run_chunk(
+                spec, config, budget, k, states, hp, bounds, t, y, mask, has_edge
+            )
+            hist.append(h)
+        return states.gbest_fitness, jnp.concatenate(hist)
+
+    return jax.vmap(one)(keys, hps)
+
+
+def sweep(
+    keys: Array,
+    spec: NetworkSpec,
+    t: np.ndarray,
+    y_teach: np.ndarray,
+    hps: PSOHyperparams,
+    config: TrainConfig = TrainConfig(),
+    *,
+    target_rmse: float = 0.05,
+    period: float | None = None,
+) -> SweepResult:
+    """Many independent NG-PSO trainings in one compiled call (vmap over runs).
+
+    Args:
+      keys: ``(K,)`` PRNG keys, one a run.
+      spec, t, y_teach, config, period: as :func:`train`; every stage runs its full
+        budget (no early stop), so all runs stay in lock step.
+      hps: :class:`onn_jax.pso.PSOHyperparams` whose fields are ``(K,)`` arrays (or
+        scalars, broadcast): c1, c2, c3, inertia and v_max per run. ``c3`` is in
+        Gauss-Newton steps, as in :func:`train`.
+      target_rmse: threshold for ``iterations_to_target`` (rad).
+
+    Sigma and the estimator are static (``config``): sweep them with one call each.
+    """
+    t, y = _validate(spec, t, y_teach)
+    keys = jnp.asarray(keys)
+    num = keys.shape[0]
+    hps = PSOHyperparams(
+        *(jnp.broadcast_to(jnp.asarray(v, jnp.float32), (num,)) for v in hps)
+    )
+    hps = hps._replace(c3=hps.c3 / (2 * config.sigma**2))
+    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
+    masks = tuple(jnp.asarray(_stage_mask(spec, name)) for name, _ in config.stages)
+    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
+    final, hist = _sweep_jit(
+        spec,
+        config,
+        keys,
+        hps,
+        bounds,
+        jnp.asarray(t, jnp.float32),
+        jnp.asarray(y, jnp.float32),
+        masks,
+        has_edge,
+    )
+    per_joint = np.asarray(final)
+    overall = np.sqrt(np.mean(np.asarray(hist) ** 2, axis=-1))  # (K, iterations)
+    reached = overall <= target_rmse
+    first = np.where(reached.any(axis=1), reached.argmax(axis=1) + 1, -1)
+    return SweepResult(
+        rmse=np.sqrt(np.mean(per_joint**2, axis=-1)),
+        rmse_per_joint=per_joint,
+        iterations_to_target=first,
+        history=overall,
+    )

@@ -239,3 +239,40 @@ def test_cli_ablation_natural_gradient_only(tmp_path):
     assert (
         cli.main([*argv[:-1], "--estimator", "none"]) == 2
     )  # ng-only needs a gradient
+
+
+def test_sweep_runs_many_swarms_in_one_call_and_matches_train(walk, tmp_path):
+    from onn_jax.pso import PSOHyperparams
+    from onn_jax.train import sweep
+
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(num_particles=8, stages=(("bias", 4), ("neurons", 16)))
+    keys = jax.random.split(jax.random.key(5), 3)
+    hps = PSOHyperparams(c3=jnp.array([0.0, 0.5, 0.5]))
+    result = sweep(keys, spec, t, y, hps, config, target_rmse=0.5, period=period)
+    assert result.rmse.shape == (3,) and result.history.shape == (3, 20)
+    assert np.all(result.iterations_to_target >= 1)  # 0.5 rad is reached at once
+    # One run of the sweep is the same training as train() without early stopping.
+    lockstep = TrainConfig(
+        num_particles=8, stages=config.stages, chunk=100, patience=999
+    )
+    alone = train(keys[1], spec, t, y, lockstep, PSOHyperparams(c3=0.5), period=period)
+    assert result.rmse[1] == pytest.approx(alone.rmse, rel=1e-5)
+    argv = [
+        "sweep",
+        "--out",
+        str(tmp_path),
+        "--particles",
+        "8",
+        "--stages",
+        "bias:2,neurons:6",
+        "--seeds",
+        "2",
+        "--c3",
+        "0",
+        "0.5",
+    ]
+    assert cli.main(argv) == 0
+    rows = (tmp_path / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 and rows[0].startswith("seed,inertia,c1,c2,c3")
