@@ -310,6 +310,32 @@ class _Progress(NamedTuple):
     elapsed: float
 
 
+def shard_swarms(states: SwarmState, devices=None) -> SwarmState:
+    """Place the particle axis (axis 1 of ``(J, S, ...)`` fields) across ``devices``."""
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    devices = jax.devices() if devices is None else devices
+    size = states.position.shape[1]
+    if size % len(devices):
+        raise ValueError(
+            f"num_particles = {size} must be a multiple of the {len(devices)} devices "
+            "to shard the swarm"
+        )
+    mesh = Mesh(np.asarray(devices), ("p",))
+
+    def place(x, spec):
+        return jax.device_put(x, NamedSharding(mesh, spec))
+
+    particle = {"position", "velocity", "pbest", "pbest_fitness"}
+    return SwarmState(
+        **{
+            name: place(value, P(None, "p") if name in particle else P())
+            for name, value in states._asdict().items()
+        }
+    )
+
+
 def _fingerprint(spec, config, hp, t, y, bounds) -> str:
     digest = hashlib.sha256()
     digest.update(repr((spec, config, tuple(float(x) for x in hp))).encode())
@@ -403,6 +429,7 @@ def train(
     checkpoint: str | None = None,
     checkpoint_every: int = 0,
     resume: bool = False,
+    shard: bool = False,
 ) -> TrainResult:
     """Train ``spec`` on ``y_teach (T, J)`` at times ``t (T,)`` by NG-PSO (Algorithm 1).
 
@@ -421,6 +448,10 @@ def train(
         and on Ctrl-C (KeyboardInterrupt is re-raised after saving).
       checkpoint_every: iterations between checkpoints (0: only at the end and on
         Ctrl-C).
+      shard: split every swarm's particle axis over all local devices
+        (``jax.sharding``: a 1-D Mesh named ``"p"`` and NamedSharding); jit
+        propagates it, and the global best is a reduction across the shards. The
+        particle count must divide evenly. Results equal the unsharded run.
       resume: continue from ``checkpoint`` if it exists. The run then continues
         bit for bit as the uninterrupted one; a checkpoint of another run (other
         spec, config, hyperparameters or data) is refused.
@@ -469,6 +500,8 @@ def train(
             (),
             0.0,
         )
+    if shard:
+        progress = progress._replace(states=shard_swarms(progress.states))
     last_saved = progress.iterations
     try:
         while progress.stage < len(config.stages):

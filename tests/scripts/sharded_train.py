@@ -1,0 +1,46 @@
+"""Run by tests/test_sharding.py in a fresh process with 4 XLA host devices."""
+
+import os
+import sys
+
+os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+import jax
+import numpy as np
+
+import onn_jax as oj
+from onn_jax.gaits import nao_walk, steady_cycles
+from onn_jax.train import TrainConfig, train
+
+assert len(jax.devices()) == 4, jax.devices()
+gait = nao_walk()
+t, y = steady_cycles(gait, 2)
+spec = oj.NetworkSpec.biped()
+config = TrainConfig(num_particles=8, stages=(("bias", 4), ("neurons", 16)), chunk=10)
+one = train(jax.random.key(0), spec, t, y, config, period=gait.period)
+four = train(jax.random.key(0), spec, t, y, config, period=gait.period, shard=True)
+for a, b in zip(one.params, four.params, strict=True):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
+np.testing.assert_allclose(one.history, four.history, rtol=1e-6)
+# The swarms really are split: placed over 4 devices and still so after a chunk.
+import jax.numpy as jnp  # noqa: E402
+
+from onn_jax import train as tr  # noqa: E402
+
+bounds = tr.joint_bounds(spec, y, tr.frequency_bands(spec, config, t, y, gait.period))
+t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
+mask = jnp.asarray(tr._stage_mask(spec, "neurons"))
+has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
+states = tr._init_swarms(spec, 8, jax.random.key(1), bounds, t32, y32, mask, has)
+states = tr.shard_swarms(states)
+hp = tr.PSOHyperparams(c3=10.0)
+after, _ = tr._run_chunk(
+    spec, config, 2, jax.random.key(2), states, hp, bounds, t32, y32, mask, has
+)
+for x in (states.position, after.position, after.pbest_fitness):
+    assert len(x.sharding.device_set) == 4, x.sharding
+    assert x.addressable_shards[0].data.shape[1] == 2, x.addressable_shards[
+        0
+    ].data.shape
+print("sharded == unsharded", one.rmse, four.rmse, file=sys.stderr)
