@@ -310,6 +310,13 @@ class _Progress(NamedTuple):
     elapsed: float
 
 
+def _host(x) -> np.ndarray:
+    """A replicated (or local) array on the host, also when it spans processes."""
+    if getattr(x, "is_fully_addressable", True):
+        return np.asarray(x)
+    return np.asarray(x.addressable_shards[0].data)
+
+
 def shard_swarms(states: SwarmState, devices=None) -> SwarmState:
     """Place the particle axis (axis 1 of ``(J, S, ...)`` fields) across ``devices``."""
     from jax.sharding import Mesh, NamedSharding
@@ -325,7 +332,13 @@ def shard_swarms(states: SwarmState, devices=None) -> SwarmState:
     mesh = Mesh(np.asarray(devices), ("p",))
 
     def place(x, spec):
-        return jax.device_put(x, NamedSharding(mesh, spec))
+        sharding = NamedSharding(mesh, spec)
+        if jax.process_count() == 1:
+            return jax.device_put(x, sharding)
+        # Several processes: every one holds the same full array (same key, same
+        # data), and each contributes the shards of its own devices.
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda i: host[i])
 
     particle = {"position", "velocity", "pbest", "pbest_fitness"}
     return SwarmState(
@@ -493,7 +506,7 @@ def train(
             0,
             0,
             0,
-            np.asarray(states.gbest_fitness),
+            _host(states.gbest_fitness),
             0,
             False,
             np.zeros((0, spec.num_joints), np.float32),
@@ -501,6 +514,8 @@ def train(
             0.0,
         )
     if shard:
+        if checkpoint is not None and jax.process_count() > 1:
+            raise ValueError("checkpoints of a multi-process run are not supported yet")
         progress = progress._replace(states=shard_swarms(progress.states))
     last_saved = progress.iterations
     try:
@@ -511,7 +526,7 @@ def train(
                 states = progress.states
                 progress = progress._replace(
                     states=states._replace(velocity=jnp.zeros_like(states.velocity)),
-                    best_seen=np.asarray(states.gbest_fitness),
+                    best_seen=_host(states.gbest_fitness),
                     since=0,
                     started=True,
                 )
@@ -535,7 +550,7 @@ def train(
                 mask,
                 has_edge,
             )
-            chunk_hist = np.asarray(chunk_hist)
+            chunk_hist = _host(chunk_hist)
             best = chunk_hist[-1]
             best_seen, since = progress.best_seen, progress.since + length
             if np.any(best < best_seen - config.stall_tol):
@@ -573,7 +588,7 @@ def train(
     if checkpoint is not None:
         save_checkpoint(checkpoint, progress, fingerprint, start)
     states = progress.states
-    params = assemble_params(spec, states.gbest)
+    params = assemble_params(spec, _host(states.gbest))
     per_joint = np.asarray(closed_form_fitness(spec, params, t_j, y_j))
     return TrainResult(
         params=params,
