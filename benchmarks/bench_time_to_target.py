@@ -1,0 +1,328 @@
+"""Time to target on the built-in gait: onn_jax NG-PSO against PSO peers, in one run.
+
+Every method minimises the same fitness, the overall RMSE (rad) of the biped network's
+Eq. 11 outputs against two steady cycles of :func:`onn_jax.gaits.nao_walk`, inside the
+same box (onn_jax's per-joint bounds with harmonic frequency bands, flattened to the 63
+parameters of ``ravel_params``). The target is RMSE < 0.05 rad. Per iteration, every
+method evaluates ``P`` whole networks: onn_jax's six per-joint swarms of ``P`` particles
+together form ``P`` networks, and the peers' one swarm has ``P`` particles of 63
+dimensions.
+
+- ``onn_jax_ngpso`` and ``onn_jax_pso``: :func:`onn_jax.train` (exact natural gradient,
+  or c3 = 0), compiled chunks, compile time measured apart (a first, discarded run).
+- ``evosax_pso``: evosax's PSO (its defaults w = 0.75, c1 = 1.5, c2 = 2), jitted
+  ask/eval/tell in a ``lax.scan``, as its users would write it.
+- ``pyswarms_gbest``: PySwarms' GlobalBestPSO (w = 0.7298, c1 = c2 = 1.49618, bounds)
+  with a vectorised NumPy fitness; time to target is its total time scaled by the
+  iteration that reached the target (its per-iteration cost is constant).
+- ``numpy_algorithm1``: a plain NumPy transcription of Algorithm 1 as the paper's
+  authors might have written it: a Python loop over particles, each computing its
+  natural gradient from the analytic Eq. 15 Jacobian and a least-squares solve.
+
+Results go to ``benchmarks/results/time_to_target_<backend>_<device>.json``, with each
+method's ratio to ``onn_jax_ngpso`` in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _timing import write_result
+
+import onn_jax as oj
+from onn_jax.gaits import nao_walk, steady_cycles
+from onn_jax.pso import PSOHyperparams
+from onn_jax.train import TrainConfig, frequency_bands, joint_bounds, train
+
+TARGET = 0.05
+
+
+def flat_box(spec, bounds):
+    """Per-joint boxes in ``ravel_params`` order: ``(lower, upper)``, 63 values each."""
+    b = 3 * spec.neurons_per_joint + 1
+    lo, hi = np.asarray(bounds.lower), np.asarray(bounds.upper)
+    edge = [spec.incoming_edge().index(e) for e in range(spec.num_edges)]
+    lower = np.concatenate([lo[:, :b].reshape(-1), lo[edge, b]])
+    upper = np.concatenate([hi[:, :b].reshape(-1), hi[edge, b]])
+    return lower, upper
+
+
+def numpy_outputs(spec, theta, t):
+    """Eq. 11 in NumPy for particles ``theta (P, 63)``: ``(P, T, J)``."""
+    n, jn, b = spec.neurons_per_joint, spec.num_joints, 3 * spec.neurons_per_joint + 1
+    blocks = theta[:, : jn * b].reshape(-1, jn, b)
+    w, v1, v2 = (blocks[..., : 3 * n].reshape(-1, jn, n, 3)[..., k] for k in range(3))
+    bias = blocks[..., b - 1]
+    shift = np.zeros((theta.shape[0], jn))
+    for e, (_, j) in enumerate(spec.inter_edges):
+        shift[:, j] = theta[:, jn * b + e]
+    phase0 = v2 + v1 / v1[..., :1] * shift[..., None]
+    c = v1[:, None] * t[None, :, None, None] + phase0[:, None]
+    x = np.mod(c, 2 * np.pi)
+    first = x < np.pi
+    psi = np.where(first, x - np.pi / 2, x - 3 * np.pi / 2)
+    phi = psi * psi
+    o = np.where(first, 1.0, -1.0) * (1 - phi * (0.5 - phi * 0.0416))
+    y = np.sum(w[:, None] * o, axis=-1) + bias[:, None]
+    return np.clip(y, -spec.M1, spec.M1), (o, psi, np.where(first, 1.0, -1.0), w, c)
+
+
+def numpy_rmse(spec, theta, t, y):
+    out, _ = numpy_outputs(spec, theta, t)
+    return np.sqrt(np.mean((out - y) ** 2, axis=(1, 2)))
+
+
+def run_onn(spec, t, y, period, size, estimator, max_iters):
+    config = TrainConfig(
+        num_particles=size,
+        stages=(("bias", 10), ("neurons", max_iters)),
+        target_rmse=0.0,
+        estimator=estimator,
+        patience=10**9,
+    )
+    hp = PSOHyperparams(c3=0.5 if estimator == "exact" else 0.0)
+
+    def once(seed):
+        reached = {}
+
+        def cb(stage, iteration, rmse):
+            if rmse < TARGET and "it" not in reached:
+                reached["it"] = iteration
+                reached["t"] = time.perf_counter()
+
+        start = time.perf_counter()
+        # Stop at the target: joint targets at 0.05 are a sufficient condition (the
+        # overall RMSE is their quadratic mean), and the callback sees the overall one.
+        cfg = dataclasses.replace(config, target_rmse=TARGET, chunk=5)
+        result = train(
+            jax.random.key(seed), spec, t, y, cfg, hp, period=period, callback=cb
+        )
+        end = time.perf_counter()
+        if "it" not in reached:
+            return None, result.iterations, end - start
+        return reached["t"] - start, reached["it"], end - start
+
+    t0 = time.perf_counter()
+    once(0)  # compiles every chunk length
+    compile_and_first = time.perf_counter() - t0
+    seconds, iters, total = once(1)
+    return dict(
+        seconds_to_target=seconds,
+        iterations_to_target=iters,
+        run_s=total,
+        compile_and_first_run_s=compile_and_first,
+    )
+
+
+def run_evosax(spec, t, y, box, size, max_iters):
+    from evosax.algorithms import PSO
+
+    lower, upper = (jnp.asarray(x, jnp.float32) for x in box)
+    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
+
+    def fitness(pop):
+        out = jax.vmap(
+            lambda th: oj.network._closed_form_single(
+                spec, oj.unravel_params(spec, th), t32
+            )
+        )(pop)
+        return jnp.sqrt(jnp.mean((out - y32) ** 2, axis=(1, 2)))
+
+    es = PSO(population_size=size, solution=jnp.zeros(lower.shape))
+    params = es.default_params
+
+    @jax.jit
+    def start(key):
+        k1, k2 = jax.random.split(key)
+        pop = jax.random.uniform(k1, (size, lower.shape[0]), minval=lower, maxval=upper)
+        return es.init(k2, pop, fitness(pop), params)
+
+    @jax.jit
+    def chunk(state, key):
+        def body(state, k):
+            k_ask, k_tell = jax.random.split(k)
+            pop, state = es.ask(k_ask, state, params)
+            state, _ = es.tell(k_tell, pop, fitness(pop), state, params)
+            return state, state.best_fitness
+
+        return jax.lax.scan(body, state, jax.random.split(key, 5))
+
+    def once(seed):
+        key = jax.random.key(seed)
+        t_start = time.perf_counter()
+        state = start(key)
+        for i in range(0, max_iters, 5):
+            key, k = jax.random.split(key)
+            state, best = chunk(state, k)
+            best = np.asarray(best)
+            if np.any(best < TARGET):
+                it = i + int(np.argmax(best < TARGET)) + 1
+                return time.perf_counter() - t_start, it
+        return None, max_iters
+
+    t0 = time.perf_counter()
+    once(0)
+    compile_and_first = time.perf_counter() - t0
+    seconds, iters = once(1)
+    return dict(
+        seconds_to_target=seconds,
+        iterations_to_target=iters,
+        compile_and_first_run_s=compile_and_first,
+    )
+
+
+def run_pyswarms(spec, t, y, box, size, max_iters):
+    import pyswarms as ps
+
+    options = {"c1": 1.49618, "c2": 1.49618, "w": 0.7298}
+    np.random.seed(1)  # noqa: NPY002 - PySwarms draws from the global generator
+    opt = ps.single.GlobalBestPSO(size, len(box[0]), options=options, bounds=box)
+    start = time.perf_counter()
+    opt.optimize(lambda x: numpy_rmse(spec, x, t, y), iters=max_iters, verbose=False)
+    total = time.perf_counter() - start
+    hist = np.asarray(opt.cost_history)
+    if not np.any(hist < TARGET):
+        return dict(seconds_to_target=None, iterations_to_target=None, run_s=total)
+    it = int(np.argmax(hist < TARGET)) + 1
+    return dict(
+        seconds_to_target=total * it / len(hist), iterations_to_target=it, run_s=total
+    )
+
+
+def run_numpy_algorithm1(spec, t, y, box, size, max_iters, time_limit):
+    """Algorithm 1: Eq. 8 (constriction) and an exact natural gradient a particle."""
+    rng = np.random.default_rng(1)
+    lower, upper = box
+    d = len(lower)
+    n, jn, b = spec.neurons_per_joint, spec.num_joints, 3 * spec.neurons_per_joint + 1
+    sigma = 0.1
+    pos = rng.uniform(lower, upper, (size, d))
+    vel = np.zeros((size, d))
+    pbest, pfit = pos.copy(), numpy_rmse(spec, pos, t, y)
+    g = int(np.argmin(pfit))
+    start = time.perf_counter()
+    for it in range(1, max_iters + 1):
+        for i in range(size):  # "for each particle pi" of Algorithm 1
+            out, (o, psi, s, w, _) = numpy_outputs(spec, pos[i : i + 1], t)
+            jac = np.zeros((len(t), jn, d))
+            for j in range(jn):  # Eq. 15: dg/dw, dg/dv1, dg/dv2, and the bias
+                do = s[0, :, j] * psi[0, :, j] * (4 * 0.0416 * psi[0, :, j] ** 2 - 1)
+                for k in range(n):
+                    jac[:, j, j * b + 3 * k] = o[0, :, j, k]
+                    jac[:, j, j * b + 3 * k + 1] = t * w[0, j, k] * do[:, k]
+                    jac[:, j, j * b + 3 * k + 2] = w[0, j, k] * do[:, k]
+                jac[:, j, j * b + b - 1] = 1.0
+            jm = jac.reshape(-1, d)
+            resid = (y - out[0]).reshape(-1)
+            ng = 2 * sigma**2 * np.linalg.lstsq(jm, resid, rcond=None)[0]
+            r1, r2 = rng.random(d), rng.random(d)
+            vel[i] = (
+                0.7298 * vel[i]
+                + 1.49618 * r1 * (pbest[i] - pos[i])
+                + 1.49618 * r2 * (pbest[g] - pos[i])
+                + 0.5 / (2 * sigma**2) * ng
+            )
+            vel[i] = np.clip(vel[i], -0.2 * (upper - lower), 0.2 * (upper - lower))
+            pos[i] = np.clip(pos[i] + vel[i], lower, upper)
+            err = numpy_rmse(spec, pos[i : i + 1], t, y)[0]
+            if err < pfit[i]:
+                pbest[i], pfit[i] = pos[i].copy(), err
+                if err < pfit[g]:
+                    g = i
+        if pfit[g] < TARGET:
+            return dict(
+                seconds_to_target=time.perf_counter() - start, iterations_to_target=it
+            )
+        if time.perf_counter() - start > time_limit:
+            return dict(
+                seconds_to_target=None,
+                iterations_to_target=None,
+                stopped_after_iterations=it,
+                stopped_after_s=time_limit,
+            )
+    return dict(seconds_to_target=None, iterations_to_target=None)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[64, 256])
+    parser.add_argument("--max-iters", type=int, default=300)
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=300.0,
+        help="seconds before the NumPy Algorithm 1 gives up",
+    )
+    parser.add_argument("--skip", nargs="*", default=[], help="methods to leave out")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+
+    gait = nao_walk()
+    t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, 2))
+    spec = oj.NetworkSpec.biped()
+    bands = frequency_bands(spec, TrainConfig(), t, y, gait.period)
+    box = flat_box(spec, joint_bounds(spec, y, bands))
+    rows = []
+    for size in args.sizes:
+        methods = {
+            "onn_jax_ngpso": lambda size=size: run_onn(
+                spec, t, y, gait.period, size, "exact", args.max_iters
+            ),
+            "onn_jax_pso": lambda size=size: run_onn(
+                spec, t, y, gait.period, size, "none", args.max_iters
+            ),
+            "evosax_pso": lambda size=size: run_evosax(
+                spec, t, y, box, size, args.max_iters
+            ),
+            "pyswarms_gbest": lambda size=size: run_pyswarms(
+                spec, t, y, box, size, args.max_iters
+            ),
+            "numpy_algorithm1": lambda size=size: run_numpy_algorithm1(
+                spec, t, y, box, size, args.max_iters, args.time_limit
+            ),
+        }
+        found = {}
+        for name, fn in methods.items():
+            if name in args.skip:
+                continue
+            res = fn()
+            found[name] = res
+            print(f"P={size:6d} {name:17s} {res}", flush=True)
+        ref = found.get("onn_jax_ngpso", {}).get("seconds_to_target")
+        for name, res in found.items():
+            secs = res.get("seconds_to_target")
+            ratio = secs / ref if (secs is not None and ref) else None
+            rows.append(
+                {
+                    "method": name,
+                    "particles": size,
+                    **res,
+                    "time_ratio_to_onn_jax_ngpso": ratio,
+                }
+            )
+    path = write_result(
+        "time_to_target",
+        {
+            "target_rmse_rad": TARGET,
+            "fitness": "overall RMSE of the biped's Eq. 11 "
+            "outputs against 2 steady cycles of nao_walk()",
+            "max_iterations": args.max_iters,
+            "note": "a method that did not reach the target has seconds_to_target null",
+            "results": rows,
+        },
+        args.out,
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
