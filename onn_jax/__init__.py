@@ -4,8 +4,6 @@ Shahbazi, Jamshidi, Monadjemi, Eslami Manoochehri, "Training oscillatory neural 
 using natural gradient particle swarm optimization", Robotica.
 """
 
-# First: keeps BLAS single-threaded before any solve runs (see onn_jax/_blas.py).
-from onn_jax import _blas  # noqa: F401
 from onn_jax.natural_gradient import (
     ENACResult,
     enac_natural_gradient,
