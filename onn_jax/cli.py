@@ -306,6 +306,25 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_training_arguments(parser, *, out: str, particles: int, stages: str) -> None:
+    """The options `train` and `sweep` share: data, network, swarm and estimator."""
+    parser.add_argument("--trajectory", help="CSV or NPZ file (default: built-in gait)")
+    parser.add_argument("--out", default=out, help="output directory")
+    parser.add_argument("--preset", choices=("biped", "biped_master"), default="biped")
+    parser.add_argument(
+        "--particles", type=int, default=particles, help="particles per joint"
+    )
+    parser.add_argument("--stages", default=stages, help="NAME:ITERS,... in order")
+    parser.add_argument(
+        "--estimator",
+        choices=("exact", "enac", "none"),
+        default="exact",
+        help="natural gradient term: exact, sampled eNAC, or none (plain PSO)",
+    )
+    parser.add_argument("--sigma", type=float, default=0.1, help="policy std (rad)")
+    parser.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="onn-jax",
@@ -349,26 +368,12 @@ def build_parser() -> argparse.ArgumentParser:
         "(Algorithm 1) and write metrics.json, params.npz, history.csv, fit.png and "
         "learning_curve.png.",
     )
-    tr.add_argument(
-        "--trajectory", help="CSV or NPZ trajectory (default: built-in gait)"
-    )
-    tr.add_argument("--out", default="demo/train", help="output directory")
-    tr.add_argument("--preset", choices=("biped", "biped_master"), default="biped")
-    tr.add_argument("--particles", type=int, default=64, help="particles per joint")
-    tr.add_argument(
-        "--stages", default="bias:20,neurons:300,d:20", help="NAME:ITERS,... in order"
-    )
-    tr.add_argument(
-        "--estimator",
-        choices=("exact", "enac", "none"),
-        default="exact",
-        help="natural gradient term: exact, sampled eNAC, or none (plain PSO)",
+    _add_training_arguments(
+        tr, out="demo/train", particles=64, stages="bias:20,neurons:300,d:20"
     )
     tr.add_argument("--pso", choices=("constriction", "paper"), default="constriction")
     tr.add_argument("--c3", type=float, default=None, help="natural-gradient weight")
-    tr.add_argument("--sigma", type=float, default=0.1, help="policy std (rad)")
     tr.add_argument("--target", type=float, default=0.0, help="stop at this RMSE (rad)")
-    tr.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument(
         "--ablation",
@@ -397,15 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
         "all vmapped into one compiled call, and write sweep.csv and sweep.json with "
         "the final RMSE and the iterations to --target.",
     )
-    sw.add_argument(
-        "--trajectory", help="CSV or NPZ trajectory (default: built-in gait)"
+    _add_training_arguments(
+        sw, out="demo/sweep", particles=32, stages="bias:10,neurons:100"
     )
-    sw.add_argument("--out", default="demo/sweep", help="output directory")
-    sw.add_argument("--preset", choices=("biped", "biped_master"), default="biped")
-    sw.add_argument("--particles", type=int, default=32, help="particles per joint")
-    sw.add_argument("--stages", default="bias:10,neurons:100", help="NAME:ITERS,...")
-    sw.add_argument("--estimator", choices=("exact", "enac", "none"), default="exact")
-    sw.add_argument("--sigma", type=float, default=0.1)
     sw.add_argument("--seeds", type=int, default=2, help="seeds per setting")
     sw.add_argument("--seed", type=int, default=0, help="first seed")
     sw.add_argument("--inertia", type=float, nargs="+", default=[0.7298])
@@ -413,7 +412,6 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--c2", type=float, nargs="+", default=[1.49618])
     sw.add_argument("--c3", type=float, nargs="+", default=[0.0, 0.5])
     sw.add_argument("--target", type=float, default=0.05, help="RMSE target (rad)")
-    sw.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
     sw.set_defaults(func=_sweep)
     return parser
 
