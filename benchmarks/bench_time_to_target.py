@@ -41,7 +41,7 @@ from _timing import write_result
 import onn_jax as oj
 from onn_jax.gaits import nao_walk, steady_cycles
 from onn_jax.pso import PSOHyperparams
-from onn_jax.train import TrainConfig, frequency_bands, joint_bounds, train
+from onn_jax.training import TrainConfig, frequency_bands, joint_bounds, train
 
 TARGET = 0.05
 
@@ -263,8 +263,16 @@ def main(argv=None):
         help="seconds before the NumPy Algorithm 1 gives up",
     )
     parser.add_argument("--skip", nargs="*", default=[], help="methods to leave out")
+    parser.add_argument(
+        "--max-size",
+        nargs="*",
+        default=[],
+        help="METHOD=N pairs: largest swarm to run that method on (the NumPy "
+        "peers run on one CPU core and take minutes an iteration at 65536)",
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
+    max_size = {k: int(v) for k, v in (item.split("=") for item in args.max_size)}
 
     gait = nao_walk()
     t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, 2))
@@ -292,7 +300,7 @@ def main(argv=None):
         }
         found = {}
         for name, fn in methods.items():
-            if name in args.skip:
+            if name in args.skip or size > max_size.get(name, size):
                 continue
             res = fn()
             found[name] = res
@@ -316,6 +324,7 @@ def main(argv=None):
             "fitness": "overall RMSE of the biped's Eq. 11 "
             "outputs against 2 steady cycles of nao_walk()",
             "max_iterations": args.max_iters,
+            "max_size": max_size,
             "note": "a method that did not reach the target has seconds_to_target null",
             "results": rows,
         },

@@ -1,11 +1,13 @@
-"""Reproduces an open bug: this CPU run hangs about half the time, threads on a futex.
+"""Regression script for a fixed hang: a large vmapped batch of small Fisher solves.
 
-Three structured natural-gradient steps of a 1024-particle biped swarm (a vmapped batch
-of 6144 small Cholesky solves). On the 2-core CI machine, with jax 0.10.2, it finished
-in about 8 s or hung until killed, in about equal shares; limiting OpenBLAS to one
-thread did not cure it. Run it under `timeout 60` to see which happens. It is not part
-of the test suite. The training tests use swarms of 8 to 64 particles, and their runs
-have not hung.
+Three structured natural-gradient steps of a 1024-particle biped swarm (6144 solves of
+11 x 11 blocks). With jaxlib's LAPACK kernels (jax 0.10.2, 2-core CPU) it hung about
+half the time: two batched factorisations scheduled at once each waited in
+``ParallelBatchMap`` for XLA's intra-op thread pool, which both of them held (a gdb
+dump showed ``lapack_spotrf_ffi`` and ``lapack_ssyevd_ffi`` blocked side by side).
+:func:`onn_jax.natural_gradient.psd_solve` is now written in jax.numpy; after the
+change the script finished 20 times out of 20 in 9 to 18 s under ``timeout 60``. The
+test suite checks that the compiled solve has no LAPACK call in it.
 """
 
 import jax

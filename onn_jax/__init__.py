@@ -41,17 +41,33 @@ from onn_jax.neuron import (
     phi,
     psi,
 )
+from onn_jax.pso import (
+    Bounds,
+    PSOHyperparams,
+    SwarmState,
+    swarm_init,
+    swarm_move,
+    swarm_step,
+    swarm_tell,
+)
+from onn_jax.training import SweepResult, TrainConfig, TrainResult, sweep, train
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BIPED_JOINTS",
+    "Bounds",
     "ENACResult",
     "NetworkSpec",
     "NetworkState",
     "NeuronInputs",
     "NeuronState",
     "ONNParams",
+    "PSOHyperparams",
+    "SwarmState",
+    "SweepResult",
+    "TrainConfig",
+    "TrainResult",
     "check_params",
     "closed_form",
     "enac_natural_gradient",
@@ -74,6 +90,12 @@ __all__ = [
     "psi",
     "ravel_params",
     "simulate",
+    "swarm_init",
+    "swarm_move",
+    "swarm_step",
+    "swarm_tell",
+    "sweep",
     "time_grid",
+    "train",
     "unravel_params",
 ]

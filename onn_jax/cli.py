@@ -92,7 +92,7 @@ def _train(args: argparse.Namespace) -> int:
     from onn_jax.fitness import harmonic_fit, overall_rmse
     from onn_jax.network import NetworkSpec, closed_form
     from onn_jax.pso import PSOHyperparams
-    from onn_jax.train import TrainConfig, train
+    from onn_jax.training import TrainConfig, train
 
     if args.particles < 1 or args.cycles < 1:
         raise ValueError("--particles and --cycles must be positive")
@@ -240,7 +240,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     from onn_jax.network import NetworkSpec
     from onn_jax.pso import PSOHyperparams
-    from onn_jax.train import TrainConfig, sweep
+    from onn_jax.training import TrainConfig, sweep
 
     if args.seeds < 1 or args.particles < 1:
         raise ValueError("--seeds and --particles must be positive")

@@ -12,9 +12,9 @@ so the natural gradient (REFERENCES.md section 2) is a Gauss-Newton step scaled 
 
     g_NG = F^-1 grad J = 2 sigma^2 (J^T J)^-1 J^T (y_teach - g).              (exact)
 
-It is solved by Cholesky on ``F + damping I`` (Tikhonov); where that factorisation fails
-(``F`` singular, no damping) the minimum-norm solution by pseudo-inverse is used
-instead, so no NaN leaves the solve.
+It is solved by Cholesky on ``F + damping I`` (Tikhonov). Where ``F`` is singular and
+undamped, the factorisation drops the dependent columns (:func:`psd_solve`) and gives
+an exact basic solution, so no NaN leaves the solve.
 
 Episodic natural actor-critic (Algorithm 2; Peters & Schaal 2008). Sample M episodes
 ``u_m = g + sigma eps_m``, form ``psi_m = sum_k grad log pi(u_mk | t_k) = J^T eps_m /
@@ -73,19 +73,66 @@ class ENACResult(NamedTuple):
 # -- solves
 
 
+def _cholesky(matrix: Array) -> tuple[Array, Array]:
+    """Lower Cholesky factor of a PSD ``(d, d)`` matrix, dropping dependent columns.
+
+    Column j of ``L`` is ``v / sqrt(v_j)`` with ``v = A[:, j] - L L[j]^T`` (the
+    columns of ``L`` from j on are still zero, so the whole product is the partial
+    sum). A pivot ``v_j <= tol`` (``tol = 10 d eps max diag A``) marks column j as
+    linearly dependent on the earlier ones: it stays zero and ``keep[j]`` is False.
+    """
+    d = matrix.shape[-1]
+    eps = jnp.finfo(matrix.dtype).eps
+    tol = 10.0 * d * eps * jnp.max(jnp.abs(jnp.diagonal(matrix)))
+    rows = jnp.arange(d)
+
+    def column(j, carry):
+        low, keep = carry
+        v = matrix[:, j] - low @ low[j]
+        pivot = v[j]
+        ok = pivot > tol
+        col = jnp.where((rows >= j) & ok, v / jnp.sqrt(jnp.where(ok, pivot, 1.0)), 0)
+        return low.at[:, j].set(col), keep.at[j].set(ok)
+
+    init = (jnp.zeros_like(matrix), jnp.zeros(d, bool))
+    return jax.lax.fori_loop(0, d, column, init)
+
+
+def _solve_triangular_pair(low: Array, keep: Array, rhs: Array) -> Array:
+    """``x`` with ``L L^T x = rhs`` on the kept coordinates and 0 on the dropped."""
+    d = low.shape[-1]
+    diag = jnp.where(keep, jnp.diagonal(low), 1.0)
+
+    def forward(j, y):
+        return y.at[j].set(jnp.where(keep[j], (rhs[j] - low[j] @ y) / diag[j], 0))
+
+    def backward(i, x):
+        j = d - 1 - i
+        return x.at[j].set(jnp.where(keep[j], (y[j] - low[:, j] @ x) / diag[j], 0))
+
+    y = jax.lax.fori_loop(0, d, forward, jnp.zeros_like(rhs))
+    return jax.lax.fori_loop(0, d, backward, jnp.zeros_like(rhs))
+
+
 def psd_solve(matrix: Array, rhs: Array) -> Array:
     """Solve ``matrix x = rhs`` for a symmetric positive semi-definite ``(d, d)``.
 
-    Cholesky first; if it fails (a singular matrix gives non-finite factors), the
-    minimum-norm least-squares solution from the pseudo-inverse.
+    Cholesky without pivoting, written in ``jax.numpy``; a column whose pivot falls
+    below ``10 d eps max diag`` (linearly dependent on the earlier ones, so the
+    matrix is singular) is dropped and its entry of ``x`` set to 0. For ``rhs`` in
+    the range of the matrix (every gradient ``J^T r`` is in that of ``J^T J``) this
+    is an exact solution, the basic one rather than the minimum-norm one; no NaN
+    leaves the solve. ``rhs (d,)``; batch it with vmap.
+
+    Why not LAPACK: jaxlib's CPU LAPACK kernels share XLA's intra-op thread pool,
+    and two batched factorisations that XLA schedules at once (the two sides of a
+    vmapped fallback, the blocks of several joints) can each wait on that pool for
+    ever. On the 2-core CI machine a 1024-particle swarm hung about half the time
+    (``benchmarks/repro_large_swarm_hang.py``). The loop below is plain fused
+    arithmetic and holds no thread. Cost ``O(d^3)`` in d sequential steps.
     """
-    chol = jnp.linalg.cholesky(matrix)
-    x = jax.scipy.linalg.cho_solve((chol, True), rhs)
-    return jax.lax.cond(
-        jnp.all(jnp.isfinite(x)),
-        lambda: x,
-        lambda: jnp.linalg.pinv(matrix, hermitian=True) @ rhs,
-    )
+    low, keep = _cholesky(matrix)
+    return _solve_triangular_pair(low, keep, rhs)
 
 
 def _jacobian(mean_fn, theta):

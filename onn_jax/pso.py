@@ -156,20 +156,19 @@ def swarm_from_positions(position, velocity, fitness_fn) -> SwarmState:
     )
 
 
-def swarm_step(
+def swarm_move(
     key: Array,
     state: SwarmState,
     hp: PSOHyperparams,
     bounds: Bounds,
-    fitness_fn,
     ng_fn=None,
     mask=None,
-) -> SwarmState:
-    """One iteration of Algorithm 1 (Eq. 8-9 with clamping, bounds and bookkeeping).
+) -> tuple[Array, Array]:
+    """Eq. 8-9 with clamping and bounds: the new positions and velocities ``(S, d)``.
 
-    ``ng_fn(positions (S, d)) -> (S, d)`` gives the natural-gradient term (ascent of the
-    return, descent of the fitness); None skips it (plain PSO). ``mask (d,)`` freezes
-    dimensions with 0: a training stage moves only its own parameters.
+    The first half of :func:`swarm_step` (an ``ask``); :func:`swarm_tell` is the
+    second. Split so that a fitness which needs several swarms' new positions at once
+    (one network simulated from every joint's particle) can sit between them.
     """
     r1, r2 = jax.random.uniform(key, (2,) + state.position.shape)
     p = state.position
@@ -184,19 +183,49 @@ def swarm_step(
     v = jnp.clip(v, -hp.v_max * span, hp.v_max * span)
     if mask is not None:
         v = v * mask
-    p, v = _apply_bounds(bounds, p + v, v)
-    fitness = _finite(fitness_fn(p))
+    return _apply_bounds(bounds, p + v, v)
+
+
+def swarm_tell(
+    state: SwarmState, position: Array, velocity: Array, fitness: Array
+) -> SwarmState:
+    """Algorithm 1's bookkeeping for moved particles with fitness ``(S,)``.
+
+    Non-finite fitness counts as ``+inf``, so it never becomes a personal or global
+    best.
+    """
+    fitness = _finite(fitness)
     better = fitness < state.pbest_fitness
-    pbest = jnp.where(better[:, None], p, state.pbest)
+    pbest = jnp.where(better[:, None], position, state.pbest)
     pbest_fitness = jnp.where(better, fitness, state.pbest_fitness)
     best = jnp.argmin(pbest_fitness)
     improved = pbest_fitness[best] < state.gbest_fitness
     return SwarmState(
-        position=p,
-        velocity=v,
+        position=position,
+        velocity=velocity,
         pbest=pbest,
         pbest_fitness=pbest_fitness,
         gbest=jnp.where(improved, pbest[best], state.gbest),
         gbest_fitness=jnp.where(improved, pbest_fitness[best], state.gbest_fitness),
         iteration=state.iteration + 1,
     )
+
+
+def swarm_step(
+    key: Array,
+    state: SwarmState,
+    hp: PSOHyperparams,
+    bounds: Bounds,
+    fitness_fn,
+    ng_fn=None,
+    mask=None,
+) -> SwarmState:
+    """One iteration of Algorithm 1 (Eq. 8-9 with clamping, bounds and bookkeeping).
+
+    ``fitness_fn(positions (S, d)) -> (S,)``, lower is better. ``ng_fn(positions (S,
+    d)) -> (S, d)`` gives the natural-gradient term (ascent of the return, descent of
+    the fitness); None skips it (plain PSO). ``mask (d,)`` freezes dimensions with 0:
+    a training stage moves only its own parameters.
+    """
+    p, v = swarm_move(key, state, hp, bounds, ng_fn, mask)
+    return swarm_tell(state, p, v, fitness_fn(p))

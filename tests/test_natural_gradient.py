@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+import scipy.linalg
 
 import onn_jax as oj
 from onn_jax import natural_gradient as ng
@@ -337,3 +338,45 @@ def test_network_gradient_bad_input(biped):
         oj.network_natural_gradient(biped, theta, y, SIGMA, batch_size=0)
     with pytest.raises(ValueError, match="solver"):
         oj.exact_natural_gradient(lambda th: th, theta, theta, SIGMA, solver="lu")
+
+
+def test_psd_solve_matches_scipy_and_solves_singular_systems_exactly():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(5, 11, 11))
+    spd = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(11)
+    rhs = rng.normal(size=(5, 11))
+    got = jax.vmap(ng.psd_solve)(jnp.asarray(spd, jnp.float32), jnp.asarray(rhs))
+    want = np.stack(
+        [
+            scipy.linalg.solve(m, r, assume_a="pos")
+            for m, r in zip(spd, rhs, strict=True)
+        ]
+    )
+    np.testing.assert_allclose(got, want, rtol=2e-3, atol=2e-3 * np.abs(want).max())
+    # Rank 4 of 11 with a right-hand side in its range: still an exact solution.
+    low = rng.normal(size=(11, 4))
+    sing = low @ low.T
+    b = sing @ rng.normal(size=11)
+    x = ng.psd_solve(jnp.asarray(sing, jnp.float32), jnp.asarray(b, jnp.float32))
+    assert np.all(np.isfinite(x))
+    np.testing.assert_allclose(
+        sing @ np.asarray(x, np.float64), b, atol=1e-4 * np.abs(b).max()
+    )
+
+
+def test_batched_solves_use_no_lapack_kernel():
+    """jaxlib's CPU LAPACK kernels wait on XLA's own thread pool, and two of them
+    scheduled together deadlocked large vmapped swarms (see psd_solve). The compiled
+    structured natural gradient must contain no such custom call."""
+    spec = oj.NetworkSpec.biped()
+    t = oj.time_grid(spec, 20)
+    theta = oj.ravel_params(oj.init_params(jax.random.key(0), spec, (4,)))
+    y = jnp.zeros((20, 6))
+    hlo = (
+        jax.jit(lambda th: oj.network_natural_gradient(spec, th, y, 0.1, 1e-3, t=t))
+        .lower(theta)
+        .compile()
+        .as_text()
+    )
+    # (The HLO's metadata names this test, so match the call target, not the word.)
+    assert 'custom_call_target="lapack' not in hlo

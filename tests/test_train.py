@@ -1,5 +1,6 @@
 """The training driver and `onn-jax train`: built-in gait, reproducibility, errors."""
 
+import dataclasses
 import json
 import math
 
@@ -12,7 +13,7 @@ import onn_jax as oj
 from onn_jax import cli
 from onn_jax.fitness import harmonic_fit
 from onn_jax.gaits import nao_walk, steady_cycles
-from onn_jax.train import TrainConfig, train
+from onn_jax.training import TrainConfig, train
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +119,50 @@ def test_bad_training_input_raises(walk):
         TrainConfig(estimator="adam")
     with pytest.raises(ValueError, match="frequency band"):
         train(jax.random.key(0), spec, t, y, period=0.05)
+    with pytest.raises(ValueError, match="fitness must be"):
+        TrainConfig(fitness="mujoco")
+    with pytest.raises(ValueError, match=r"t_k = k \* spec.dt"):
+        train(jax.random.key(0), spec, 2 * t, y, TrainConfig(fitness="simulate"))
+
+
+def test_simulated_fitness_equals_the_closed_form_and_trains(walk):
+    """Open loop the Euler path of Eq. 1-3 scores particles as Eq. 11 does, and
+    training through it improves the network as the closed form does."""
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    small = TrainConfig(
+        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
+    )
+    a = train(jax.random.key(3), spec, t, y, small, period=period)
+    b = train(
+        jax.random.key(3),
+        spec,
+        t,
+        y,
+        dataclasses.replace(small, fitness="simulate"),
+        period=period,
+    )
+    # Same seed, same draws: the two fitnesses differ only by rounding (1e-6 rad),
+    # so the runs take the same decisions unless two particles tie that closely.
+    np.testing.assert_allclose(b.history, a.history, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(b.rmse_per_joint, a.rmse_per_joint, rtol=1e-4)
+    assert b.history[-1].max() < 0.5 * b.history[0].max()
+
+
+def test_changing_the_stopping_rules_does_not_recompile(walk):
+    from onn_jax import training as module
+
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    # The configuration of the reproducibility test above: its chunk is compiled.
+    small = TrainConfig(
+        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
+    )
+    train(jax.random.key(0), spec, t, y, small, period=period)
+    before = module._run_chunk._cache_size()
+    other = dataclasses.replace(small, target_rmse=0.3, patience=7, stall_tol=1e-3)
+    train(jax.random.key(0), spec, t, y, other, period=period)
+    assert module._run_chunk._cache_size() == before
 
 
 def test_cli_train_writes_every_output(tmp_path):
@@ -147,8 +192,8 @@ def test_cli_train_writes_every_output(tmp_path):
     assert metrics["ratio_to_yardstick"] == pytest.approx(
         metrics["rmse_rad"] / metrics["yardstick_rmse_rad"]
     )
-    params = np.load(out / "params.npz")
-    assert params["w"].shape == (6, 3) and params["d"].shape == (3,)
+    with np.load(out / "params.npz") as params:
+        assert params["w"].shape == (6, 3) and params["d"].shape == (3,)
     lines = (out / "history.csv").read_text().splitlines()
     assert len(lines) == 21 and lines[0].startswith("iteration,stage,rmse")
 
@@ -243,7 +288,7 @@ def test_cli_ablation_natural_gradient_only(tmp_path):
 
 def test_sweep_runs_many_swarms_in_one_call_and_matches_train(walk, tmp_path):
     from onn_jax.pso import PSOHyperparams
-    from onn_jax.train import sweep
+    from onn_jax.training import sweep
 
     t, y, period = walk
     spec = oj.NetworkSpec.biped()

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 
 import onn_jax as oj  # noqa: E402
 from onn_jax.gaits import nao_walk, steady_cycles  # noqa: E402
-from onn_jax.train import TrainConfig, train  # noqa: E402
+from onn_jax.training import TrainConfig, train  # noqa: E402
 
 assert jax.process_count() == 2 and len(jax.devices()) == 2, jax.devices()
 gait = nao_walk()

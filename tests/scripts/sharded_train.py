@@ -11,7 +11,7 @@ import numpy as np
 
 import onn_jax as oj
 from onn_jax.gaits import nao_walk, steady_cycles
-from onn_jax.train import TrainConfig, train
+from onn_jax.training import TrainConfig, train
 
 assert len(jax.devices()) == 4, jax.devices()
 gait = nao_walk()
@@ -26,13 +26,15 @@ np.testing.assert_allclose(one.history, four.history, rtol=1e-6)
 # The swarms really are split: placed over 4 devices and still so after a chunk.
 import jax.numpy as jnp  # noqa: E402
 
-from onn_jax import train as tr  # noqa: E402
+from onn_jax import training as tr  # noqa: E402
 
 bounds = tr.joint_bounds(spec, y, tr.frequency_bands(spec, config, t, y, gait.period))
 t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
 mask = jnp.asarray(tr._stage_mask(spec, "neurons"))
 has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-states = tr._init_swarms(spec, 8, jax.random.key(1), bounds, t32, y32, mask, has)
+states = tr._init_swarms(
+    spec, config, 8, jax.random.key(1), bounds, t32, y32, mask, has
+)
 states = tr.shard_swarms(states)
 hp = tr.PSOHyperparams(c3=10.0)
 after, _ = tr._run_chunk(

@@ -1,0 +1,742 @@
+"""Algorithm 1 driver: NG-PSO training of an oscillatory network on trajectories.
+
+Open loop, joint j's output (Eq. 11) depends only on its own ``3 N + 1`` parameters and
+on the ``d`` of the edge into it (for specs where no joint leader follows another joint,
+the presets), and the fitness is its RMSE against the joint's trajectory. So training
+runs one swarm a joint, all vmapped together, over
+
+    z_j = [w_j0, v1_j0, v2_j0, ..., w_j,N-1, v1_j,N-1, v2_j,N-1, bias_j, d_in(j)]
+
+and the whole network's RMSE is ``sqrt(mean_j rmse_j^2)``. This matches the paper's six
+learning episodes (Fig. 11), one a joint. Its stages run in order, each moving only its
+own coordinates (Algorithm 1's loop, PSO state kept between stages, velocities reset):
+``bias``, then ``neurons`` (w, v1, v2), then ``d``. A stage stops at its iteration
+budget, when every joint's best RMSE is at most ``target_rmse``, or when no joint has
+improved by ``stall_tol`` for ``patience`` iterations. Iterations run as compiled
+``lax.scan`` chunks of ``chunk`` steps, so Python is out of the inner loop.
+
+The fitness is the closed form (Eq. 11, open loop, fast) or, with ``fitness =
+"simulate"``, the Euler integration of Eq. 1-3 with coupling
+(:func:`onn_jax.simulate`): particle i of every joint's swarm together make network i,
+which is simulated whole, and each joint's RMSE scores its own particle. Open loop the
+two agree to rounding; the simulated path is the one that stays exact once inputs or
+feedback enter the neurons.
+
+The natural-gradient term of Eq. 8 is the exact per-joint natural gradient
+(:func:`onn_jax.natural_gradient.joint_natural_gradient`), the sampled eNAC estimate, or
+none (plain PSO).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import math
+import os
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from onn_jax import natural_gradient as ng
+from onn_jax import network
+from onn_jax.fitness import closed_form_fitness, overall_rmse
+from onn_jax.network import NetworkSpec, ONNParams
+from onn_jax.pso import (
+    CLIP,
+    PERIODIC,
+    Bounds,
+    PSOHyperparams,
+    SwarmState,
+    swarm_from_positions,
+    swarm_init,
+    swarm_move,
+    swarm_tell,
+)
+
+STAGES = ("bias", "neurons", "d")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static training settings.
+
+    Attributes:
+      num_particles: particles in each joint's swarm.
+      stages: ``(name, max_iterations)`` pairs, names from ``bias``, ``neurons``, ``d``
+        and ``all`` (every coordinate at once).
+      target_rmse: stop a stage once every joint's best RMSE is at most this (rad).
+      patience, stall_tol: stop a stage after ``patience`` iterations in which no
+        joint's best RMSE fell by more than ``stall_tol``.
+      estimator: ``"exact"``, ``"enac"`` or ``"none"`` (plain PSO, c3 unused).
+      sigma: exploration standard deviation of the policy (Eq. 10).
+      damping: Tikhonov damping of the Fisher solve.
+      num_episodes: eNAC episodes a particle and iteration (``>= 3 N + 3``).
+      v1_range: one box for every neuron's frequency (rad/s). None: from the
+        trajectory's period P with ``omega = 2 pi / P``: with ``harmonic_bands``
+        neuron k searches ``[k + 0.5, k + 1.5] omega`` (it learns harmonic k + 1, as
+        in the paper's Fig. 9), otherwise all search ``[0.5, N + 0.5] omega``; bands
+        are capped at ``spec.v1_max``.
+      harmonic_bands: see ``v1_range``.
+      chunk: iterations per compiled chunk.
+      fitness: ``"closed_form"`` (Eq. 11) or ``"simulate"`` (Euler steps of Eq. 1-3;
+        the sample times must lie on the grid ``k spec.dt``).
+      trust_region: largest move of any coordinate by one Gauss-Newton step of the
+        natural-gradient term, as a fraction of its box (None: no limit).
+    """
+
+    num_particles: int = 64
+    stages: tuple[tuple[str, int], ...] = (("bias", 20), ("neurons", 300), ("d", 20))
+    target_rmse: float = 0.0
+    patience: int = 60
+    stall_tol: float = 1e-5
+    estimator: str = "exact"
+    sigma: float = 0.1
+    damping: float = 1e-3
+    num_episodes: int = 64
+    v1_range: tuple[float, float] | None = None
+    harmonic_bands: bool = True
+    chunk: int = 20
+    trust_region: float | None = 0.05
+    fitness: str = "closed_form"
+
+    def __post_init__(self):
+        if self.num_particles < 1:
+            raise ValueError(f"num_particles must be >= 1, got {self.num_particles}")
+        for name, iters in self.stages:
+            if name not in (*STAGES, "all"):
+                raise ValueError(f"unknown stage {name!r}: use bias, neurons, d or all")
+            if int(iters) != iters or iters < 0:
+                raise ValueError(f"stage {name!r} needs iterations >= 0, got {iters}")
+        if self.estimator not in ("exact", "enac", "none"):
+            raise ValueError(
+                f"estimator must be 'exact', 'enac' or 'none', got {self.estimator!r}"
+            )
+        if self.fitness not in ("closed_form", "simulate"):
+            raise ValueError(
+                f"fitness must be 'closed_form' or 'simulate', got {self.fitness!r}"
+            )
+        if not (self.sigma > 0 and math.isfinite(self.sigma)):
+            raise ValueError(f"sigma must be positive, got {self.sigma}")
+        if self.damping < 0 or self.chunk < 1 or self.patience < 1:
+            raise ValueError("damping must be >= 0, chunk and patience >= 1")
+        if self.v1_range is not None and not 0 <= self.v1_range[0] < self.v1_range[1]:
+            raise ValueError(
+                f"v1_range must satisfy 0 <= low < high, got {self.v1_range}"
+            )
+
+
+class TrainResult(NamedTuple):
+    """Best parameters found, their RMSE (overall and per joint ``(J,)``), the per-joint
+    best RMSE after every iteration ``(iterations, J)`` with each row's stage name, the
+    iterations run and the wall time (s)."""
+
+    params: ONNParams
+    rmse: float
+    rmse_per_joint: np.ndarray
+    history: np.ndarray
+    history_stage: tuple[str, ...]
+    iterations: int
+    wall_time: float
+
+
+def _stage_mask(spec: NetworkSpec, name: str) -> np.ndarray:
+    """``(J, 3 N + 2)`` mask of the coordinates a stage moves."""
+    n = spec.neurons_per_joint
+    b = 3 * n + 1
+    has_edge = np.asarray(spec.incoming_edge()) >= 0
+    mask = np.zeros((spec.num_joints, b + 1), np.float32)
+    if name in ("bias", "all"):
+        mask[:, b - 1] = 1
+    if name in ("neurons", "all"):
+        mask[:, : 3 * n] = 1
+    if name in ("d", "all"):
+        mask[:, b] = has_edge
+    return mask
+
+
+def joint_bounds(spec: NetworkSpec, y_teach: np.ndarray, bands) -> Bounds:
+    """Per-joint boxes ``(J, 3 N + 2)``: |w| up to the signal's range, neuron k's v1 in
+    ``bands[k]``, v2 and d periodic on [-pi, pi), bias within the signal's extent."""
+    y = np.asarray(y_teach, np.float64)
+    n = spec.neurons_per_joint
+    lower, upper, mode = [], [], []
+    for j in range(spec.num_joints):
+        span = max(float(np.ptp(y[:, j])), 0.05)
+        lo = [x for k in range(n) for x in (-span, bands[k][0], -math.pi)]
+        hi = [x for k in range(n) for x in (span, bands[k][1], math.pi)]
+        lo += [float(y[:, j].min()) - 0.1, -math.pi]
+        hi += [float(y[:, j].max()) + 0.1, math.pi]
+        md = [CLIP, CLIP, PERIODIC] * n + [CLIP, PERIODIC]
+        lower.append(lo)
+        upper.append(hi)
+        mode.append(md)
+    return Bounds(
+        jnp.asarray(lower, jnp.float32),
+        jnp.asarray(upper, jnp.float32),
+        jnp.asarray(mode, jnp.int32),
+    )
+
+
+def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
+    """The v1 search band of each neuron (see ``TrainConfig.v1_range``)."""
+    n = spec.neurons_per_joint
+    if config.v1_range is not None:
+        bands = [tuple(config.v1_range)] * n
+    else:
+        if period is None:
+            from onn_jax.gaits.files import detect_period
+
+            period, _ = detect_period(t, y)
+        if period is None:
+            bands = [(1.0, spec.v1_max)] * n
+        else:
+            omega = 2 * math.pi / period
+            if config.harmonic_bands:
+                bands = [((k + 0.5) * omega, (k + 1.5) * omega) for k in range(n)]
+            else:
+                bands = [(0.5 * omega, (n + 0.5) * omega)] * n
+    bands = [(lo, min(hi, spec.v1_max)) for lo, hi in bands]
+    for lo, hi in bands:
+        if not lo < hi:
+            raise ValueError(
+                f"the frequency band [{lo:.3g}, {hi:.3g}] rad/s is empty: "
+                f"spec.v1_max = {spec.v1_max} is too low for this trajectory's period"
+            )
+    return bands
+
+
+def _joint_fitness(spec, t, y_j, has_edge, z):
+    b = 3 * spec.neurons_per_joint + 1
+    out = ng._joint_output(spec, z[:b], z[b] * has_edge, t)
+    return jnp.sqrt(jnp.mean((out - y_j) ** 2))
+
+
+def _ng_term(spec, config, t, y_j, active, key, positions):
+    """Natural gradient for each particle ``(S, 3 N + 2)``: ascent of the return."""
+    if config.estimator == "exact":
+
+        def one(z):
+            return ng.joint_natural_gradient(
+                spec, z, y_j, t, config.sigma, config.damping, active
+            )
+
+        return jax.vmap(one)(positions)
+    b = 3 * spec.neurons_per_joint + 1
+
+    def one_enac(k, z):
+        def mean(zz):
+            zz = jnp.where(active > 0, zz, z)  # frozen coordinates stay put
+            return ng._joint_output(spec, zz[:b], zz[b], t)
+
+        est = ng._enac_single(mean, config.num_episodes, k, z, y_j, config.sigma)
+        return est.natural_gradient * active
+
+    keys = jax.random.split(key, positions.shape[0])
+    return jax.vmap(one_enac)(keys, positions)
+
+
+def _swarm_fitness(spec, config, t, y, has_edge, positions):
+    """Every joint's fitness ``(J, S)`` for positions ``(J, S, 3 N + 2)``."""
+    if config.fitness == "closed_form":
+
+        def joint(y_j, has, p):
+            f = functools.partial(_joint_fitness, spec, t, y_j, has)
+            return jax.vmap(f)(p)
+
+        return jax.vmap(joint)(y.T, has_edge, positions)
+    # Particle i of every joint's swarm make network i; simulate all S networks.
+    params = jax.vmap(functools.partial(assemble_params, spec), in_axes=1)(positions)
+    out = network._simulate_impl(spec, t.shape[0], False, None, params, None)
+    return jnp.sqrt(jnp.mean((out - y) ** 2, axis=1)).T  # (S, T, J) -> (J, S)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_edge):
+    """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
+    b = 3 * spec.neurons_per_joint + 1
+
+    def joint_move(k, state, bnd, y_j, m, has):
+        k_pso, k_ng = jax.random.split(k)
+        ng_fn = None
+        if config.estimator != "none":
+            span = bnd.upper - bnd.lower
+
+            def ng_fn(p):
+                # A root joint's d coordinate is inert in the fitness: zero it here too.
+                p = p.at[:, b].multiply(has)
+                step = _ng_term(spec, config, t, y_j, m, k_ng, p)
+                if config.trust_region is None:
+                    return step
+                # A Gauss-Newton step far from a minimum can be enormous: shrink each
+                # particle's step so that no coordinate moves more than trust_region
+                # of its box (a trust region on 2 sigma^2 times the step).
+                gn = jnp.abs(step) / (2 * config.sigma**2) / span
+                scale = jnp.minimum(1.0, config.trust_region / (gn.max(-1) + 1e-30))
+                return step * scale[:, None]
+
+        return swarm_move(k_pso, state, hp, bnd, ng_fn, m)
+
+    def body(states, k):
+        keys = jax.random.split(k, spec.num_joints)
+        moved = jax.vmap(joint_move)(keys, states, bounds, y.T, mask, has_edge)
+        fitness = _swarm_fitness(spec, config, t, y, has_edge, moved[0])
+        states = jax.vmap(swarm_tell)(states, *moved, fitness)
+        return states, states.gbest_fitness
+
+    return jax.lax.scan(body, states, jax.random.split(key, length))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _init_swarms(spec, config, num_particles, key, bounds, t, y, mask, has_edge):
+    def place(k, bnd, m):
+        # Draw as swarm_init does, then score all joints together.
+        drawn = swarm_init(k, num_particles, bnd, lambda p: jnp.zeros(len(p)), m)
+        return drawn.position, drawn.velocity
+
+    keys = jax.random.split(key, spec.num_joints)
+    position, velocity = jax.vmap(place)(keys, bounds, mask)
+    fitness = _swarm_fitness(spec, config, t, y, has_edge, position)
+    return jax.vmap(lambda p, v, f: swarm_from_positions(p, v, lambda _: f))(
+        position, velocity, fitness
+    )
+
+
+def _compiled_part(config: TrainConfig) -> TrainConfig:
+    """The fields of ``config`` that the compiled chunk depends on; the stopping rules
+    and stage list are reset so that changing them does not recompile."""
+    return dataclasses.replace(
+        config, stages=(), target_rmse=0.0, patience=1, stall_tol=0.0, chunk=1
+    )
+
+
+def _validate(spec, t, y_teach, config: TrainConfig):
+    t = np.asarray(t, np.float64)
+    y = np.asarray(y_teach, np.float64)
+    if t.ndim != 1 or len(t) < 2:
+        raise ValueError(f"t must have shape (T,) with T >= 2, got {t.shape}")
+    if y.shape != (len(t), spec.num_joints):
+        raise ValueError(
+            f"y_teach must have shape (T, J) = ({len(t)}, {spec.num_joints}), "
+            f"got {y.shape}"
+        )
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
+        raise ValueError("t and y_teach must be finite")
+    if config.fitness == "simulate" and not np.allclose(
+        t, np.arange(len(t)) * spec.dt, rtol=0, atol=1e-6 * max(1.0, t[-1])
+    ):
+        raise ValueError(
+            "fitness='simulate' needs sample times t_k = k * spec.dt "
+            f"(dt = {spec.dt} s); resample the trajectory "
+            "(onn_jax.gaits.resample) or use fitness='closed_form'"
+        )
+    if not ng._is_shallow(spec):
+        raise ValueError(
+            "train needs a coupling graph in which no joint leader follows another "
+            "joint (each d then touches one joint); this spec has a deeper chain"
+        )
+    return t, y
+
+
+class _Progress(NamedTuple):
+    """Everything a resumed run needs: swarms, key, position in the stage loop."""
+
+    states: SwarmState
+    key: Array
+    stage: int
+    done: int
+    iterations: int
+    best_seen: np.ndarray
+    since: int
+    started: bool
+    history: np.ndarray
+    history_stage: tuple[str, ...]
+    elapsed: float
+
+
+def _host(x) -> np.ndarray:
+    """A replicated (or local) array on the host, also when it spans processes."""
+    if getattr(x, "is_fully_addressable", True):
+        return np.asarray(x)
+    return np.asarray(x.addressable_shards[0].data)
+
+
+def shard_swarms(states: SwarmState, devices=None) -> SwarmState:
+    """Place the particle axis (axis 1 of ``(J, S, ...)`` fields) across ``devices``."""
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    devices = jax.devices() if devices is None else devices
+    size = states.position.shape[1]
+    if size % len(devices):
+        raise ValueError(
+            f"num_particles = {size} must be a multiple of the {len(devices)} devices "
+            "to shard the swarm"
+        )
+    mesh = Mesh(np.asarray(devices), ("p",))
+
+    def place(x, spec):
+        sharding = NamedSharding(mesh, spec)
+        if jax.process_count() == 1:
+            return jax.device_put(x, sharding)
+        # Several processes: every one holds the same full array (same key, same
+        # data), and each contributes the shards of its own devices.
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda i: host[i])
+
+    particle = {"position", "velocity", "pbest", "pbest_fitness"}
+    return SwarmState(
+        **{
+            name: place(value, P(None, "p") if name in particle else P())
+            for name, value in states._asdict().items()
+        }
+    )
+
+
+def _fingerprint(spec, config, hp, t, y, bounds) -> str:
+    digest = hashlib.sha256()
+    digest.update(repr((spec, config, tuple(float(x) for x in hp))).encode())
+    for array in (t, y, *bounds):
+        digest.update(np.ascontiguousarray(np.asarray(array)).tobytes())
+    return digest.hexdigest()
+
+
+def save_checkpoint(path: str, progress: _Progress, fingerprint: str, start: float):
+    """Write the training state to ``path`` atomically (temporary file, then rename)."""
+    arrays = {f"state_{k}": np.asarray(v) for k, v in progress.states._asdict().items()}
+    tmp = f"{path}.tmp"
+    with open(tmp, "wb") as f:
+        np.savez(
+            f,
+            **arrays,
+            key=np.asarray(jax.random.key_data(progress.key)),
+            counters=np.array(
+                [
+                    progress.stage,
+                    progress.done,
+                    progress.iterations,
+                    progress.since,
+                    int(progress.started),
+                ],
+                np.int64,
+            ),
+            best_seen=progress.best_seen,
+            history=progress.history,
+            history_stage=np.array(progress.history_stage, dtype=str),
+            elapsed=np.float64(progress.elapsed + time.perf_counter() - start),
+            fingerprint=np.array(fingerprint),
+        )
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str, fingerprint: str | None = None) -> _Progress:
+    """Read a checkpoint written by :func:`save_checkpoint`; refuse another run's."""
+    with np.load(path, allow_pickle=False) as data:
+        if fingerprint is not None and str(data["fingerprint"]) != fingerprint:
+            raise ValueError(
+                f"checkpoint {path} belongs to another run (spec, config, "
+                "hyperparameters or data differ): remove it or resume=False"
+            )
+        states = SwarmState(
+            **{k: jnp.asarray(data[f"state_{k}"]) for k in SwarmState._fields}
+        )
+        stage, done, iterations, since, started = (int(x) for x in data["counters"])
+        return _Progress(
+            states,
+            jax.random.wrap_key_data(jnp.asarray(data["key"])),
+            stage,
+            done,
+            iterations,
+            np.asarray(data["best_seen"]),
+            since,
+            bool(started),
+            np.asarray(data["history"]),
+            tuple(str(x) for x in data["history_stage"]),
+            float(data["elapsed"]),
+        )
+
+
+def assemble_params(spec: NetworkSpec, gbest: Array) -> ONNParams:
+    """Network parameters from the joints' best ``z_j`` ``(J, 3 N + 2)``."""
+    n, b = spec.neurons_per_joint, 3 * spec.neurons_per_joint + 1
+    gbest = jnp.asarray(gbest)
+    neurons = gbest[:, : 3 * n].reshape(spec.num_joints, n, 3)
+    edge_of = spec.incoming_edge()
+    rows = [edge_of.index(e) for e in range(spec.num_edges)]
+    d = gbest[np.asarray(rows, np.int32), b] if rows else jnp.zeros(0, gbest.dtype)
+    return ONNParams(
+        w=neurons[..., 0],
+        v1=neurons[..., 1],
+        v2=neurons[..., 2],
+        bias=gbest[:, b - 1],
+        d=d.reshape(spec.num_edges),
+    )
+
+
+def train(
+    key: Array,
+    spec: NetworkSpec,
+    t: np.ndarray,
+    y_teach: np.ndarray,
+    config: TrainConfig = TrainConfig(),
+    hp: PSOHyperparams | None = None,
+    *,
+    period: float | None = None,
+    callback=None,
+    checkpoint: str | None = None,
+    checkpoint_every: int = 0,
+    resume: bool = False,
+    shard: bool = False,
+) -> TrainResult:
+    """Train ``spec`` on ``y_teach (T, J)`` at times ``t (T,)`` by NG-PSO (Algorithm 1).
+
+    Args:
+      key: PRNG key; the same key, data and settings give the same result.
+      spec: the network (a shallow coupling graph, such as the presets).
+      t, y_teach: sample times (s) and joint angles (rad), ``(T,)`` and ``(T, J)``.
+      config: :class:`TrainConfig`.
+      hp: PSO hyperparameters; default the constriction preset with ``c3 = 0.5`` for
+        the exact estimator, ``0.25`` for eNAC, 0 for none.
+      period: the trajectory's period (s), for the default ``v1_range``; None detects
+        it (:func:`onn_jax.gaits.detect_period`).
+      callback: called after every chunk as ``callback(stage, iteration, rmse)``.
+      checkpoint: path of an ``.npz`` file for the full training state, written
+        atomically every ``checkpoint_every`` iterations (at chunk ends), at the end,
+        and on Ctrl-C (KeyboardInterrupt is re-raised after saving).
+      checkpoint_every: iterations between checkpoints (0: only at the end and on
+        Ctrl-C).
+      shard: split every swarm's particle axis over all local devices
+        (``jax.sharding``: a 1-D Mesh named ``"p"`` and NamedSharding); jit
+        propagates it, and the global best is a reduction across the shards. The
+        particle count must divide evenly. Results equal the unsharded run.
+      resume: continue from ``checkpoint`` if it exists. The run then continues
+        bit for bit as the uninterrupted one; a checkpoint of another run (other
+        spec, config, hyperparameters or data) is refused.
+
+    Returns:
+      :class:`TrainResult`.
+    """
+    t, y = _validate(spec, t, y_teach, config)
+    if hp is None:
+        c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[config.estimator]
+        hp = PSOHyperparams.constriction(c3=c3)
+    # c3 multiplies F^-1 grad J = 2 sigma^2 x (Gauss-Newton step): scale it away so
+    # that c3 = 1 adds one Gauss-Newton step to the velocity, whatever sigma is.
+    hp = hp._replace(c3=hp.c3 / (2 * config.sigma**2))
+    start = time.perf_counter()
+    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
+    t_j = jnp.asarray(t, jnp.float32)
+    y_j = jnp.asarray(y, jnp.float32)
+    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
+    fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
+    if resume and checkpoint is not None and os.path.exists(checkpoint):
+        progress = load_checkpoint(checkpoint, fingerprint)
+    else:
+        key, k_init = jax.random.split(key)
+        first = config.stages[0][0] if config.stages else "all"
+        states = _init_swarms(
+            spec,
+            _compiled_part(config),
+            config.num_particles,
+            k_init,
+            bounds,
+            t_j,
+            y_j,
+            jnp.asarray(_stage_mask(spec, first)),
+            has_edge,
+        )
+        progress = _Progress(
+            states,
+            key,
+            0,
+            0,
+            0,
+            _host(states.gbest_fitness),
+            0,
+            False,
+            np.zeros((0, spec.num_joints), np.float32),
+            (),
+            0.0,
+        )
+    if shard:
+        if checkpoint is not None and jax.process_count() > 1:
+            raise ValueError("checkpoints of a multi-process run are not supported yet")
+        progress = progress._replace(states=shard_swarms(progress.states))
+    last_saved = progress.iterations
+    try:
+        while progress.stage < len(config.stages):
+            name, budget = config.stages[progress.stage]
+            mask = jnp.asarray(_stage_mask(spec, name))
+            if not progress.started:  # a stage starts at rest from the current bests
+                states = progress.states
+                progress = progress._replace(
+                    states=states._replace(velocity=jnp.zeros_like(states.velocity)),
+                    best_seen=_host(states.gbest_fitness),
+                    since=0,
+                    started=True,
+                )
+            if progress.done >= budget:
+                progress = progress._replace(
+                    stage=progress.stage + 1, done=0, started=False
+                )
+                continue
+            length = min(config.chunk, budget - progress.done)
+            key, k = jax.random.split(progress.key)
+            states, chunk_hist = _run_chunk(
+                spec,
+                _compiled_part(config),
+                length,
+                k,
+                progress.states,
+                hp,
+                bounds,
+                t_j,
+                y_j,
+                mask,
+                has_edge,
+            )
+            chunk_hist = _host(chunk_hist)
+            best = chunk_hist[-1]
+            best_seen, since = progress.best_seen, progress.since + length
+            if np.any(best < best_seen - config.stall_tol):
+                best_seen, since = np.minimum(best, best_seen), 0
+            progress = _Progress(
+                states,
+                key,
+                progress.stage,
+                progress.done + length,
+                progress.iterations + length,
+                best_seen,
+                since,
+                True,
+                np.concatenate([progress.history, chunk_hist]),
+                progress.history_stage + (name,) * length,
+                progress.elapsed,
+            )
+            if np.all(best <= config.target_rmse) or since >= config.patience:
+                progress = progress._replace(
+                    stage=progress.stage + 1, done=0, started=False
+                )
+            if callback is not None:
+                callback(name, progress.iterations, float(np.sqrt(np.mean(best**2))))
+            due = (
+                checkpoint_every
+                and progress.iterations - last_saved >= checkpoint_every
+            )
+            if checkpoint is not None and due:
+                save_checkpoint(checkpoint, progress, fingerprint, start)
+                last_saved = progress.iterations
+    except KeyboardInterrupt:
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, progress, fingerprint, start)
+        raise
+    if checkpoint is not None:
+        save_checkpoint(checkpoint, progress, fingerprint, start)
+    states = progress.states
+    params = assemble_params(spec, _host(states.gbest))
+    if config.fitness == "simulate":
+        out = network.simulate(spec, params, len(t))
+        per_joint = np.sqrt(np.mean((np.asarray(out) - y) ** 2, axis=0))
+    else:
+        per_joint = np.asarray(closed_form_fitness(spec, params, t_j, y_j))
+    return TrainResult(
+        params=params,
+        rmse=float(overall_rmse(per_joint)),
+        rmse_per_joint=per_joint,
+        history=progress.history,
+        history_stage=progress.history_stage,
+        iterations=progress.iterations,
+        wall_time=progress.elapsed + time.perf_counter() - start,
+    )
+
+
+class SweepResult(NamedTuple):
+    """One row per run: the swarm's final overall RMSE ``(K,)``, per joint ``(K, J)``,
+    the first iteration at which the overall best RMSE reached the target (-1: never),
+    and the overall best-RMSE history ``(K, iterations)``."""
+
+    rmse: np.ndarray
+    rmse_per_joint: np.ndarray
+    iterations_to_target: np.ndarray
+    history: np.ndarray
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _sweep_jit(spec, config, keys, hps, bounds, t, y, masks, has_edge):
+    def one(key, hp):
+        key, k_init = jax.random.split(key)
+        states = _init_swarms(
+            spec, config, config.num_particles, k_init, bounds, t, y, masks[0], has_edge
+        )
+        hist = []
+        for (_, budget), mask in zip(config.stages, masks, strict=True):
+            states = states._replace(velocity=jnp.zeros_like(states.velocity))
+            key, k = jax.random.split(key)
+            states, h = _run_chunk(
+                spec, config, budget, k, states, hp, bounds, t, y, mask, has_edge
+            )
+            hist.append(h)
+        return states.gbest_fitness, jnp.concatenate(hist)
+
+    return jax.vmap(one)(keys, hps)
+
+
+def sweep(
+    keys: Array,
+    spec: NetworkSpec,
+    t: np.ndarray,
+    y_teach: np.ndarray,
+    hps: PSOHyperparams,
+    config: TrainConfig = TrainConfig(),
+    *,
+    target_rmse: float = 0.05,
+    period: float | None = None,
+) -> SweepResult:
+    """Many independent NG-PSO trainings in one compiled call (vmap over runs).
+
+    Args:
+      keys: ``(K,)`` PRNG keys, one a run.
+      spec, t, y_teach, config, period: as :func:`train`; every stage runs its full
+        budget (no early stop), so all runs stay in lock step.
+      hps: :class:`onn_jax.pso.PSOHyperparams` whose fields are ``(K,)`` arrays (or
+        scalars, broadcast): c1, c2, c3, inertia and v_max per run. ``c3`` is in
+        Gauss-Newton steps, as in :func:`train`.
+      target_rmse: threshold for ``iterations_to_target`` (rad).
+
+    Sigma and the estimator are static (``config``): sweep them with one call each.
+    """
+    t, y = _validate(spec, t, y_teach, config)
+    keys = jnp.asarray(keys)
+    num = keys.shape[0]
+    hps = PSOHyperparams(
+        *(jnp.broadcast_to(jnp.asarray(v, jnp.float32), (num,)) for v in hps)
+    )
+    hps = hps._replace(c3=hps.c3 / (2 * config.sigma**2))
+    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
+    masks = tuple(jnp.asarray(_stage_mask(spec, name)) for name, _ in config.stages)
+    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
+    final, hist = _sweep_jit(
+        spec,
+        config,
+        keys,
+        hps,
+        bounds,
+        jnp.asarray(t, jnp.float32),
+        jnp.asarray(y, jnp.float32),
+        masks,
+        has_edge,
+    )
+    per_joint = np.asarray(final)
+    overall = np.sqrt(np.mean(np.asarray(hist) ** 2, axis=-1))  # (K, iterations)
+    reached = overall <= target_rmse
+    first = np.where(reached.any(axis=1), reached.argmax(axis=1) + 1, -1)
+    return SweepResult(
+        rmse=np.sqrt(np.mean(per_joint**2, axis=-1)),
+        rmse_per_joint=per_joint,
+        iterations_to_target=first,
+        history=overall,
+    )
