@@ -1,0 +1,338 @@
+"""Batched closed-loop rollouts of ONN controllers on the planar biped, in MuJoCo MJX.
+
+Each control step ``k`` (period ``dt = spec.dt``, ``substeps`` physics steps inside):
+
+    q*_k   = network_output(state_k)                        set points, Eq. 7
+    I_k    = clip(I_{k-1} + (q*_k - q_k) dt, +-I_max)       integral of the PID
+    u_k    = q*_k + (ki / kp) I_k                           position servo target
+    physics: substeps of mjx.step with ctrl = u_k (the servo adds kp, kv: PD -> PID)
+    s_k    = [gyro pitch rate (rad/s), left, right sole force / (m g)]
+    P_x    = sum_s K_x[s] s_k  for x in (a, b, c)            sensory inputs, (J, N)
+    state_{k+1} = network_step(state_k, Pa, Pb, Pc)         Eq. 1-3
+
+so the gyro and the foot contacts reach the O-neurons through the gains ``K``
+(:class:`FeedbackGains`, part of the controller's parameters). Zero gains are the open
+loop exactly. Only running scalars leave the scan (:class:`WalkMetrics`); the stacked
+``Data`` never does.
+
+Walking fitness (REFERENCES.md section 6): a rollout falls when the torso height or
+pitch leaves its band or the state is not finite; it is then frozen as dead, and every
+metric counts only the steps before that. ``distance`` is the torso's forward travel
+while alive, ``effort`` is ``sum |tau . qdot| dt`` over the leg servos, and the cost of
+transport is ``effort / (m g distance)``. The combined score, higher is better, is
+
+    score = distance - w_fall (1 - alive_fraction) - w_track tracking_rmse
+            - w_cot min(CoT, 10)
+
+with the weights of :class:`RolloutConfig` (defaults 1 m, 1 m/rad, 0.01 m): a fall
+costs as much as a metre of walking, so a controller that walks beats one that falls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from jax import Array
+from mujoco import mjx
+
+from onn_jax.network import (
+    NetworkSpec,
+    NeuronInputs,
+    ONNParams,
+    network_init,
+    network_output,
+    network_step,
+)
+from onn_jax.sim.model import SENSORS, BipedConfig, biped_model, standing_qpos
+
+G = 9.81
+
+
+class FeedbackGains(NamedTuple):
+    """Gains from the sensors to the neurons' inputs: ``pa, pb, pc`` each
+    ``(S, J, N)`` with ``S = 3`` sensors (:data:`onn_jax.sim.model.SENSORS`)."""
+
+    pa: Array
+    pb: Array
+    pc: Array
+
+    @staticmethod
+    def zeros(spec: NetworkSpec, batch: tuple[int, ...] = (), dtype=jnp.float32):
+        shape = batch + (len(SENSORS), spec.num_joints, spec.neurons_per_joint)
+        return FeedbackGains(*(jnp.zeros(shape, dtype) for _ in range(3)))
+
+
+class Push(NamedTuple):
+    """A horizontal push on the torso: force (N, along x) from ``start`` (s) for
+    ``duration`` (s). Batch the fields to push every rollout differently."""
+
+    force: Array
+    start: Array
+    duration: Array
+
+    @staticmethod
+    def none():
+        return Push(jnp.zeros(()), jnp.zeros(()), jnp.zeros(()))
+
+    @staticmethod
+    def random(key: Array, batch: int, max_force: float, horizon: float, duration=0.1):
+        """Pushes of uniform force in ``+-max_force`` at uniform times in the middle
+        of ``[1 s, horizon - 1 s]``."""
+        kf, kt = jax.random.split(key)
+        force = jax.random.uniform(kf, (batch,), minval=-max_force, maxval=max_force)
+        start = jax.random.uniform(kt, (batch,), minval=1.0, maxval=horizon - 1.0)
+        return Push(force, start, jnp.full((batch,), duration))
+
+
+class WalkMetrics(NamedTuple):
+    """Per-rollout walking measures (each ``batch``-shaped)."""
+
+    distance: Array  # m, torso forward travel while alive
+    time_alive: Array  # s
+    fell: Array  # bool
+    tracking_rmse: Array  # rad, joint angle vs set point while alive
+    effort: Array  # J, sum |tau qdot| dt while alive
+    cost_of_transport: Array  # effort / (m g distance)
+    score: Array  # combined, higher is better (module docstring)
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutConfig:
+    """Static rollout settings.
+
+    Attributes:
+      model: the biped's :class:`onn_jax.sim.model.BipedConfig`.
+      height_band: torso-frame height band (m); outside it the biped has fallen.
+      max_pitch: largest torso pitch (rad) before it counts as fallen.
+      integral_limit: anti-windup bound of the PID integral (rad s).
+      w_fall, w_track, w_cot: weights of the combined score.
+    """
+
+    model: BipedConfig = dataclasses.field(default_factory=BipedConfig)
+    height_band: tuple[float, float] = (0.22, 0.45)
+    max_pitch: float = 0.6
+    integral_limit: float = 0.2
+    w_fall: float = 1.0
+    w_track: float = 1.0
+    w_cot: float = 0.01
+
+
+class Biped(NamedTuple):
+    """What a rollout needs: the C and MJX models, the initial qpos, the mass."""
+
+    model: mujoco.MjModel
+    mjx_model: mjx.Model
+    qpos0: np.ndarray
+    mass: float
+
+
+def make_biped(
+    initial_joints, config: RolloutConfig = RolloutConfig(), impl: str = "jax"
+) -> Biped:
+    """Load the model and stand it on the floor at ``initial_joints (6,)`` (rad)."""
+    m = biped_model(config.model)
+    return Biped(
+        m,
+        mjx.put_model(m, impl=impl),
+        standing_qpos(m, np.asarray(initial_joints)),
+        float(np.sum(m.body_mass)),
+    )
+
+
+def _check(spec: NetworkSpec, config: RolloutConfig):
+    if abs(config.model.control_dt - spec.dt) > 1e-9:
+        raise ValueError(
+            f"the control period timestep * substeps = {config.model.control_dt} s "
+            f"must equal the network's dt = {spec.dt} s"
+        )
+    if spec.num_joints != 6:
+        raise ValueError(f"the biped has 6 joints; spec has {spec.num_joints}")
+
+
+def sensor_signals(sensordata: Array, mass: float) -> Array:
+    """``(3,)`` from ``sensordata``: gyro pitch rate, soles' force over ``m g``."""
+    return jnp.stack(
+        [sensordata[1], sensordata[3] / (mass * G), sensordata[4] / (mass * G)]
+    )
+
+
+def feedback_inputs(gains: FeedbackGains, signals: Array) -> NeuronInputs:
+    """``P = sum_s K[s] signal_s`` for Pa, Pb and Pc, each ``(J, N)``."""
+    return NeuronInputs(*(jnp.tensordot(signals, k, axes=1) for k in gains))
+
+
+class _Acc(NamedTuple):
+    alive: Array
+    steps: Array
+    x_last: Array
+    sq_err: Array
+    effort: Array
+
+
+def _alive(config: RolloutConfig, qpos: Array) -> Array:
+    lo, hi = config.height_band
+    return (
+        jnp.all(jnp.isfinite(qpos))
+        & (qpos[1] > lo)
+        & (qpos[1] < hi)
+        & (jnp.abs(qpos[2]) < config.max_pitch)
+    )
+
+
+def _finish(config: RolloutConfig, acc: _Acc, x0, mass, dt, num_steps) -> WalkMetrics:
+    steps = jnp.maximum(acc.steps, 1)
+    distance = acc.x_last - x0
+    cot = acc.effort / (mass * G * jnp.maximum(jnp.abs(distance), 1e-3))
+    rmse = jnp.sqrt(acc.sq_err / (6 * steps))
+    alive_fraction = acc.steps / num_steps
+    score = (
+        distance
+        - config.w_fall * (1.0 - alive_fraction)
+        - config.w_track * rmse
+        - config.w_cot * jnp.minimum(cot, 10.0)
+    )
+    return WalkMetrics(
+        distance=distance,
+        time_alive=acc.steps * dt,
+        fell=~acc.alive,
+        tracking_rmse=rmse,
+        effort=acc.effort,
+        cost_of_transport=cot,
+        score=score,
+    )
+
+
+def servo_torque(cfg: BipedConfig, ctrl, q, qdot):
+    """The ``<position>`` servos' torque: ``clip(kp (u - q) - kv qdot, +-limit)``."""
+    tau = cfg.kp * (ctrl - q) - cfg.kv * qdot
+    return jnp.clip(tau, -cfg.torque_limit, cfg.torque_limit)
+
+
+def _control(config: RolloutConfig, setpoint, q, integral, dt):
+    """PID: the integral term shifts the PD servo's target (module docstring)."""
+    lim = config.integral_limit
+    integral = jnp.clip(integral + (setpoint - q) * dt, -lim, lim)
+    ki_over_kp = config.model.ki / config.model.kp
+    return setpoint + ki_over_kp * integral, integral
+
+
+def _rollout_single(
+    spec, config, num_steps, record, biped_mjx, qpos0, mass, params, gains, push
+):
+    dt = spec.dt
+    cfg = config.model
+    data = mjx.make_data(biped_mjx)
+    data = data.replace(qpos=jnp.asarray(qpos0, jnp.float32), ctrl=qpos0[3:])
+    data = mjx.forward(biped_mjx, data)
+    torso = 1  # body id of the torso (world is 0)
+
+    def substep(_, d):
+        return mjx.step(biped_mjx, d)
+
+    def body(carry, k):
+        d, net, integral, acc = carry
+        setpoint = network_output(spec, params, net)
+        q = d.qpos[3:]
+        ctrl, integral = _control(config, setpoint, q, integral, dt)
+        t = k * dt
+        pushing = (t >= push.start) & (t < push.start + push.duration)
+        xfrc = jnp.zeros_like(d.xfrc_applied)
+        xfrc = xfrc.at[torso, 0].set(jnp.where(pushing, push.force, 0.0))
+        d = d.replace(ctrl=ctrl, xfrc_applied=xfrc)
+        d = jax.lax.fori_loop(0, cfg.substeps, substep, d)
+        signals = sensor_signals(d.sensordata, mass)
+        net = network_step(spec, params, net, feedback_inputs(gains, signals))
+        alive = acc.alive & _alive(config, d.qpos)
+        tau = servo_torque(cfg, ctrl, d.qpos[3:], d.qvel[3:])
+        power = jnp.sum(jnp.abs(tau * d.qvel[3:]))
+        acc = _Acc(
+            alive=alive,
+            steps=acc.steps + alive,
+            x_last=jnp.where(alive, d.qpos[0], acc.x_last),
+            sq_err=jnp.where(
+                alive, acc.sq_err + jnp.sum((setpoint - q) ** 2), acc.sq_err
+            ),
+            effort=jnp.where(alive, acc.effort + power * dt, acc.effort),
+        )
+        return (d, net, integral, acc), (d.qpos, setpoint) if record else None
+
+    zero = jnp.zeros((), jnp.float32)
+    acc0 = _Acc(jnp.array(True), jnp.zeros((), jnp.int32), data.qpos[0], zero, zero)
+    carry0 = (data, network_init(spec, params), jnp.zeros(6, jnp.float32), acc0)
+    (_, _, _, acc), trace = jax.lax.scan(body, carry0, jnp.arange(num_steps))
+    metrics = _finish(config, acc, data.qpos[0], mass, dt, num_steps)
+    return (metrics, trace) if record else metrics
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 6))
+def _rollout_jit(
+    spec, config, num_steps, record, biped_mjx, qpos0, mass, params, gains, push
+):
+    fn = functools.partial(
+        _rollout_single, spec, config, num_steps, record, biped_mjx, qpos0, mass
+    )
+    push_axis = 0 if push.force.ndim else None
+    return jax.vmap(fn, in_axes=(0, 0, push_axis))(params, gains, push)
+
+
+def rollout(
+    biped: Biped,
+    spec: NetworkSpec,
+    params: ONNParams,
+    num_steps: int,
+    gains: FeedbackGains | None = None,
+    push: Push | None = None,
+    config: RolloutConfig = RolloutConfig(),
+    *,
+    record: bool = False,
+):
+    """Closed-loop MJX rollouts of a batch of controllers on the biped.
+
+    Args:
+      biped: from :func:`make_biped`.
+      spec: the controller network (6 joints; ``dt`` = the control period).
+      params: ``ONNParams`` with one batch axis ``B``.
+      num_steps: control steps (static); the horizon is ``num_steps * spec.dt``.
+      gains: :class:`FeedbackGains` with the same batch axis, or None (open loop:
+        zero gains, which leave the network's inputs exactly zero).
+      push: :class:`Push` with scalar or ``(B,)`` fields, or None.
+      config: :class:`RolloutConfig` (static).
+      record: also return ``(qpos (B, num_steps, nq), setpoints (B, num_steps,
+        6))`` after and before every control step (for tests and rendering; the
+        metrics alone keep memory flat in ``num_steps``).
+
+    Returns:
+      :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
+    """
+    _check(spec, config)
+    if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
+        raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
+    push = Push.none() if push is None else Push(*(jnp.asarray(x) for x in push))
+    params = ONNParams(*(jnp.asarray(x, jnp.float32) for x in params))
+    shape = (spec.num_joints, spec.neurons_per_joint)
+    if params.w.ndim != 3 or params.w.shape[1:] != shape:
+        raise ValueError(
+            f"params.w must have shape (B, {shape[0]}, {shape[1]}), got "
+            f"{params.w.shape}"
+        )
+    batch = params.w.shape[0]
+    if gains is None:
+        gains = FeedbackGains.zeros(spec, (batch,))
+    return _rollout_jit(
+        spec,
+        config,
+        int(num_steps),
+        bool(record),
+        biped.mjx_model,
+        jnp.asarray(biped.qpos0, jnp.float32),
+        biped.mass,
+        params,
+        gains,
+        push,
+    )

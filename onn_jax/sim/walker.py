@@ -1,0 +1,63 @@
+"""The project's walking controller: ONN parameters and feedback gains, as trained.
+
+``data/walker.npz`` holds the result of ``onn-jax train --fitness mjx`` (command and
+measures in ``data/walker.json``): imitation of :func:`walking_gait` by NG-PSO, then
+NG-PSO on the walking score in simulation.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import jax.numpy as jnp
+import numpy as np
+
+from onn_jax.gaits import nao_walk
+from onn_jax.network import ONNParams
+from onn_jax.sim.rollout import FeedbackGains
+
+_DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def walking_gait(num_cycles: int = 4):
+    """The gait the controller imitates: NAO-sized steps of 5 cm every 0.5 s (0.1
+    m/s) with a 3 cm foot lift (the default 1.5 cm lets a servo-lagged swing foot
+    scuff the floor)."""
+    return nao_walk(step_length=0.05, step_height=0.03, num_cycles=num_cycles)
+
+
+def save_controller(path: str, params: ONNParams, gains: FeedbackGains, info=None):
+    """Write ``params`` and ``gains`` to ``path`` (.npz) and ``info`` beside it."""
+    arrays = {k: np.asarray(v) for k, v in params._asdict().items()}
+    arrays.update({f"gain_{k}": np.asarray(v) for k, v in gains._asdict().items()})
+    np.savez(path, **arrays)
+    if info is not None:
+        with open(os.path.splitext(path)[0] + ".json", "w") as f:
+            json.dump(info, f, indent=2)
+
+
+def load_controller(path: str) -> tuple[ONNParams, FeedbackGains]:
+    """Read a controller written by :func:`save_controller` (or ``params.npz`` of
+    ``onn-jax train``, whose gains are then zero: open loop)."""
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in ONNParams._fields if k not in z]
+        if missing:
+            raise ValueError(f"{path} lacks the parameter arrays {missing}")
+        params = ONNParams(*(jnp.asarray(z[k], jnp.float32) for k in ONNParams._fields))
+        if all(f"gain_{k}" in z for k in FeedbackGains._fields):
+            gains = FeedbackGains(
+                *(
+                    jnp.asarray(z[f"gain_{k}"], jnp.float32)
+                    for k in FeedbackGains._fields
+                )
+            )
+        else:
+            j, n = params.w.shape
+            gains = FeedbackGains(*(jnp.zeros((3, j, n)) for _ in range(3)))
+    return params, gains
+
+
+def walker_params() -> tuple[ONNParams, FeedbackGains]:
+    """The committed walking controller (biped preset, 6 joints x 3 neurons)."""
+    return load_controller(os.path.join(_DATA, "walker.npz"))

@@ -1,0 +1,157 @@
+"""The MJX biped: model, batched closed-loop rollouts, the C-engine backend, rendering.
+
+One compiled MJX call (8 rollouts, 1.5 s, recorded) serves most tests: MJX compiles
+slowly on a CPU, so its rows are chosen to cover every case at once.
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import onn_jax as oj
+from onn_jax.sim import FeedbackGains, Push, make_biped, rollout
+from onn_jax.sim.cpu import rollout_cpu
+from onn_jax.sim.model import biped_model, standing_qpos, total_mass
+from onn_jax.sim.walker import walker_params
+
+STEPS = 150  # control steps, 1.5 s
+SPEC = oj.NetworkSpec.biped()
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+@pytest.fixture(scope="module")
+def case():
+    params, _ = walker_params()
+    rng = np.random.default_rng(0)
+    gains = FeedbackGains(
+        *(jnp.asarray(0.02 * rng.normal(size=(3, 6, 3)), jnp.float32) for _ in range(3))
+    )
+    zero = FeedbackGains.zeros(SPEC)
+    nan = params._replace(w=params.w.at[0, 0].set(jnp.nan))
+    faller = params._replace(bias=params.bias.at[0].add(0.8).at[3].add(0.8))
+    rows = [
+        (params, zero, 0.0),  # 0 the walker, open loop
+        (params, gains, 0.0),  # 1 with feedback
+        (nan, zero, 0.0),  # 2 NaN parameters
+        (faller, zero, 0.0),  # 3 hips bent back: falls
+        (params, zero, 150.0),  # 4 pushed hard at 0.3 s
+        (params, zero, 0.0),  # 5-7 copies
+        (params, zero, 0.0),
+        (params, zero, 0.0),
+    ]
+    p = _stack([r[0] for r in rows])
+    g = _stack([r[1] for r in rows])
+    push = Push(
+        jnp.asarray([r[2] for r in rows], jnp.float32),
+        jnp.full(8, 0.3),
+        jnp.full(8, 0.1),
+    )
+    biped = make_biped(oj.closed_form(SPEC, params, jnp.zeros(1))[0])
+    metrics, (qpos, setpoints) = rollout(biped, SPEC, p, STEPS, g, push, record=True)
+    return dict(
+        biped=biped,
+        p=p,
+        g=g,
+        push=push,
+        metrics=metrics,
+        qpos=qpos,
+        setpoints=setpoints,
+    )
+
+
+def test_model_loads_and_stands_under_pd_for_two_seconds():
+    m = biped_model()
+    assert (m.nq, m.nv, m.nu) == (9, 9, 6)
+    assert 4.5 < total_mass(m) < 5.5
+    pose = np.deg2rad([-25.0, 50.0, -25.0, -25.0, 50.0, -25.0])
+    d = mujoco.MjData(m)
+    d.qpos[:] = standing_qpos(m, pose)
+    d.ctrl[:] = pose
+    start = d.qpos.copy()
+    for _ in range(int(2.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    assert abs(d.qpos[2]) < 0.05 and abs(d.qpos[1] - start[1]) < 0.01
+    np.testing.assert_allclose(d.qpos[3:], pose, atol=0.05)
+    # Both soles carry the weight between them.
+    assert d.sensordata[3] + d.sensordata[4] == pytest.approx(
+        total_mass(m) * 9.81, rel=0.05
+    )
+
+
+def test_batch_under_jit_gives_finite_fitness_and_nan_counts_as_a_fall(case):
+    m = case["metrics"]
+    for field in m:
+        assert field.shape == (8,)
+        assert np.all(np.isfinite(np.asarray(field, np.float64))), field
+    assert bool(m.fell[2]) and float(m.time_alive[2]) == 0.0
+    assert not bool(m.fell[0]) and float(m.time_alive[0]) == pytest.approx(1.5)
+    # Identical rows give identical rollouts.
+    for field in m:
+        assert np.all(np.asarray(field[5:]) == np.asarray(field[0]))
+
+
+def test_zero_feedback_gains_are_the_open_loop_network(case):
+    """With zero gains the set points are exactly the free-running network's."""
+    free = oj.simulate(SPEC, jax.tree.map(lambda x: x[0], case["p"]), STEPS)
+    np.testing.assert_allclose(case["setpoints"][0], free, rtol=0, atol=1e-6)
+    assert not np.allclose(case["setpoints"][1], free, atol=1e-4)  # feedback acts
+
+
+def test_combined_score_orders_a_walker_above_a_faller(case):
+    m = case["metrics"]
+    assert bool(m.fell[3]) and not bool(m.fell[0])
+    assert float(m.score[0]) > float(m.score[3])
+    assert bool(m.fell[4])  # a 150 N push for 0.1 s topples it
+    assert float(m.distance[0]) > 0.05  # it walks forward
+
+
+def test_mjx_and_the_c_engine_agree_on_a_short_horizon(case):
+    n = 50  # 0.5 s
+    sub = jax.tree.map(lambda x: x[:2], (case["p"], case["g"]))
+    _, qpos = rollout_cpu(case["biped"], SPEC, sub[0], n, sub[1], record=True)
+    # float32 MJX against the float64 C engine, contacts and all: 1e-2 rad.
+    np.testing.assert_allclose(case["qpos"][:2, :n, 3:], qpos[:, :, 3:], atol=1e-2)
+    np.testing.assert_allclose(case["qpos"][:2, :n, :3], qpos[:, :, :3], atol=5e-3)
+
+
+def test_c_engine_zero_gains_equal_no_gains():
+    params, _ = walker_params()
+    p = _stack([params, params])
+    biped = make_biped(oj.closed_form(SPEC, params, jnp.zeros(1))[0])
+    a = rollout_cpu(biped, SPEC, p, 30)
+    b = rollout_cpu(biped, SPEC, p, 30, FeedbackGains.zeros(SPEC, (2,)))
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_bad_rollout_input_raises(case):
+    params, _ = walker_params()
+    with pytest.raises(ValueError, match="must have shape"):
+        rollout(case["biped"], SPEC, params, 10)
+    with pytest.raises(ValueError, match="num_steps"):
+        rollout(case["biped"], SPEC, case["p"], 0)
+    with pytest.raises(ValueError, match="control period"):
+        rollout(case["biped"], oj.NetworkSpec.biped(dt=0.005), case["p"], 10)
+
+
+def test_rendering_writes_a_png(case, tmp_path):
+    from onn_jax.sim.render import RenderUnavailable, render_frames, save_png
+
+    try:
+        frames = render_frames(
+            case["biped"].model,
+            np.asarray(case["qpos"][0]),
+            every=50,
+            width=160,
+            height=120,
+        )
+    except RenderUnavailable as err:
+        pytest.skip(f"no OpenGL backend here: {err}")
+    assert frames.shape == (3, 120, 160, 3) and frames.std() > 5
+    save_png(tmp_path / "frame.png", frames[0])
+    assert (tmp_path / "frame.png").stat().st_size > 500
