@@ -76,9 +76,16 @@ def _load_teaching_signal(args, spec):
         traj = resample(load_trajectory(args.trajectory), spec.dt)
         period, _ = detect_period(traj.t, traj.values)
         return traj.t, traj.values, period, args.trajectory
-    gait = nao_walk(dt=spec.dt, num_cycles=max(args.cycles, 1))
+    if getattr(args, "fitness", "rmse") == "mjx":
+        from onn_jax.sim.walker import walking_gait
+
+        gait = walking_gait(num_cycles=max(args.cycles, 1))
+        source = "built-in NAO gait for the simulated biped (walking_gait)"
+    else:
+        gait = nao_walk(dt=spec.dt, num_cycles=max(args.cycles, 1))
+        source = "built-in NAO gait (nao_walk)"
     t, y = steady_cycles(gait, args.cycles)
-    return np.asarray(t), np.asarray(y), gait.period, "built-in NAO gait (nao_walk)"
+    return np.asarray(t), np.asarray(y), gait.period, source
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -105,6 +112,7 @@ def _train(args: argparse.Namespace) -> int:
         target_rmse=args.target,
         estimator=args.estimator,
         sigma=args.sigma,
+        fitness="simulate" if args.fitness == "simulate" else "closed_form",
     )
     c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[args.estimator]
     c3 = c3 if args.c3 is None else args.c3
@@ -227,6 +235,132 @@ def _train(args: argparse.Namespace) -> int:
         "wrote metrics.json, params.npz, history.csv, fit.png and learning_curve.png "
         f"to {out}"
     )
+    if args.fitness == "mjx":
+        return _train_walking(args, spec, result.params, t, y)
+    return 0
+
+
+def _train_walking(args, spec, params, t, y) -> int:
+    """Second phase of ``train --fitness mjx``: NG-PSO on the walking score."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from onn_jax.network import closed_form
+    from onn_jax.sim import make_biped
+    from onn_jax.sim.learn import WalkTrainConfig, train_walking
+    from onn_jax.sim.walker import save_controller
+
+    if args.preset != "biped":
+        raise ValueError("--fitness mjx needs --preset biped")
+    config = WalkTrainConfig(
+        num_particles=args.walk_particles,
+        iterations=args.walk_iterations,
+        horizon=args.walk_horizon,
+        estimator="enac" if args.estimator == "enac" else "none",
+        backend=args.backend,
+    )
+    biped = make_biped(np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
+
+    def progress(iteration, best):
+        if not args.quiet:
+            print(f"walking NG-PSO {iteration}/{config.iterations}: fitness {best:.4f}")
+
+    res = train_walking(
+        jax.random.key(args.seed + 1),
+        biped,
+        spec,
+        params,
+        y,
+        t,
+        config,
+        callback=progress,
+    )
+    info = {
+        "score": res.score,
+        "history": res.history.tolist(),
+        "wall_time_s": res.wall_time,
+        "config": dataclasses.asdict(config),
+    }
+    path = os.path.join(args.out, "controller.npz")
+    save_controller(path, res.params, res.gains, info)
+    print(f"walking score {res.score:.3f} after {config.iterations} iterations; wrote")
+    print(f"{path} and controller.json (evaluate: onn-jax rollout --params {path})")
+    return 0
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    """``onn-jax rollout``: walking metrics of a controller, frames and a GIF."""
+    import json
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from onn_jax.network import NetworkSpec, closed_form
+    from onn_jax.sim import Push, make_biped, rollout
+    from onn_jax.sim.walker import load_controller, walker_params
+
+    if args.seconds <= 0 or args.rollouts < 1 or args.push < 0:
+        raise ValueError("--seconds and --rollouts must be positive, --push >= 0")
+    if not args.params:
+        params, gains = walker_params()
+    elif not os.path.exists(args.params):
+        raise ValueError(f"--params: no such file {args.params}")
+    else:
+        params, gains = load_controller(args.params)
+    spec = NetworkSpec.biped(neurons_per_joint=params.w.shape[-1])
+    if args.open_loop:
+        gains = jax.tree.map(jnp.zeros_like, gains)
+    steps = round(args.seconds / spec.dt)
+    n = args.rollouts
+    batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), (params, gains))
+    push = (
+        Push.random(jax.random.key(args.seed), n, args.push, args.seconds)
+        if args.push > 0
+        else None
+    )
+    biped = make_biped(np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
+    if args.backend == "cpu":
+        from onn_jax.sim.cpu import rollout_cpu
+
+        metrics = rollout_cpu(biped, spec, batch[0], steps, batch[1], push)
+    else:
+        metrics = rollout(biped, spec, batch[0], steps, batch[1], push)
+    table = {k: np.asarray(v, np.float64) for k, v in metrics._asdict().items()}
+    walking = (~table["fell"].astype(bool)) & (table["distance"] > 0)
+    summary = {
+        "rollouts": n,
+        "seconds": args.seconds,
+        "push_max_n": args.push,
+        "backend": args.backend,
+        "open_loop": bool(args.open_loop),
+        "share_walking": float(np.mean(walking)),
+        "mean_speed_m_s": float(np.mean(table["distance"] / args.seconds)),
+        **{f"mean_{k}": float(np.mean(v)) for k, v in table.items()},
+    }
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "rollout.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    width = max(len(k) for k in summary)
+    for k, v in summary.items():
+        print(
+            f"{k:{width}s}  {v:.4g}" if isinstance(v, float) else f"{k:{width}s}  {v}"
+        )
+    if args.gif or args.frames:
+        from onn_jax.sim.cpu import rollout_cpu
+        from onn_jax.sim.render import render_frames, save_gif, save_strip
+
+        one = jax.tree.map(lambda x: x[:1], batch)
+        _, qpos = rollout_cpu(biped, spec, one[0], steps, one[1], record=True)
+        frames = render_frames(biped.model, qpos[0], every=4)
+        if args.frames:
+            save_strip(os.path.join(args.out, "frames.png"), frames)
+            print(f"wrote {os.path.join(args.out, 'frames.png')}")
+        if args.gif:
+            save_gif(os.path.join(args.out, "walk.gif"), frames, fps=25.0)
+            print(f"wrote {os.path.join(args.out, 'walk.gif')}")
+    print(f"wrote {os.path.join(args.out, 'rollout.json')}")
     return 0
 
 
@@ -394,7 +528,36 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue from DIR/checkpoint.npz bit for bit",
     )
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.add_argument(
+        "--fitness",
+        choices=("rmse", "simulate", "mjx"),
+        default="rmse",
+        help="RMSE of the closed form, of the simulated network, or (mjx) RMSE "
+        "first and then the walking score of MJX rollouts (writes controller.npz)",
+    )
+    tr.add_argument("--walk-particles", type=int, default=16)
+    tr.add_argument("--walk-iterations", type=int, default=20)
+    tr.add_argument("--walk-horizon", type=float, default=10.0, help="s")
+    tr.add_argument("--backend", choices=("mjx", "cpu"), default="mjx")
     tr.set_defaults(func=_train)
+    ro = sub.add_parser(
+        "rollout",
+        help="walk the simulated biped with a controller: metrics, frames, GIF",
+        description="Roll out a controller (controller.npz of train --fitness mjx, "
+        "params.npz of train, or the built-in walker) on the MJX biped and write "
+        "rollout.json; optionally random pushes, frames.png and walk.gif.",
+    )
+    ro.add_argument("--params", help="controller or params .npz (default: built-in)")
+    ro.add_argument("--out", default="demo/rollout")
+    ro.add_argument("--seconds", type=float, default=20.0)
+    ro.add_argument("--rollouts", type=int, default=1)
+    ro.add_argument("--push", type=float, default=0.0, help="largest push force (N)")
+    ro.add_argument("--open-loop", action="store_true", help="feedback gains to zero")
+    ro.add_argument("--backend", choices=("mjx", "cpu"), default="mjx")
+    ro.add_argument("--seed", type=int, default=0)
+    ro.add_argument("--frames", action="store_true", help="write frames.png")
+    ro.add_argument("--gif", action="store_true", help="write walk.gif")
+    ro.set_defaults(func=_rollout)
     sw = sub.add_parser(
         "sweep",
         help="many NG-PSO runs (seeds x c1, c2, c3, inertia) in one compiled call",

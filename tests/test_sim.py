@@ -155,3 +155,46 @@ def test_rendering_writes_a_png(case, tmp_path):
     assert frames.shape == (3, 120, 160, 3) and frames.std() > 5
     save_png(tmp_path / "frame.png", frames[0])
     assert (tmp_path / "frame.png").stat().st_size > 500
+
+
+def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
+    """``train --fitness mjx`` (tiny, C-engine backend) writes a controller that
+    ``rollout`` evaluates; bad flags exit 2 without a traceback."""
+    import json
+
+    from onn_jax import cli
+
+    out = tmp_path / "walk"
+    argv = ["train", "--out", str(out), "--particles", "8"]
+    argv += ["--stages", "bias:4,neurons:12,d:4", "--quiet", "--fitness", "mjx"]
+    argv += ["--walk-particles", "2", "--walk-iterations", "1"]
+    argv += ["--walk-horizon", "0.2", "--backend", "cpu"]
+    assert cli.main(argv) == 0
+    info = json.loads((out / "controller.json").read_text())
+    assert len(info["history"]) == 1 and np.isfinite(info["score"])
+    ro = tmp_path / "ro"
+    argv = ["rollout", "--params", str(out / "controller.npz"), "--out", str(ro)]
+    argv += ["--seconds", "0.3", "--rollouts", "2", "--push", "5", "--backend", "cpu"]
+    assert cli.main(argv) == 0
+    summary = json.loads((ro / "rollout.json").read_text())
+    assert summary["rollouts"] == 2 and 0.0 <= summary["share_walking"] <= 1.0
+    capsys.readouterr()
+    assert cli.main(["rollout", "--params", str(tmp_path / "none.npz")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert cli.main(["rollout", "--seconds", "-1"]) == 2
+
+
+def test_parameter_noise_enac_recovers_the_natural_gradient_of_a_linear_return():
+    """R(theta) = -a . theta: with psi = eps / s the regression gives exactly
+    -s^2 a, the natural gradient under the parameter noise N(theta, s^2)."""
+    from onn_jax.sim.learn import WalkTrainConfig, _enac_parameter_noise
+
+    a = jnp.asarray([1.0, -2.0, 0.5, 3.0, 0.0])
+    r = jnp.asarray([0.1, 0.2, 0.3, 0.4, 0.5])
+    config = WalkTrainConfig(estimator="enac", num_episodes=12, sigma=0.5)
+    positions = jax.random.normal(jax.random.key(0), (3, 5))
+    got = _enac_parameter_noise(
+        jax.random.key(1), lambda th: th @ a, positions, r, config
+    )
+    want = -((config.sigma * r) ** 2) * a
+    np.testing.assert_allclose(got, jnp.broadcast_to(want, got.shape), atol=1e-4)

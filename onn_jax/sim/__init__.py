@@ -1,12 +1,16 @@
 """The biped in MuJoCo: model, batched MJX rollouts, the C-engine backend, rendering.
 
-Importing this package picks EGL for MuJoCo's offscreen rendering unless ``MUJOCO_GL``
-is already set (MuJoCo reads it once, when it is first imported).
+Importing this package picks MuJoCo's offscreen GL backend unless ``MUJOCO_GL`` is
+already set: EGL where its library is found, else OSMesa. MuJoCo reads the variable
+once, when it is first imported, so import this package before ``mujoco``.
 """
 
+import ctypes.util
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+if "MUJOCO_GL" not in os.environ:
+    _osmesa = not ctypes.util.find_library("EGL") and ctypes.util.find_library("OSMesa")
+    os.environ["MUJOCO_GL"] = "osmesa" if _osmesa else "egl"
 
 from onn_jax.sim.model import BipedConfig, biped_model, biped_xml
 from onn_jax.sim.rollout import (

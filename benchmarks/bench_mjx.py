@@ -1,0 +1,105 @@
+"""Throughput of batched closed-loop biped rollouts: MJX against MuJoCo's C engine.
+
+The planar biped of :mod:`onn_jax.sim.model` under the project's walking controller
+(:func:`onn_jax.sim.walker.walker_params`, feedback gains on), ``--steps`` control
+steps of ``substeps`` physics steps each, ``B`` rollouts at once. Physics steps per
+second = ``B * steps * substeps / run time``. MJX is timed with compile apart
+(:func:`_timing.time_jitted`); the C engine (``mujoco.rollout`` on all host threads
+with the same jitted controller) only on CPU machines and up to ``--cpu-max``.
+Results go to ``benchmarks/results/mjx_<backend>_<device>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _timing import write_result
+
+import onn_jax as oj
+from onn_jax.sim import RolloutConfig, make_biped, rollout
+from onn_jax.sim.cpu import rollout_cpu
+from onn_jax.sim.walker import walker_params
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64, 256])
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--cpu-max", type=int, default=256)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+
+    spec = oj.NetworkSpec.biped()
+    params, gains = walker_params()
+    config = RolloutConfig()
+    biped = make_biped(oj.closed_form(spec, params, jnp.zeros(1))[0], config)
+    sub = config.model.substeps
+    rows = []
+    for size in args.sizes:
+        batch_p = jax.tree.map(
+            lambda x, n=size: jnp.broadcast_to(x, (n,) + x.shape), params
+        )
+        batch_g = jax.tree.map(
+            lambda x, n=size: jnp.broadcast_to(x, (n,) + x.shape), gains
+        )
+        start = time.perf_counter()
+        jax.block_until_ready(rollout(biped, spec, batch_p, args.steps, batch_g))
+        first = time.perf_counter() - start
+        runs = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            metrics = jax.block_until_ready(
+                rollout(biped, spec, batch_p, args.steps, batch_g)
+            )
+            runs.append(time.perf_counter() - start)
+        run_s = min(runs)
+        row = {
+            "backend_engine": "mjx",
+            "rollouts": size,
+            "control_steps": args.steps,
+            "physics_steps_per_s": size * args.steps * sub / run_s,
+            "compile_plus_first_run_s": first,
+            "run_s": runs,
+            "alive_share": float(jnp.mean(~metrics.fell)),
+        }
+        rows.append(row)
+        print(row, flush=True)
+        if jax.default_backend() == "cpu" and size <= args.cpu_max:
+            start = time.perf_counter()
+            rollout_cpu(biped, spec, batch_p, args.steps, batch_g)
+            run_s = time.perf_counter() - start
+            row = {
+                "backend_engine": "mujoco_c",
+                "rollouts": size,
+                "control_steps": args.steps,
+                "physics_steps_per_s": size * args.steps * sub / run_s,
+                "run_s": [run_s],
+                "threads": os.cpu_count(),
+            }
+            rows.append(row)
+            print(row, flush=True)
+    path = write_result(
+        "mjx",
+        {
+            "model": "planar NAO-sized biped, 9 dof, feet-only contacts",
+            "timestep_s": config.model.timestep,
+            "substeps": sub,
+            "solver": f"Newton, {config.model.iterations} iterations, "
+            f"{config.model.ls_iterations} line-search iterations",
+            "results": rows,
+        },
+        args.out,
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""NG-PSO in the loop: train the controller on the walking score in simulation.
+
+A particle is ``theta = [ravel_params(onn) (63), k_a (3 x 6), k_c (3 x 6)]``: the
+network's parameters and the gains from the three sensors to every neuron's ``Pa``
+and ``Pc`` input of each joint (shared by the joint's neurons; ``Pb`` gains stay 0).
+The swarm starts around an imitation-trained controller ``theta*`` (particle 0 is
+``theta*`` itself) inside a box ``theta* +- r`` whose half-widths ``r`` keep the
+frequencies within 2% (the joints must stay in step) and let biases and phases move.
+
+Fitness, lower is better: ``-score + lambda RMSE`` with the walking score of
+:mod:`onn_jax.sim.rollout` and the imitation RMSE of the network's closed-form outputs
+against the reference gait (``lambda = imitation_weight``), the two fitnesses
+combined. The natural-gradient term of Eq. 8 comes from sampled episodes in
+simulation: eNAC with parameter noise, ``M`` rollouts at ``theta + sigma r eps`` a
+particle, ``psi_m = eps_m / (sigma r)``, ``R_m`` the negated fitness, and the
+regression of :func:`onn_jax.natural_gradient.enac_regression`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from onn_jax.natural_gradient import enac_regression
+from onn_jax.network import (
+    NetworkSpec,
+    ONNParams,
+    closed_form,
+    ravel_params,
+    unravel_params,
+)
+from onn_jax.pso import (
+    CLIP,
+    Bounds,
+    PSOHyperparams,
+    swarm_from_positions,
+    swarm_move,
+    swarm_tell,
+)
+from onn_jax.sim.rollout import Biped, FeedbackGains, Push, RolloutConfig, rollout
+
+NUM_SENSORS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkTrainConfig:
+    """Settings of :func:`train_walking`.
+
+    Attributes:
+      num_particles: swarm size.
+      iterations: NG-PSO iterations.
+      horizon: rollout length (s).
+      init_spread: initial particles uniform in ``theta* +- init_spread r``.
+      estimator: ``"enac"`` (parameter-noise eNAC, ``num_episodes`` rollouts a
+        particle and iteration) or ``"none"`` (plain PSO).
+      num_episodes, sigma: eNAC episodes and noise (a fraction of ``r``).
+      imitation_weight: ``lambda`` of the RMSE term (m/rad).
+      backend: ``"mjx"`` or ``"cpu"`` (MuJoCo's C engine).
+      pushes, push_force: score every particle as the mean over one unpushed
+        rollout and ``pushes`` rollouts with random pushes up to ``push_force`` (N,
+        0.1 s), one fixed set for the whole run (common random numbers, so that
+        personal bests stay comparable); 0 pushes: a single unpushed rollout.
+    """
+
+    num_particles: int = 16
+    iterations: int = 20
+    horizon: float = 10.0
+    init_spread: float = 0.3
+    estimator: str = "none"
+    num_episodes: int = 8
+    sigma: float = 0.1
+    imitation_weight: float = 1.0
+    backend: str = "mjx"
+    pushes: int = 0
+    push_force: float = 10.0
+
+    def __post_init__(self):
+        if self.num_particles < 1 or self.iterations < 0:
+            raise ValueError("num_particles must be >= 1 and iterations >= 0")
+        if self.horizon <= 0:
+            raise ValueError(f"horizon must be positive, got {self.horizon}")
+        if self.estimator not in ("enac", "none"):
+            raise ValueError(
+                f"estimator must be 'enac' or 'none', got {self.estimator!r}"
+            )
+        if self.backend not in ("mjx", "cpu"):
+            raise ValueError(f"backend must be 'mjx' or 'cpu', got {self.backend!r}")
+        if self.pushes < 0 or self.push_force < 0:
+            raise ValueError("pushes and push_force must be >= 0")
+        if self.estimator == "enac" and self.num_episodes < 2:
+            raise ValueError("eNAC needs num_episodes >= 2")
+
+
+class WalkTrainResult(NamedTuple):
+    params: ONNParams
+    gains: FeedbackGains
+    score: float
+    history: np.ndarray  # best fitness after every iteration
+    wall_time: float
+
+
+def pack(params: ONNParams, gains: FeedbackGains) -> jnp.ndarray:
+    """``theta`` from a controller (gains averaged over each joint's neurons)."""
+    ka = jnp.mean(gains.pa, axis=-1).reshape(-1)
+    kc = jnp.mean(gains.pc, axis=-1).reshape(-1)
+    return jnp.concatenate([ravel_params(params), ka, kc])
+
+
+def unpack(spec: NetworkSpec, theta) -> tuple[ONNParams, FeedbackGains]:
+    """The controller of ``theta (..., 63 + 36)``."""
+    d = spec.num_params
+    k = NUM_SENSORS * spec.num_joints
+    theta = jnp.asarray(theta)
+    batch = theta.shape[:-1]
+    shape = batch + (NUM_SENSORS, spec.num_joints, 1)
+    full = batch + (NUM_SENSORS, spec.num_joints, spec.neurons_per_joint)
+    ka = jnp.broadcast_to(theta[..., d : d + k].reshape(shape), full)
+    kc = jnp.broadcast_to(theta[..., d + k : d + 2 * k].reshape(shape), full)
+    return unravel_params(spec, theta[..., :d]), FeedbackGains(ka, jnp.zeros(full), kc)
+
+
+def half_widths(spec: NetworkSpec, params: ONNParams) -> jnp.ndarray:
+    """Box half-widths ``r`` around ``theta*`` (module docstring)."""
+    r = ONNParams(
+        w=jnp.full_like(params.w, 0.08),
+        v1=0.02 * jnp.abs(params.v1),
+        v2=jnp.full_like(params.v2, 0.3),
+        bias=jnp.full_like(params.bias, 0.1),
+        d=jnp.full_like(params.d, 0.3),
+    )
+    k = NUM_SENSORS * spec.num_joints
+    return jnp.concatenate([ravel_params(r), jnp.full(k, 0.5), jnp.full(k, 0.01)])
+
+
+def train_walking(
+    key,
+    biped: Biped,
+    spec: NetworkSpec,
+    params: ONNParams,
+    y_teach,
+    t,
+    config: WalkTrainConfig = WalkTrainConfig(),
+    hp: PSOHyperparams | None = None,
+    gains: FeedbackGains | None = None,
+    rollout_config: RolloutConfig | None = None,
+    callback=None,
+) -> WalkTrainResult:
+    """NG-PSO on the walking fitness, from the controller ``params`` (and ``gains``).
+
+    ``y_teach (T, 6)`` at times ``t (T,)`` is the imitation target of the RMSE term.
+    ``callback(iteration, best_fitness)`` after every iteration.
+    """
+    rcfg = RolloutConfig() if rollout_config is None else rollout_config
+    hp = PSOHyperparams.constriction(c3=0.5) if hp is None else hp
+    gains = FeedbackGains.zeros(spec) if gains is None else gains
+    steps = round(config.horizon / spec.dt)
+    t = jnp.asarray(t, jnp.float32)
+    y_teach = jnp.asarray(y_teach, jnp.float32)
+    centre = pack(params, gains)
+    r = half_widths(spec, params)
+    bounds = Bounds.box(centre - r, centre + r, CLIP)
+    start = time.perf_counter()
+    k_init, k_push, key = jax.random.split(key, 3)
+    reps = config.pushes + 1
+    push = Push.random(k_push, reps, config.push_force, config.horizon)
+    push = push._replace(force=push.force.at[0].set(0.0))
+
+    def fitness(theta) -> jnp.ndarray:
+        num = theta.shape[0]
+        p, g = unpack(spec, jnp.repeat(theta, reps, axis=0))
+        pushes = Push(*(jnp.tile(x, num) for x in push))
+        if config.backend == "mjx":
+            m = rollout(biped, spec, p, steps, g, pushes, config=rcfg)
+        else:
+            from onn_jax.sim.cpu import rollout_cpu
+
+            m = rollout_cpu(biped, spec, p, steps, g, pushes, config=rcfg)
+        score = jnp.mean(jnp.asarray(m.score).reshape(num, reps), axis=1)
+        p1, _ = unpack(spec, theta)
+        imit = jnp.sqrt(jnp.mean((closed_form(spec, p1, t) - y_teach) ** 2, (-2, -1)))
+        return -score + config.imitation_weight * imit
+
+    n = config.num_particles
+    noise = jax.random.uniform(k_init, (n, centre.size), minval=-1.0, maxval=1.0)
+    position = centre + config.init_spread * r * noise.at[0].set(0.0)
+    state = swarm_from_positions(position, jnp.zeros_like(position), fitness)
+    history = []
+    for it in range(config.iterations):
+        key, k_move, k_ng = jax.random.split(key, 3)
+        ng_fn = None
+        if config.estimator == "enac":
+            ng = _enac_parameter_noise(k_ng, fitness, state.position, r, config)
+            ng_fn = lambda _p, ng=ng: ng  # noqa: E731 - computed on the host above
+        pos, vel = swarm_move(k_move, state, hp, bounds, ng_fn)
+        state = swarm_tell(state, pos, vel, fitness(pos))
+        history.append(float(state.gbest_fitness))
+        if callback is not None:
+            callback(it + 1, history[-1])
+    best_p, best_g = unpack(spec, state.gbest)
+    return WalkTrainResult(
+        best_p,
+        best_g,
+        -float(state.gbest_fitness),
+        np.asarray(history),
+        time.perf_counter() - start,
+    )
+
+
+def _enac_parameter_noise(key, fitness, positions, r, config):
+    """Per particle: ``M`` perturbed rollouts and the eNAC regression ``(S, d)``.
+
+    Returned in units of the box (``sigma^2 r^2`` times the regression in ``eps``),
+    the ascent direction of ``-fitness``.
+    """
+    s, d = positions.shape
+    m = config.num_episodes
+    eps = jax.random.normal(key, (s, m, d))
+    scale = config.sigma * r
+    perturbed = (positions[:, None] + scale * eps).reshape(s * m, d)
+    returns = -fitness(perturbed).reshape(s, m)
+    psi = eps / scale  # grad log N(theta + scale eps; theta, scale^2)
+    g = jax.vmap(enac_regression)(psi, returns).natural_gradient
+    # Fisher of the parameter noise is diag(1 / scale^2): g is already natural.
+    return g
