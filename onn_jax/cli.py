@@ -259,6 +259,8 @@ def _train_walking(args, spec, params, t, y) -> int:
         horizon=args.walk_horizon,
         estimator="enac" if args.estimator == "enac" else "none",
         backend=args.backend,
+        pushes=args.walk_pushes,
+        push_force=args.walk_push_force,
     )
     biped = make_biped(np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
 
@@ -538,6 +540,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--walk-particles", type=int, default=16)
     tr.add_argument("--walk-iterations", type=int, default=20)
     tr.add_argument("--walk-horizon", type=float, default=10.0, help="s")
+    tr.add_argument(
+        "--walk-pushes", type=int, default=0, help="pushed rollouts per particle"
+    )
+    tr.add_argument("--walk-push-force", type=float, default=10.0, help="N")
     tr.add_argument("--backend", choices=("mjx", "cpu"), default="mjx")
     tr.set_defaults(func=_train)
     ro = sub.add_parser(
