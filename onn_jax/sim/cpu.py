@@ -92,7 +92,7 @@ def rollout_cpu(
     Returns :class:`WalkMetrics` of NumPy arrays ``(B,)``.
     """
     config = RolloutConfig() if config is None else config
-    _check(spec, config)
+    _check(spec, config, biped)
     params = ONNParams(*(jnp.asarray(x, jnp.float32) for x in params))
     if params.w.ndim != 3:
         raise ValueError(f"params need one batch axis, got w of shape {params.w.shape}")

@@ -145,11 +145,13 @@ def make_biped(
     )
 
 
-def _check(spec: NetworkSpec, config: RolloutConfig):
-    if abs(config.model.control_dt - spec.dt) > 1e-9:
+def _check(spec: NetworkSpec, config: RolloutConfig, biped: Biped):
+    control_dt = float(biped.model.opt.timestep) * config.model.substeps
+    if abs(control_dt - spec.dt) > 1e-9:
         raise ValueError(
-            f"the control period timestep * substeps = {config.model.control_dt} s "
-            f"must equal the network's dt = {spec.dt} s"
+            f"the control period timestep * substeps = {control_dt} s must equal the "
+            f"network's dt = {spec.dt} s (build the biped and the rollout from the "
+            "same RolloutConfig)"
         )
     if spec.num_joints != 6:
         raise ValueError(f"the biped has 6 joints; spec has {spec.num_joints}")
@@ -310,7 +312,7 @@ def rollout(
     Returns:
       :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
     """
-    _check(spec, config)
+    _check(spec, config, biped)
     if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
         raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
     push = Push.none() if push is None else Push(*(jnp.asarray(x) for x in push))
