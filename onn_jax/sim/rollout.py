@@ -82,11 +82,14 @@ class Push(NamedTuple):
 
     @staticmethod
     def random(key: Array, batch: int, max_force: float, horizon: float, duration=0.1):
-        """Pushes of uniform force in ``+-max_force`` at uniform times in the middle
-        of ``[1 s, horizon - 1 s]``."""
+        """``batch`` pushes of uniform force in ``+-max_force`` (N) at uniform times
+        in ``[1 s, horizon - 1 s]`` (for horizons under 4 s, the middle half)."""
+        if max_force < 0 or horizon <= 0 or duration < 0:
+            raise ValueError("max_force and duration must be >= 0, horizon > 0")
         kf, kt = jax.random.split(key)
+        lo, hi = min(1.0, horizon / 4), max(horizon - 1.0, 3 * horizon / 4)
         force = jax.random.uniform(kf, (batch,), minval=-max_force, maxval=max_force)
-        start = jax.random.uniform(kt, (batch,), minval=1.0, maxval=horizon - 1.0)
+        start = jax.random.uniform(kt, (batch,), minval=lo, maxval=hi)
         return Push(force, start, jnp.full((batch,), duration))
 
 
