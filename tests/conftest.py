@@ -4,12 +4,12 @@ import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
 
 import jax
 import pytest
 
 import onn_jax as oj
+import onn_jax.sim  # picks MuJoCo's GL backend before mujoco loads
 
 
 @pytest.fixture(scope="session")

@@ -1,16 +1,20 @@
 """The biped in MuJoCo: model, batched MJX rollouts, the C-engine backend, rendering.
 
 Importing this package picks MuJoCo's offscreen GL backend unless ``MUJOCO_GL`` is
-already set: EGL where its library is found, else OSMesa. MuJoCo reads the variable
-once, when it is first imported, so import this package before ``mujoco``.
+already set: EGL where its library is found, else OSMesa where that is, else none
+(simulation works; rendering then raises a clear error). MuJoCo reads the variable once,
+when it is first imported, so import this package before ``mujoco``.
 """
 
 import ctypes.util
 import os
 
 if "MUJOCO_GL" not in os.environ:
-    _osmesa = not ctypes.util.find_library("EGL") and ctypes.util.find_library("OSMesa")
-    os.environ["MUJOCO_GL"] = "osmesa" if _osmesa else "egl"
+    # Naming a backend whose library is missing makes `import mujoco` itself fail.
+    if ctypes.util.find_library("EGL"):
+        os.environ["MUJOCO_GL"] = "egl"
+    elif ctypes.util.find_library("OSMesa"):
+        os.environ["MUJOCO_GL"] = "osmesa"
 
 from onn_jax.sim.model import BipedConfig, biped_model, biped_xml
 from onn_jax.sim.rollout import (
