@@ -78,12 +78,15 @@ def _cholesky(matrix: Array) -> tuple[Array, Array]:
 
     Column j of ``L`` is ``v / sqrt(v_j)`` with ``v = A[:, j] - L L[j]^T`` (the
     columns of ``L`` from j on are still zero, so the whole product is the partial
-    sum). A pivot ``v_j <= tol`` (``tol = 10 d eps max diag A``) marks column j as
+    sum). A pivot ``v_j <= tol`` (``tol = eps max diag A``) marks column j as
     linearly dependent on the earlier ones: it stays zero and ``keep[j]`` is False.
     """
     d = matrix.shape[-1]
     eps = jnp.finfo(matrix.dtype).eps
-    tol = 10.0 * d * eps * jnp.max(jnp.abs(jnp.diagonal(matrix)))
+    # Rounding leaves an exactly dependent column a pivot of about eps max diag. A
+    # larger cutoff (10 d eps was tried) also drops weakly determined but real
+    # directions: the demo's fit then ended 14% above its yardstick instead of 1%.
+    tol = eps * jnp.max(jnp.abs(jnp.diagonal(matrix)))
     rows = jnp.arange(d)
 
     def column(j, carry):
@@ -118,7 +121,7 @@ def psd_solve(matrix: Array, rhs: Array) -> Array:
     """Solve ``matrix x = rhs`` for a symmetric positive semi-definite ``(d, d)``.
 
     Cholesky without pivoting, written in ``jax.numpy``; a column whose pivot falls
-    below ``10 d eps max diag`` (linearly dependent on the earlier ones, so the
+    below ``eps max diag`` (linearly dependent on the earlier ones, so the
     matrix is singular) is dropped and its entry of ``x`` set to 0. For ``rhs`` in
     the range of the matrix (every gradient ``J^T r`` is in that of ``J^T J``) this
     is an exact solution, the basic one rather than the minimum-norm one; no NaN
