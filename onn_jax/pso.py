@@ -122,15 +122,9 @@ def _apply_bounds(bounds: Bounds, position, velocity):
     return out, velocity
 
 
-def swarm_init(
-    key: Array, num_particles: int, bounds: Bounds, fitness_fn, mask=None
-) -> SwarmState:
-    """Algorithm 1's initialisation: uniform positions in the box, velocities uniform in
-    ``+-0.1 span``, personal bests at the start, the best of them global.
-
-    ``fitness_fn(positions (S, d)) -> (S,)``, lower is better. ``mask (d,)`` of 0/1
-    freezes the dimensions with 0 (their velocity stays 0).
-    """
+def swarm_draw(key: Array, num_particles: int, bounds: Bounds, mask=None):
+    """Initial positions uniform in the box and velocities uniform in ``+-0.1 span``,
+    each ``(S, d)``; ``mask (d,)`` zeroes the frozen dimensions' velocities."""
     k1, k2 = jax.random.split(key)
     lo, hi = bounds.lower, bounds.upper
     shape = (num_particles, lo.shape[-1])
@@ -138,6 +132,19 @@ def swarm_init(
     velocity = 0.1 * (hi - lo) * jax.random.uniform(k2, shape, minval=-1.0, maxval=1.0)
     if mask is not None:
         velocity = velocity * mask
+    return position, velocity
+
+
+def swarm_init(
+    key: Array, num_particles: int, bounds: Bounds, fitness_fn, mask=None
+) -> SwarmState:
+    """Algorithm 1's initialisation: :func:`swarm_draw`, personal bests at the start,
+    the best of them global.
+
+    ``fitness_fn(positions (S, d)) -> (S,)``, lower is better. ``mask (d,)`` of 0/1
+    freezes the dimensions with 0 (their velocity stays 0).
+    """
+    position, velocity = swarm_draw(key, num_particles, bounds, mask)
     return swarm_from_positions(position, velocity, fitness_fn)
 
 

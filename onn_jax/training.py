@@ -52,8 +52,8 @@ from onn_jax.pso import (
     Bounds,
     PSOHyperparams,
     SwarmState,
+    swarm_draw,
     swarm_from_positions,
-    swarm_init,
     swarm_move,
     swarm_tell,
 )
@@ -294,10 +294,9 @@ def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_ed
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _init_swarms(spec, config, num_particles, key, bounds, t, y, mask, has_edge):
     def place(k, bnd, m):
-        # Draw as swarm_init does, then score all joints together.
-        drawn = swarm_init(k, num_particles, bnd, lambda p: jnp.zeros(len(p)), m)
-        return drawn.position, drawn.velocity
+        return swarm_draw(k, num_particles, bnd, m)
 
+    # Draw every joint's swarm, then score all joints together.
     keys = jax.random.split(key, spec.num_joints)
     position, velocity = jax.vmap(place)(keys, bounds, mask)
     fitness = _swarm_fitness(spec, config, t, y, has_edge, position)

@@ -32,9 +32,10 @@ from onn_jax.sim.rollout import (
     RolloutConfig,
     WalkMetrics,
     _Acc,
-    _check,
+    _alive,
     _control,
     _finish,
+    _prepare,
     feedback_inputs,
     sensor_signals,
     servo_torque,
@@ -92,13 +93,8 @@ def rollout_cpu(
     Returns :class:`WalkMetrics` of NumPy arrays ``(B,)``.
     """
     config = RolloutConfig() if config is None else config
-    _check(spec, config, biped)
-    params = ONNParams(*(jnp.asarray(x, jnp.float32) for x in params))
-    if params.w.ndim != 3:
-        raise ValueError(f"params need one batch axis, got w of shape {params.w.shape}")
+    params, gains = _prepare(spec, config, biped, params, num_steps, gains)
     batch = params.w.shape[0]
-    if gains is None:
-        gains = FeedbackGains.zeros(spec, (batch,))
     m = biped.model
     dt, sub = spec.dt, config.model.substeps
     push = Push.none() if push is None else push
@@ -146,9 +142,7 @@ def rollout_cpu(
             spec, params, gains, net, jnp.asarray(sensordata, jnp.float32), biped.mass
         )
         qpos, qvel = state[:, iq : iq + nq], state[:, iv : iv + nv]
-        lo, hi = config.height_band
-        ok = np.all(np.isfinite(qpos), axis=1) & (qpos[:, 1] > lo) & (qpos[:, 1] < hi)
-        alive &= ok & (np.abs(qpos[:, 2]) < config.max_pitch)
+        alive &= np.asarray(_alive(config, qpos))
         steps += alive
         x_last = np.where(alive, qpos[:, 0], x_last)
         sq_err = np.where(alive, sq_err + np.sum((setpoint - q) ** 2, axis=1), sq_err)

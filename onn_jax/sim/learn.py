@@ -172,7 +172,8 @@ def train_walking(
 
     def fitness(theta) -> jnp.ndarray:
         num = theta.shape[0]
-        p, g = unpack(spec, jnp.repeat(theta, reps, axis=0))
+        p1, g1 = unpack(spec, theta)
+        p, g = jax.tree.map(lambda x: jnp.repeat(x, reps, axis=0), (p1, g1))
         pushes = Push(*(jnp.tile(x, num) for x in push))
         if config.backend == "mjx":
             m = rollout(biped, spec, p, steps, g, pushes, config=rcfg)
@@ -181,7 +182,6 @@ def train_walking(
 
             m = rollout_cpu(biped, spec, p, steps, g, pushes, config=rcfg)
         score = jnp.mean(jnp.asarray(m.score).reshape(num, reps), axis=1)
-        p1, _ = unpack(spec, theta)
         imit = jnp.sqrt(jnp.mean((closed_form(spec, p1, t) - y_teach) ** 2, (-2, -1)))
         return -score + config.imitation_weight * imit
 

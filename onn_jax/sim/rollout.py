@@ -148,7 +148,8 @@ def make_biped(
     )
 
 
-def _check(spec: NetworkSpec, config: RolloutConfig, biped: Biped):
+def _prepare(spec, config, biped, params, num_steps, gains):
+    """Checks shared by both backends; returns float32 ``params`` and ``gains``."""
     control_dt = float(biped.model.opt.timestep) * config.model.substeps
     if abs(control_dt - spec.dt) > 1e-9:
         raise ValueError(
@@ -158,6 +159,18 @@ def _check(spec: NetworkSpec, config: RolloutConfig, biped: Biped):
         )
     if spec.num_joints != 6:
         raise ValueError(f"the biped has 6 joints; spec has {spec.num_joints}")
+    if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
+        raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
+    params = ONNParams(*(jnp.asarray(x, jnp.float32) for x in params))
+    shape = (spec.num_joints, spec.neurons_per_joint)
+    if params.w.ndim != 3 or params.w.shape[1:] != shape:
+        raise ValueError(
+            f"params.w must have shape (B, {shape[0]}, {shape[1]}), got "
+            f"{params.w.shape}"
+        )
+    if gains is None:
+        gains = FeedbackGains.zeros(spec, (params.w.shape[0],))
+    return params, gains
 
 
 def sensor_signals(sensordata: Array, mass: float) -> Array:
@@ -180,13 +193,14 @@ class _Acc(NamedTuple):
     effort: Array
 
 
-def _alive(config: RolloutConfig, qpos: Array) -> Array:
+def _alive(config: RolloutConfig, qpos) -> Array:
+    """Not fallen, for ``qpos (..., nq)``: finite, torso height and pitch in band."""
     lo, hi = config.height_band
     return (
-        jnp.all(jnp.isfinite(qpos))
-        & (qpos[1] > lo)
-        & (qpos[1] < hi)
-        & (jnp.abs(qpos[2]) < config.max_pitch)
+        jnp.all(jnp.isfinite(qpos), axis=-1)
+        & (qpos[..., 1] > lo)
+        & (qpos[..., 1] < hi)
+        & (jnp.abs(qpos[..., 2]) < config.max_pitch)
     )
 
 
@@ -315,20 +329,8 @@ def rollout(
     Returns:
       :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
     """
-    _check(spec, config, biped)
-    if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
-        raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
+    params, gains = _prepare(spec, config, biped, params, num_steps, gains)
     push = Push.none() if push is None else Push(*(jnp.asarray(x) for x in push))
-    params = ONNParams(*(jnp.asarray(x, jnp.float32) for x in params))
-    shape = (spec.num_joints, spec.neurons_per_joint)
-    if params.w.ndim != 3 or params.w.shape[1:] != shape:
-        raise ValueError(
-            f"params.w must have shape (B, {shape[0]}, {shape[1]}), got "
-            f"{params.w.shape}"
-        )
-    batch = params.w.shape[0]
-    if gains is None:
-        gains = FeedbackGains.zeros(spec, (batch,))
     return _rollout_jit(
         spec,
         config,
