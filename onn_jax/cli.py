@@ -442,6 +442,73 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    """``onn-jax compare``: Table II and Fig. 14 on the pattern suite."""
+    import dataclasses
+    import shlex
+
+    import jax
+    from tqdm import tqdm
+
+    from onn_jax.baselines.cds_ods import CDSODSConfig
+    from onn_jax.baselines.pcpg import PCPGConfig
+    from onn_jax.experiments.compare import CompareConfig, compare, write_outputs
+    from onn_jax.gaits import pattern_suite
+
+    base = CompareConfig()
+    if args.quick:  # a small suite and budgets, for a check in a minute or two
+        base = dataclasses.replace(
+            base,
+            seeds=2,
+            online_epochs=60,
+            swarm_epochs=60,
+            bias_epochs=10,
+            num_particles=16,
+            test_cycles=4,
+        )
+        patterns = pattern_suite(
+            args.seed, walking_settings=((0.04, 0.5),), num_random=4
+        )
+    else:
+        patterns = pattern_suite(args.seed)
+    changes = {
+        k: v
+        for k, v in (
+            ("seeds", args.seeds),
+            ("online_epochs", args.online_epochs),
+            ("swarm_epochs", args.swarm_epochs),
+            ("num_particles", args.particles),
+        )
+        if v is not None
+    }
+    if args.methods:
+        changes["methods"] = tuple(args.methods)
+    pcpg = base.pcpg
+    if args.pcpg_eps is not None or args.pcpg_eta is not None:
+        pcpg = PCPGConfig(
+            eps=pcpg.eps if args.pcpg_eps is None else args.pcpg_eps,
+            eta=pcpg.eta if args.pcpg_eta is None else args.pcpg_eta,
+        )
+    cds = base.cds_ods
+    if args.cds_coupling is not None:
+        cds = CDSODSConfig(coupling=args.cds_coupling)
+    config = dataclasses.replace(base, pcpg=pcpg, cds_ods=cds, **changes)
+    total = len(config.methods) * config.seeds
+    bar = tqdm(total=total, desc="compare", disable=args.quiet)
+
+    def progress(method, s, run):
+        bar.set_postfix_str(f"{method} seed {s}: {run.wall_time:.1f} s")
+        bar.update()
+
+    result = compare(jax.random.key(args.seed), patterns, config, progress=progress)
+    bar.close()
+    write_outputs(result, args.out, "onn-jax " + shlex.join(args.argv or ["compare"]))
+    with open(os.path.join(args.out, "table.md")) as f:
+        print(f.read())
+    print(f"wrote table.md, table.json, per_pattern.csv, curves.png to {args.out}")
+    return 0
+
+
 def _add_training_arguments(parser, *, out: str, particles: int, stages: str) -> None:
     """The options `train` and `sweep` share: data, network, swarm and estimator."""
     parser.add_argument("--trajectory", help="CSV or NPZ file (default: built-in gait)")
@@ -582,11 +649,35 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--c3", type=float, nargs="+", default=[0.0, 0.5])
     sw.add_argument("--target", type=float, default=0.05, help="RMSE target (rad)")
     sw.set_defaults(func=_sweep)
+    cp = sub.add_parser(
+        "compare",
+        help="Table II: ONN by NG-PSO against PCPG, CDS-ODS and the ablations",
+        description="Learn every pattern of the suite (30 walking joints, 70 random "
+        "periodic signals) with each method from several seeds; write table.md and "
+        "table.json (the four criteria of Table II with error bars), curves.png "
+        "(Fig. 14) and per_pattern.csv.",
+    )
+    cp.add_argument("--out", default="demo/compare", help="output directory")
+    cp.add_argument("--quick", action="store_true", help="a small suite and budgets")
+    cp.add_argument("--seed", type=int, default=0, help="suite and initialisations")
+    cp.add_argument("--seeds", type=int, default=None, help="initialisations a pattern")
+    cp.add_argument("--methods", nargs="+", default=None, help="subset of the methods")
+    cp.add_argument("--online-epochs", type=int, default=None, help="periods")
+    cp.add_argument("--swarm-epochs", type=int, default=None, help="iterations")
+    cp.add_argument("--particles", type=int, default=None, help="swarm size")
+    cp.add_argument("--pcpg-eps", type=float, default=None, help="PCPG eps (6)")
+    cp.add_argument("--pcpg-eta", type=float, default=None, help="PCPG eta (2)")
+    cp.add_argument("--cds-coupling", type=float, default=None, help="CDS-ODS K (5)")
+    cp.add_argument("--quiet", action="store_true", help="no progress bar")
+    cp.set_defaults(func=_compare, argv=None)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "compare":
+        # Recorded in the outputs as the command that made them.
+        args.argv = list(sys.argv[1:] if argv is None else argv)
     if getattr(args, "steps", 1) < 1:
         print("onn-jax: --steps must be a positive integer", file=sys.stderr)
         return 2

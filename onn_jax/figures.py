@@ -220,3 +220,41 @@ def plot_learning_curve(history, stages, names, path: str) -> None:
     ax.legend(fontsize="small", ncol=2)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_compare_curves(curves, units, rel_threshold, path: str) -> None:
+    """Fig. 14: each method's training error over epochs, relative to the pattern's
+    amplitude, median over patterns and seeds with the interquartile band.
+
+    ``curves`` maps a method to ``(seeds, patterns, epochs)``; ``units`` maps it to
+    its epoch's name. Swarm iterations and presented periods are different epochs,
+    so the two kinds get a panel each.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = sorted(set(units.values()))
+    fig, axes = plt.subplots(
+        1, len(kinds), figsize=(6 * len(kinds), 4.5), constrained_layout=True
+    )
+    axes = np.atleast_1d(axes)
+    for ax, kind in zip(axes, kinds, strict=True):
+        for method, c in curves.items():
+            if units[method] != kind:
+                continue
+            flat = np.asarray(c).reshape(-1, np.shape(c)[-1])
+            lo, mid, hi = np.nanpercentile(flat, [25, 50, 75], axis=0)
+            ep = np.arange(1, flat.shape[1] + 1)
+            (line,) = ax.semilogy(ep, mid, label=method)
+            ax.fill_between(ep, lo, hi, color=line.get_color(), alpha=0.2)
+        ax.axhline(rel_threshold, color="0.4", ls="--", lw=1, label="acceptable")
+        ax.set(
+            xlabel=f"epoch ({kind})",
+            ylabel="training RMSE / amplitude",
+            title="learning curves (median, quartiles)",
+        )
+        ax.legend(fontsize="small")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

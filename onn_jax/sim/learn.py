@@ -153,7 +153,8 @@ def train_walking(
     """NG-PSO on the walking fitness, from the controller ``params`` (and ``gains``).
 
     ``y_teach (T, 6)`` at times ``t (T,)`` is the imitation target of the RMSE term.
-    ``callback(iteration, best_fitness)`` after every iteration.
+    ``callback(iteration, best_fitness)`` after every iteration; a true return value
+    stops the run there (a time budget, say), with the best found so far.
     """
     rcfg = RolloutConfig() if rollout_config is None else rollout_config
     hp = PSOHyperparams.constriction(c3=0.5) if hp is None else hp
@@ -199,8 +200,8 @@ def train_walking(
         pos, vel = swarm_move(k_move, state, hp, bounds, ng_fn)
         state = swarm_tell(state, pos, vel, fitness(pos))
         history.append(float(state.gbest_fitness))
-        if callback is not None:
-            callback(it + 1, history[-1])
+        if callback is not None and callback(it + 1, history[-1]):
+            break
     best_p, best_g = unpack(spec, state.gbest)
     return WalkTrainResult(
         best_p,

@@ -1,0 +1,572 @@
+"""The method comparison of the paper's Table II and Fig. 14, on the pattern suite.
+
+Learners, one interface: ``learner(key, batch, config) -> LearnerRun``. Each learns
+every pattern of a :class:`PatternBatch` from one seed, reports its training error
+after every epoch, is frozen, runs on, and reports its testing error.
+
+- ``onn_ngpso``: an O-neuron network of ``N`` neurons a pattern trained by NG-PSO
+  (exact natural gradient, :func:`onn_jax.train`); ``onn_pso`` the same with
+  ``c3 = 0`` (plain PSO); ``onn_ng`` natural gradient only (``w = c1 = c2 = 0``,
+  ``c3 = 1``: every particle takes Gauss-Newton steps on its own).
+- ``evosax_pso``: evosax's PSO with its defaults on the same fitness and box.
+- ``pcpg``: adaptive Hopf oscillators (:mod:`onn_jax.baselines.pcpg`).
+- ``cds_ods``: adaptive-frequency pool and rhythmic DMP
+  (:mod:`onn_jax.baselines.cds_ods`).
+
+The criteria, precisely (``A`` is a pattern's amplitude ``(max - min) / 2``):
+
+- epoch: one swarm iteration (every particle scores the ``train_cycles`` sampled
+  cycles) for the swarm learners; one period of the teaching signal presented in
+  real time for the online learners.
+- training error after an epoch: the RMSE (in the pattern's unit) of the learner's
+  current output against the teaching signal: the global best's RMSE for a swarm,
+  the RMSE over the epoch's steps for an online learner.
+- acceptable error: ``rel_threshold * A``. A run converges if its training error
+  reaches it within the budget; its convergence time is the first such epoch.
+- convergence rate: share of (pattern, seed) runs that converge.
+- average training error: the training error averaged over all epochs of the budget.
+- average testing error: after all parameters are frozen, the RMSE over
+  ``test_cycles`` further periods against the teaching signal continued
+  periodically (the frozen generator runs on from where training stopped).
+
+Each criterion is computed over the patterns for each seed; tables report the mean
+and the standard deviation across seeds.
+
+Every learner gets the same prior: the pattern's period ``P``, and its ``N``
+oscillators or neurons start (or, for the swarms, search) with oscillator ``k`` in
+the band ``[(k + 0.5), (k + 1.5)] 2 pi / P``. The swarm learners work in time
+normalised by the period (the open-loop network is a function of ``v1 t``, so this
+is exact), which lets one compiled call train every pattern, one swarm each.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from onn_jax.baselines.cds_ods import CDSODSConfig, cds_ods_init, cds_ods_learn
+from onn_jax.baselines.online import PeriodicTable, periodic_table, teach
+from onn_jax.baselines.pcpg import PCPGConfig, pcpg_init, pcpg_learn
+
+METHODS = ("onn_ngpso", "onn_pso", "onn_ng", "evosax_pso", "pcpg", "cds_ods")
+
+# The paper's Table II (its units; epochs for the time).
+PAPER_TABLE = {
+    "pcpg": {"time": 7.5, "rate": 0.35, "train": 66.38, "test": 21379.10},
+    "cds_ods": {"time": 14.5, "rate": 0.45, "train": 82.97, "test": 69.54},
+    "onn_ngpso": {"time": 45.0, "rate": 0.93, "train": 1321.8, "test": 10.212},
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareConfig:
+    """Static settings of the comparison.
+
+    Attributes:
+      seeds: random initialisations of every pattern.
+      num_oscillators: ``N`` oscillators (PCPG, the CDS pool) or neurons (ONN).
+      rel_threshold: acceptable RMSE as a fraction of the pattern's amplitude.
+      online_epochs, steps_per_period: budget (periods) and RK4 steps a period of
+        the online learners.
+      swarm_epochs, num_particles: budget (iterations) and swarm size of the swarm
+        learners; their first ``bias_epochs`` iterations train the bias only
+        (Algorithm 1's first stage).
+      samples_per_period, train_cycles: the sampled record the swarms score.
+      test_cycles: periods of the frozen run.
+      pcpg, cds_ods: the baselines' settings. The defaults are the best of a small
+        grid on a separate tuning suite (``experiments/tune_baselines.py``, pattern
+        seed 1; the comparison uses seed 0): PCPG with ``eps = 6, eta = 2`` (the
+        literature's 0.9 and 0.5 are set for signals of unit amplitude; joint
+        angles are a few tenths of a radian) and CDS-ODS with ``K = 5`` (at ``K =
+        20`` two pool oscillators lock near the fundamental and bias it).
+    """
+
+    seeds: int = 5
+    num_oscillators: int = 3
+    rel_threshold: float = 0.1
+    online_epochs: int = 300
+    steps_per_period: int = 400
+    swarm_epochs: int = 300
+    bias_epochs: int = 20
+    num_particles: int = 64
+    samples_per_period: int = 100
+    train_cycles: int = 2
+    test_cycles: int = 10
+    methods: tuple[str, ...] = METHODS
+    pcpg: PCPGConfig = PCPGConfig(eps=6.0, eta=2.0)  # noqa: RUF009 - frozen
+    cds_ods: CDSODSConfig = CDSODSConfig(coupling=5.0)  # noqa: RUF009 - frozen
+
+    def __post_init__(self):
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ValueError(f"unknown methods {unknown}: choose from {METHODS}")
+        for name in (
+            "seeds",
+            "num_oscillators",
+            "online_epochs",
+            "steps_per_period",
+            "num_particles",
+            "samples_per_period",
+            "train_cycles",
+            "test_cycles",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 <= self.bias_epochs < self.swarm_epochs:
+            raise ValueError("need 0 <= bias_epochs < swarm_epochs")
+        if not self.rel_threshold > 0:
+            raise ValueError(
+                f"rel_threshold must be positive, got {self.rel_threshold}"
+            )
+        if self.pcpg.num_oscillators != self.num_oscillators:
+            object.__setattr__(
+                self,
+                "pcpg",
+                dataclasses.replace(self.pcpg, num_oscillators=self.num_oscillators),
+            )
+        if self.cds_ods.num_oscillators != self.num_oscillators:
+            object.__setattr__(
+                self,
+                "cds_ods",
+                dataclasses.replace(self.cds_ods, num_oscillators=self.num_oscillators),
+            )
+
+
+class PatternBatch(NamedTuple):
+    """Patterns as periodic tables ``(P, n)`` with names, kinds and amplitudes."""
+
+    table: PeriodicTable
+    amplitude: np.ndarray  # (P,)
+    names: tuple[str, ...]
+    kinds: tuple[str, ...]
+
+
+def pattern_batch(patterns) -> PatternBatch:
+    """Stack :class:`onn_jax.gaits.Pattern` s into one batch."""
+    if not patterns:
+        raise ValueError("patterns is empty")
+    tables = [periodic_table(p.t, p.y, p.period) for p in patterns]
+    table = PeriodicTable(*(jnp.stack(x) for x in zip(*tables, strict=True)))
+    amplitude = np.array([(np.max(p.y) - np.min(p.y)) / 2 for p in patterns])
+    return PatternBatch(
+        table,
+        amplitude,
+        tuple(p.name for p in patterns),
+        tuple(p.kind for p in patterns),
+    )
+
+
+class LearnerRun(NamedTuple):
+    """One seed of one learner: training error after every epoch ``(P, E)``, testing
+    error ``(P,)`` (the pattern's unit) and the wall time (s) of the call."""
+
+    curve: np.ndarray
+    test_error: np.ndarray
+    wall_time: float
+
+
+def initial_frequencies(key, num_patterns: int, n: int, period) -> jnp.ndarray:
+    """``(P, N)``: oscillator ``k`` uniform in ``[(k + 0.5), (k + 1.5)] 2 pi / P``."""
+    u = jax.random.uniform(key, (num_patterns, n))
+    return (jnp.arange(n) + 0.5 + u) * (2 * jnp.pi / jnp.asarray(period)[:, None])
+
+
+# -- online learners -----------------------------------------------------------
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _online_batch(config: CompareConfig, method: str, table, omega0):
+    kw = {"steps_per_period": config.steps_per_period}
+    if method == "pcpg":
+        init = pcpg_init
+
+        def learn(state, tab, **k):
+            return pcpg_learn(config.pcpg, state, tab, **k)
+    else:
+
+        def init(om):
+            return cds_ods_init(config.cds_ods, om)
+
+        def learn(state, tab, **k):
+            return cds_ods_learn(config.cds_ods, state, tab, **k)
+
+    def one(tab, om):
+        state, t_end, curve = learn(init(om), tab, epochs=config.online_epochs, **kw)
+        _, _, test = learn(
+            state, tab, t0=t_end, epochs=config.test_cycles, learn=False, **kw
+        )
+        return curve, jnp.sqrt(jnp.mean(test**2))
+
+    return jax.vmap(one)(table, omega0)
+
+
+def _online(config: CompareConfig, method: str, key, batch: PatternBatch):
+    n_pat = batch.amplitude.shape[0]
+    omega0 = initial_frequencies(key, n_pat, config.num_oscillators, batch.table.period)
+    start = time.perf_counter()
+    curve, test = _online_batch(config, method, batch.table, omega0)
+    curve, test = np.asarray(curve), np.asarray(test)
+    return LearnerRun(curve, test, time.perf_counter() - start)
+
+
+def learn_pcpg(key, batch: PatternBatch, config: CompareConfig) -> LearnerRun:
+    """PCPG on every pattern of ``batch`` from ``key``."""
+    return _online(config, "pcpg", key, batch)
+
+
+def learn_cds_ods(key, batch: PatternBatch, config: CompareConfig) -> LearnerRun:
+    """CDS-ODS on every pattern of ``batch`` from ``key``."""
+    return _online(config, "cds_ods", key, batch)
+
+
+# -- swarm learners ------------------------------------------------------------
+
+
+def _normalised_record(batch: PatternBatch, config: CompareConfig, cycles, start=0):
+    """Times ``(T,)`` in periods and the patterns' values there ``(T, P)``."""
+    k = config.samples_per_period
+    tau = start + np.arange(cycles * k) / k
+    y = jax.vmap(lambda tab: teach(tab, jnp.asarray(tau) * tab.period)[0])(batch.table)
+    return tau.astype(np.float32), np.asarray(y).T
+
+
+def _onn_spec(num_patterns: int, config: CompareConfig):
+    from onn_jax.network import NetworkSpec
+
+    # In periods the bands reach (N + 1.5) 2 pi; dt only bounds Euler's stability
+    # check here (the fitness is the closed form).
+    v1_max = (config.num_oscillators + 2) * 2 * math.pi
+    return NetworkSpec(
+        num_joints=num_patterns,
+        neurons_per_joint=config.num_oscillators,
+        dt=0.1 / (0.2 * v1_max**2),
+        v1_max=v1_max,
+    )
+
+
+def _learn_onn(estimator: str, hp_kind: str):
+    def learner(key, batch: PatternBatch, config: CompareConfig) -> LearnerRun:
+        from onn_jax.network import closed_form
+        from onn_jax.pso import PSOHyperparams
+        from onn_jax.training import TrainConfig, train
+
+        n_pat = batch.amplitude.shape[0]
+        spec = _onn_spec(n_pat, config)
+        tau, y = _normalised_record(batch, config, config.train_cycles)
+        cfg = TrainConfig(
+            num_particles=config.num_particles,
+            stages=(
+                ("bias", config.bias_epochs),
+                ("neurons", config.swarm_epochs - config.bias_epochs),
+            ),
+            estimator=estimator,
+            patience=10**9,
+            chunk=50,
+        )
+        hp = None
+        if hp_kind == "ng_only":
+            hp = PSOHyperparams(inertia=0.0, c1=0.0, c2=0.0, c3=1.0)
+        start = time.perf_counter()
+        res = train(key, spec, tau, y, cfg, hp, period=1.0)
+        tau_test, y_test = _normalised_record(
+            batch, config, config.test_cycles, start=config.train_cycles
+        )
+        out = np.asarray(closed_form(spec, res.params, jnp.asarray(tau_test)))
+        test = np.sqrt(np.mean((out - y_test) ** 2, axis=0))
+        curve = np.asarray(res.history).T  # (P, E)
+        return LearnerRun(curve, test, time.perf_counter() - start)
+
+    return learner
+
+
+learn_onn_ngpso = _learn_onn("exact", "constriction")
+learn_onn_pso = _learn_onn("none", "constriction")
+learn_onn_ng = _learn_onn("exact", "ng_only")
+
+
+@functools.lru_cache(maxsize=8)
+def _evosax_batch(config: CompareConfig, num_patterns: int):
+    """The compiled evosax run for ``num_patterns`` patterns (built once)."""
+    from evosax.algorithms import PSO
+
+    from onn_jax import natural_gradient as ng
+
+    spec = _onn_spec(num_patterns, config)
+    dim = 3 * config.num_oscillators + 1  # no coupling edge: the shift is inert
+    size = config.num_particles
+    es = PSO(population_size=size, solution=jnp.zeros(dim))
+    params = es.default_params
+
+    def rmse(z, t, y_j):
+        out = ng._joint_output(spec, z, 0.0, t)
+        return jnp.sqrt(jnp.mean((out - y_j) ** 2))
+
+    def one(k, lo, hi, tau, y_j, tau_test, y_t):
+        def fitness(pop):
+            # Positions outside the box are scored where they are clipped to, as an
+            # evosax user would bound an unconstrained strategy.
+            return jax.vmap(lambda z: rmse(jnp.clip(z, lo, hi), tau, y_j))(pop)
+
+        k_init, k_es, k_run = jax.random.split(k, 3)
+        pop = jax.random.uniform(k_init, (size, dim), minval=lo, maxval=hi)
+        state = es.init(k_es, pop, fitness(pop), params)
+
+        def body(state, kk):
+            k_ask, k_tell = jax.random.split(kk)
+            pop, state = es.ask(k_ask, state, params)
+            state, _ = es.tell(k_tell, pop, fitness(pop), state, params)
+            return state, state.best_fitness
+
+        state, curve = jax.lax.scan(
+            body, state, jax.random.split(k_run, config.swarm_epochs)
+        )
+        best = jnp.clip(state.best_solution, lo, hi)
+        return curve, rmse(best, tau_test, y_t)
+
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None, 0, None, 0)))
+
+
+def learn_evosax_pso(key, batch: PatternBatch, config: CompareConfig) -> LearnerRun:
+    """evosax's PSO (its default hyperparameters), one swarm a pattern, vmapped."""
+    from onn_jax.training import joint_bounds
+
+    n_pat = batch.amplitude.shape[0]
+    n = config.num_oscillators
+    tau, y = _normalised_record(batch, config, config.train_cycles)
+    tau_test, y_test = _normalised_record(
+        batch, config, config.test_cycles, start=config.train_cycles
+    )
+    bands = [((k + 0.5) * 2 * math.pi, (k + 1.5) * 2 * math.pi) for k in range(n)]
+    box = joint_bounds(_onn_spec(n_pat, config), y, bands)
+    dim = 3 * n + 1
+    run = _evosax_batch(config, n_pat)
+    start = time.perf_counter()
+    curve, test = run(
+        jax.random.split(key, n_pat),
+        box.lower[:, :dim],
+        box.upper[:, :dim],
+        jnp.asarray(tau),
+        jnp.asarray(y.T),
+        jnp.asarray(tau_test),
+        jnp.asarray(y_test.T),
+    )
+    return LearnerRun(np.asarray(curve), np.asarray(test), time.perf_counter() - start)
+
+
+LEARNERS: dict[str, Callable] = {
+    "onn_ngpso": learn_onn_ngpso,
+    "onn_pso": learn_onn_pso,
+    "onn_ng": learn_onn_ng,
+    "evosax_pso": learn_evosax_pso,
+    "pcpg": learn_pcpg,
+    "cds_ods": learn_cds_ods,
+}
+
+EPOCH_UNIT = {
+    "onn_ngpso": "swarm iteration",
+    "onn_pso": "swarm iteration",
+    "onn_ng": "swarm iteration",
+    "evosax_pso": "swarm iteration",
+    "pcpg": "period presented",
+    "cds_ods": "period presented",
+}
+
+
+# -- the harness -----------------------------------------------------------------
+
+
+class Comparison(NamedTuple):
+    """Every learner's runs ``{method: [LearnerRun per seed]}`` and the batch."""
+
+    runs: dict
+    batch: PatternBatch
+    config: CompareConfig
+
+
+def compare(
+    key, patterns, config: CompareConfig = CompareConfig(), progress=None
+) -> Comparison:
+    """Run every method of ``config.methods`` on ``patterns`` for ``config.seeds``
+    seeds drawn from ``key``. ``progress(method, seed_index, run)`` after each."""
+    batch = pattern_batch(patterns)
+    keys = jax.random.split(key, config.seeds)
+    runs = {}
+    for method in config.methods:
+        runs[method] = []
+        for s in range(config.seeds):
+            # The same key for every method: seed s draws each one's start.
+            run = LEARNERS[method](keys[s], batch, config)
+            runs[method].append(run)
+            if progress is not None:
+                progress(method, s, run)
+    return Comparison(runs, batch, config)
+
+
+def criteria(run: LearnerRun, amplitude, rel_threshold: float) -> dict:
+    """The four criteria of Table II for one seed (see the module docstring)."""
+    thr = rel_threshold * np.asarray(amplitude)[:, None]
+    ok = np.asarray(run.curve) <= thr
+    converged = ok.any(axis=1)
+    first = np.where(converged, ok.argmax(axis=1) + 1, -1)
+    test = np.asarray(run.test_error)
+    return {
+        "convergence_time": float(first[converged].mean()) if converged.any() else None,
+        "convergence_rate": float(converged.mean()),
+        "training_error": float(np.nanmean(run.curve)),
+        "testing_error": float(np.nanmean(test)),
+        "testing_error_rel": float(np.nanmean(test / np.asarray(amplitude))),
+        "test_pass_rate": float(np.mean(test <= rel_threshold * np.asarray(amplitude))),
+        "wall_time_s": run.wall_time,
+        "first_epoch": first,
+        "converged": converged,
+    }
+
+
+def summary(result: Comparison) -> dict:
+    """``{method: {criterion: {"mean", "std", "per_seed"}}}`` plus settings."""
+    rows = {}
+    for method, runs in result.runs.items():
+        per_seed = [
+            criteria(r, result.batch.amplitude, result.config.rel_threshold)
+            for r in runs
+        ]
+        row = {"epoch": EPOCH_UNIT[method]}
+        for name in (
+            "convergence_time",
+            "convergence_rate",
+            "training_error",
+            "testing_error",
+            "testing_error_rel",
+            "test_pass_rate",
+            "wall_time_s",
+        ):
+            vals = [c[name] for c in per_seed]
+            good = [v for v in vals if v is not None]
+            # The first seed's wall time includes compiling: report the median.
+            centre = np.median if name == "wall_time_s" else np.mean
+            row[name] = {
+                "mean": float(centre(good)) if good else None,
+                "std": float(np.std(good)) if good else None,
+                "per_seed": vals,
+            }
+        rows[method] = row
+    return rows
+
+
+def _fmt(cell, scale=1.0, digits=3, pct=False):
+    if cell["mean"] is None:
+        return "n/a"
+    m, s = cell["mean"] * scale, cell["std"] * scale
+    if pct:
+        return f"{m:.0f}% ± {s:.0f}"
+    return f"{m:.{digits}g} ± {s:.2g}"
+
+
+def markdown_table(rows: dict, config: CompareConfig, num_patterns: int) -> str:
+    """Table II's layout, ours then the paper's."""
+    lines = [
+        f"{num_patterns} patterns x {config.seeds} seeds; acceptable error "
+        f"{config.rel_threshold:g} x amplitude; mean ± std across seeds.",
+        "",
+        "| method | epoch | convergence time (epochs) | convergence rate | "
+        "training error (rad) | testing error (rad) | testing error / amplitude | "
+        "wall time a seed (s) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for method, row in rows.items():
+        lines.append(
+            f"| {method} | {row['epoch']} | {_fmt(row['convergence_time'])} | "
+            f"{_fmt(row['convergence_rate'], 100, pct=True)} | "
+            f"{_fmt(row['training_error'])} | {_fmt(row['testing_error'])} | "
+            f"{_fmt(row['testing_error_rel'])} | {_fmt(row['wall_time_s'])} |"
+        )
+    lines += [
+        "",
+        "The paper's Table II (its units):",
+        "",
+        "| method | convergence time | convergence rate | training error | "
+        "testing error |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for method, p in PAPER_TABLE.items():
+        lines.append(
+            f"| {method} | {p['time']:g} | {p['rate'] * 100:.0f}% | {p['train']:g} | "
+            f"{p['test']:g} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
+    """Write ``table.md``, ``table.json``, ``per_pattern.csv`` and ``curves.png``."""
+    from onn_jax.figures import plot_compare_curves
+
+    os.makedirs(out, exist_ok=True)
+    rows = summary(result)
+    batch, config = result.batch, result.config
+    with open(os.path.join(out, "table.md"), "w") as f:
+        if command:
+            f.write(f"Command: `{command}`\n\n")
+        f.write(markdown_table(rows, config, len(batch.names)))
+    payload = {
+        "command": command,
+        "config": dataclasses.asdict(config),
+        "num_patterns": len(batch.names),
+        "results": rows,
+        "paper_table_ii": PAPER_TABLE,
+    }
+    with open(os.path.join(out, "table.json"), "w") as f:
+        json.dump(payload, f, indent=2)
+    with open(os.path.join(out, "per_pattern.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "method",
+                "seed",
+                "pattern",
+                "kind",
+                "amplitude",
+                "converged",
+                "convergence_epoch",
+                "training_error",
+                "testing_error",
+            ]
+        )
+        for method, runs in result.runs.items():
+            for s, run in enumerate(runs):
+                c = criteria(run, batch.amplitude, config.rel_threshold)
+                for p, name in enumerate(batch.names):
+                    w.writerow(
+                        [
+                            method,
+                            s,
+                            name,
+                            batch.kinds[p],
+                            f"{batch.amplitude[p]:.6g}",
+                            int(c["converged"][p]),
+                            int(c["first_epoch"][p]),
+                            f"{np.mean(run.curve[p]):.6g}",
+                            f"{run.test_error[p]:.6g}",
+                        ]
+                    )
+    curves = {
+        m: np.stack([r.curve / batch.amplitude[:, None] for r in runs])
+        for m, runs in result.runs.items()
+    }
+    plot_compare_curves(
+        curves,
+        {m: EPOCH_UNIT[m] for m in curves},
+        config.rel_threshold,
+        os.path.join(out, "curves.png"),
+    )
+    return payload
