@@ -1,11 +1,12 @@
 """Throughput of ``simulate`` (Eq. 1-3, lax.scan) and ``closed_form`` (Eq. 11).
 
-
 The biped network (6 joints x 3 O-neurons), float32, ``--steps`` Euler steps, swarms of
-``--sizes`` particles. Two outputs are timed: the full ``(P, T, 6)`` trajectories, and
-the RMSE against a reference trajectory (what a fitness needs; nothing of size P T
-leaves the kernel). Throughput is neuron-steps per second, ``P T J N / run time``;
-compile time is reported apart. Results go to
+``--sizes`` particles. For each of the two, two outputs are timed: the full ``(P, T,
+6)`` trajectories, and the RMSE against a reference trajectory (what a fitness needs;
+nothing of size P T leaves the kernel). A fifth kernel, ``fitness``, is
+:func:`onn_jax.fitness.closed_form_fitness`, the swarm fitness that training calls,
+which computes with time as the minor axis. Throughput is neuron-steps per second,
+``P T J N / run time``; compile time is reported apart. Results go to
 ``benchmarks/results/simulate_<backend>_<device>.json``.
 
     python benchmarks/bench_simulate.py [--sizes 256 1024 ...] [--steps 1000]
@@ -24,6 +25,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import time_jitted, write_result
 
 import onn_jax as oj
+from onn_jax.fitness import closed_form_fitness, overall_rmse
 
 # Naive lax.scan of this network, measured for the project (REFERENCES.md section 6).
 REFERENCE_NEURON_STEPS = {"cpu (2 cores)": 4.4e7, "H100": 6.7e10}
@@ -52,11 +54,15 @@ def main(argv=None) -> None:
     def rmse(fn):
         return lambda p: jnp.sqrt(jnp.mean((fn(p) - target) ** 2, axis=(-2, -1)))
 
+    def fitness(p):  # the swarm fitness of training: per-joint RMSE, time minor
+        return overall_rmse(closed_form_fitness(spec, p, t, target))
+
     kernels = {
         "simulate_full": sim_full,
         "simulate_rmse": rmse(sim_full),
         "closed_form_full": cf_full,
         "closed_form_rmse": rmse(cf_full),
+        "fitness": fitness,
     }
     rows = []
     for size in args.sizes:

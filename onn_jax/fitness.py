@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from onn_jax.network import NetworkSpec, ONNParams, _closed_form_single, check_params
+from onn_jax.network import NetworkSpec, ONNParams, _closed_form_jt, check_params
 
 
 def joint_rmse(outputs: Array, y_teach: Array) -> Array:
@@ -37,8 +37,10 @@ def closed_form_fitness(
     """Per-joint RMSE of Eq. 11 against ``y_teach (T, J)``, ``batch + (J,)``."""
     batch = check_params(spec, params)
 
+    y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
+
     def one(p):
-        return joint_rmse(_closed_form_single(spec, p, t), y_teach)
+        return jnp.sqrt(jnp.mean((_closed_form_jt(spec, p, t) - y_t) ** 2, axis=-1))
 
     for _ in batch:
         one = jax.vmap(one)

@@ -393,10 +393,10 @@ def _joint_output(spec, block, shift, t):
     neurons = block[: 3 * n].reshape(n, 3)
     w, v1, v2 = neurons[:, 0], neurons[:, 1], neurons[:, 2]
     theta0 = v2 + network._safe_ratio(v1, v1[:1]) * shift
-    o = o_function(1.0, v1 * t[:, None] + theta0)
+    o = o_function(1.0, v1[:, None] * t + theta0[:, None])  # (N, T): time minor
     total = block[3 * n]
     for k in range(n):
-        total = total + w[k] * o[:, k]
+        total = total + w[k] * o[k]
     return jnp.clip(total, -spec.M1, spec.M1)
 
 

@@ -542,6 +542,18 @@ def network_step(
     return NetworkState(a_next, b_next, e_next, state.step + 1)
 
 
+def _closed_form_jt(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
+    """Eq. 11 for one network with time as the minor axis: ``(J, T)``."""
+    # Time minor: XLA's CPU backend vectorises the long T axis, where the (T, J, N)
+    # layout leaves lanes of 6 and 3 (3.5 times faster for the swarm fitness).
+    theta = params.v1[..., None] * t + phase_offsets(spec, params)[..., None]
+    o = o_function(1.0, theta)  # (J, N, T)
+    total = params.bias[:, None]
+    for k in range(spec.neurons_per_joint):
+        total = total + params.w[:, k, None] * o[:, k]
+    return jnp.clip(total, -spec.M1, spec.M1)
+
+
 def _closed_form_single(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
     theta = params.v1 * t[:, None, None] + phase_offsets(spec, params)
     return _synapse(spec, params, o_function(1.0, theta))

@@ -115,3 +115,16 @@ def test_compare_cli_writes_the_table(tmp_path, capsys):
     assert len(rows) == 1 + 2 * table["num_patterns"]
     assert cli.main(["compare", "--methods", "nope", "--out", str(out)]) == 2
     assert "unknown methods" in capsys.readouterr().err
+
+
+def test_harmonic_reach_marks_patterns_beyond_three_harmonics():
+    from onn_jax.experiments.compare import harmonic_reach, pattern_batch
+    from onn_jax.gaits import Pattern
+
+    t = np.arange(0, 2.0, 0.01)
+    w = 2 * np.pi
+    three = Pattern("three", "random", t, np.sin(w * t) + 0.5 * np.sin(3 * w * t), 1.0)
+    four = Pattern("four", "random", t, np.sin(w * t) + 0.8 * np.sin(4 * w * t), 1.0)
+    batch = pattern_batch([three, four])
+    np.testing.assert_array_equal(harmonic_reach(batch, 3, 0.1), [True, False])
+    np.testing.assert_array_equal(harmonic_reach(batch, 4, 0.1), [True, True])

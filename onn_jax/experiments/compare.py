@@ -464,6 +464,22 @@ def summary(result: Comparison) -> dict:
     return rows
 
 
+def harmonic_reach(batch: PatternBatch, num_harmonics: int, rel_threshold: float):
+    """Per pattern, whether the least-squares bias + ``num_harmonics`` harmonics fit
+    (:func:`onn_jax.fitness.harmonic_fit`) is within the acceptable error: a learner
+    of that many near-sinusoidal oscillators can hardly do better. ``(P,)`` bool."""
+    from onn_jax.fitness import harmonic_fit
+
+    n = batch.table.y.shape[-1]
+    out = []
+    for p in range(len(batch.names)):
+        period = float(batch.table.period[p])
+        t = np.arange(n) / n * period
+        _, err = harmonic_fit(t, np.asarray(batch.table.y[p]), period, num_harmonics)
+        out.append(err[0] <= rel_threshold * batch.amplitude[p])
+    return np.asarray(out)
+
+
 def _fmt(cell, scale=1.0, digits=3, pct=False):
     if cell["mean"] is None:
         return "n/a"
@@ -473,11 +489,21 @@ def _fmt(cell, scale=1.0, digits=3, pct=False):
     return f"{m:.{digits}g} ± {s:.2g}"
 
 
-def markdown_table(rows: dict, config: CompareConfig, num_patterns: int) -> str:
-    """Table II's layout, ours then the paper's."""
+def markdown_table(
+    rows: dict, config: CompareConfig, num_patterns: int, reach: float | None = None
+) -> str:
+    """Table II's layout, ours then the paper's. ``reach``: the share of patterns
+    within reach of a bias plus ``num_oscillators`` harmonics."""
     lines = [
         f"{num_patterns} patterns x {config.seeds} seeds; acceptable error "
         f"{config.rel_threshold:g} x amplitude; mean ± std across seeds.",
+    ]
+    if reach is not None:
+        lines.append(
+            f"A least-squares bias + {config.num_oscillators} harmonics is within the "
+            f"acceptable error on {reach:.0%} of the patterns."
+        )
+    lines += [
         "",
         "| method | epoch | convergence time (epochs) | convergence rate | "
         "training error (rad) | testing error (rad) | testing error / amplitude | "
@@ -514,14 +540,16 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
     os.makedirs(out, exist_ok=True)
     rows = summary(result)
     batch, config = result.batch, result.config
+    reach = harmonic_reach(batch, config.num_oscillators, config.rel_threshold)
     with open(os.path.join(out, "table.md"), "w") as f:
         if command:
             f.write(f"Command: `{command}`\n\n")
-        f.write(markdown_table(rows, config, len(batch.names)))
+        f.write(markdown_table(rows, config, len(batch.names), float(reach.mean())))
     payload = {
         "command": command,
         "config": dataclasses.asdict(config),
         "num_patterns": len(batch.names),
+        "harmonic_reach": float(reach.mean()),
         "results": rows,
         "paper_table_ii": PAPER_TABLE,
     }
@@ -540,6 +568,7 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
                 "convergence_epoch",
                 "training_error",
                 "testing_error",
+                "harmonic_reach",
             ]
         )
         for method, runs in result.runs.items():
@@ -557,6 +586,7 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
                             int(c["first_epoch"][p]),
                             f"{np.mean(run.curve[p]):.6g}",
                             f"{run.test_error[p]:.6g}",
+                            int(reach[p]),
                         ]
                     )
     curves = {
