@@ -450,8 +450,6 @@ def _compare(args: argparse.Namespace) -> int:
     import jax
     from tqdm import tqdm
 
-    from onn_jax.baselines.cds_ods import CDSODSConfig
-    from onn_jax.baselines.pcpg import PCPGConfig
     from onn_jax.experiments.compare import CompareConfig, compare, write_outputs
     from onn_jax.gaits import pattern_suite
 
@@ -483,16 +481,19 @@ def _compare(args: argparse.Namespace) -> int:
     }
     if args.methods:
         changes["methods"] = tuple(args.methods)
-    pcpg = base.pcpg
-    if args.pcpg_eps is not None or args.pcpg_eta is not None:
-        pcpg = PCPGConfig(
-            eps=pcpg.eps if args.pcpg_eps is None else args.pcpg_eps,
-            eta=pcpg.eta if args.pcpg_eta is None else args.pcpg_eta,
-        )
-    cds = base.cds_ods
-    if args.cds_coupling is not None:
-        cds = CDSODSConfig(coupling=args.cds_coupling)
-    config = dataclasses.replace(base, pcpg=pcpg, cds_ods=cds, **changes)
+    # Flags left out keep the comparison's tuned settings.
+    pcpg = {
+        k: v
+        for k, v in (("eps", args.pcpg_eps), ("eta", args.pcpg_eta))
+        if v is not None
+    }
+    cds = {"coupling": args.cds_coupling} if args.cds_coupling is not None else {}
+    config = dataclasses.replace(
+        base,
+        pcpg=dataclasses.replace(base.pcpg, **pcpg),
+        cds_ods=dataclasses.replace(base.cds_ods, **cds),
+        **changes,
+    )
     total = len(config.methods) * config.seeds
     bar = tqdm(total=total, desc="compare", disable=args.quiet)
 

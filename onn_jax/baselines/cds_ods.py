@@ -213,8 +213,5 @@ def cds_ods_learn(
 
     Returns ``(state, t_end, errors (epochs,))``; one pattern, ``vmap`` it.
     """
-    h = table.period / steps_per_period
     step = cds_ods_step(config, table, learn)
-    return run_epochs(
-        step, cds_ods_output, state, table, t0, h, steps_per_period, epochs
-    )
+    return run_epochs(step, cds_ods_output, state, table, t0, steps_per_period, epochs)

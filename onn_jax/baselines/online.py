@@ -104,14 +104,16 @@ def rk4_step(f: Callable, t, s, h):
 
 
 def run_epochs(
-    step: Callable, output: Callable, state, table: PeriodicTable, t0, h, steps, epochs
+    step: Callable, output: Callable, state, table: PeriodicTable, t0, steps, epochs
 ):
-    """``epochs`` epochs of ``steps`` steps from time ``t0`` (one learner, unbatched).
+    """``epochs`` periods of ``table`` in ``steps`` steps each, from time ``t0`` (one
+    learner, unbatched), with ``h = period / steps``.
 
     ``step(state, t, h) -> state`` advances the learner by ``h`` from ``t``;
     ``output(state) -> y`` is its output. Returns the final state, the end time and
     the per-epoch RMSE against ``table`` ``(epochs,)``.
     """
+    h = table.period / steps
 
     def one_step(carry, k):
         s, t_start, sq = carry

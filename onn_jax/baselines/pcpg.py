@@ -141,6 +141,5 @@ def pcpg_learn(
     :func:`onn_jax.baselines.online.run_epochs`. One pattern: ``vmap`` it over
     patterns and initial frequencies.
     """
-    h = table.period / steps_per_period
     step = pcpg_step(config, table, learn)
-    return run_epochs(step, pcpg_output, state, table, t0, h, steps_per_period, epochs)
+    return run_epochs(step, pcpg_output, state, table, t0, steps_per_period, epochs)

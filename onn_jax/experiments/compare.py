@@ -433,14 +433,18 @@ def criteria(run: LearnerRun, amplitude, rel_threshold: float) -> dict:
     }
 
 
-def summary(result: Comparison) -> dict:
-    """``{method: {criterion: {"mean", "std", "per_seed"}}}`` plus settings."""
+def _criteria_per_seed(result: Comparison) -> dict:
+    """``{method: [criteria of each seed's run]}``."""
+    amp, thr = result.batch.amplitude, result.config.rel_threshold
+    return {m: [criteria(r, amp, thr) for r in runs] for m, runs in result.runs.items()}
+
+
+def summary(result: Comparison, per_run: dict | None = None) -> dict:
+    """``{method: {criterion: {"mean", "std", "per_seed"}}}``; ``per_run`` is
+    :func:`_criteria_per_seed` of ``result`` when the caller has it already."""
+    per_run = _criteria_per_seed(result) if per_run is None else per_run
     rows = {}
-    for method, runs in result.runs.items():
-        per_seed = [
-            criteria(r, result.batch.amplitude, result.config.rel_threshold)
-            for r in runs
-        ]
+    for method, per_seed in per_run.items():
         row = {"epoch": EPOCH_UNIT[method]}
         for name in (
             "convergence_time",
@@ -538,7 +542,8 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
     from onn_jax.figures import plot_compare_curves
 
     os.makedirs(out, exist_ok=True)
-    rows = summary(result)
+    per_run = _criteria_per_seed(result)
+    rows = summary(result, per_run)
     batch, config = result.batch, result.config
     reach = harmonic_reach(batch, config.num_oscillators, config.rel_threshold)
     with open(os.path.join(out, "table.md"), "w") as f:
@@ -572,8 +577,7 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
             ]
         )
         for method, runs in result.runs.items():
-            for s, run in enumerate(runs):
-                c = criteria(run, batch.amplitude, config.rel_threshold)
+            for s, (run, c) in enumerate(zip(runs, per_run[method], strict=True)):
                 for p, name in enumerate(batch.names):
                     w.writerow(
                         [
