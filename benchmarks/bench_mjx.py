@@ -12,6 +12,7 @@ Results go to ``benchmarks/results/mjx_<backend>_<device>.json``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -23,7 +24,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
 import onn_jax as oj
-from onn_jax.sim import RolloutConfig, make_biped, rollout
+from onn_jax.sim import BipedConfig, RolloutConfig, make_biped, rollout
 from onn_jax.sim.cpu import rollout_cpu
 from onn_jax.sim.walker import walker_params
 
@@ -34,12 +35,21 @@ def main(argv=None) -> None:
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--cpu-max", type=int, default=256)
+    parser.add_argument("--solver", choices=("Newton", "CG"), default="Newton")
+    parser.add_argument("--iterations", type=int, default=None, help="solver")
+    parser.add_argument("--ls-iterations", type=int, default=None)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
     spec = oj.NetworkSpec.biped()
     params, gains = walker_params()
-    config = RolloutConfig()
+    model = BipedConfig(solver=args.solver)
+    model = dataclasses.replace(
+        model,
+        iterations=args.iterations or model.iterations,
+        ls_iterations=args.ls_iterations or model.ls_iterations,
+    )
+    config = RolloutConfig(model=model)
     biped = make_biped(oj.closed_form(spec, params, jnp.zeros(1))[0], config)
     sub = config.model.substeps
     rows = []
@@ -51,13 +61,15 @@ def main(argv=None) -> None:
             lambda x, n=size: jnp.broadcast_to(x, (n,) + x.shape), gains
         )
         start = time.perf_counter()
-        jax.block_until_ready(rollout(biped, spec, batch_p, args.steps, batch_g))
+        jax.block_until_ready(
+            rollout(biped, spec, batch_p, args.steps, batch_g, config=config)
+        )
         first = time.perf_counter() - start
         runs = []
         for _ in range(args.repeats):
             start = time.perf_counter()
             metrics = jax.block_until_ready(
-                rollout(biped, spec, batch_p, args.steps, batch_g)
+                rollout(biped, spec, batch_p, args.steps, batch_g, config=config)
             )
             runs.append(time.perf_counter() - start)
         run_s = min(runs)
@@ -74,7 +86,7 @@ def main(argv=None) -> None:
         print(row, flush=True)
         if jax.default_backend() == "cpu" and size <= args.cpu_max:
             start = time.perf_counter()
-            rollout_cpu(biped, spec, batch_p, args.steps, batch_g)
+            rollout_cpu(biped, spec, batch_p, args.steps, batch_g, config=config)
             run_s = time.perf_counter() - start
             row = {
                 "backend_engine": "mujoco_c",
@@ -92,7 +104,7 @@ def main(argv=None) -> None:
             "model": "planar NAO-sized biped, 9 dof, feet-only contacts",
             "timestep_s": config.model.timestep,
             "substeps": sub,
-            "solver": f"Newton, {config.model.iterations} iterations, "
+            "solver": f"{config.model.solver}, {config.model.iterations} iterations, "
             f"{config.model.ls_iterations} line-search iterations",
             "results": rows,
         },

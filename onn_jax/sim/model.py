@@ -46,7 +46,9 @@ class BipedConfig:
       torque_limit: servo torque limit (N m).
       masses: torso, thigh, tibia, foot (kg).
       friction: sliding friction of the soles on the floor.
-      iterations, ls_iterations: constraint solver (Newton) iterations.
+      solver: constraint solver, ``"Newton"`` or ``"CG"``.
+      iterations, ls_iterations: constraint solver iterations and line-search
+        iterations per solver iteration.
     """
 
     timestep: float = 0.005
@@ -57,8 +59,15 @@ class BipedConfig:
     torque_limit: float = 8.0
     masses: tuple[float, float, float, float] = (3.2, 0.39, 0.30, 0.16)
     friction: float = 1.0
+    solver: str = "Newton"
     iterations: int = 4
     ls_iterations: int = 8
+
+    def __post_init__(self):
+        if self.solver not in ("Newton", "CG"):
+            raise ValueError(f"solver must be 'Newton' or 'CG', got {self.solver!r}")
+        if self.iterations < 1 or self.ls_iterations < 1 or self.substeps < 1:
+            raise ValueError("iterations, ls_iterations and substeps must be >= 1")
 
     @property
     def control_dt(self) -> float:
@@ -116,7 +125,7 @@ def biped_xml(cfg: BipedConfig = BipedConfig()) -> str:
     )
     return f"""<mujoco model="onn_planar_biped">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{cfg.timestep}" integrator="implicitfast" solver="Newton"
+  <option timestep="{cfg.timestep}" integrator="implicitfast" solver="{cfg.solver}"
           iterations="{cfg.iterations}" ls_iterations="{cfg.ls_iterations}">
     <flag eulerdamp="disable"/>
   </option>
