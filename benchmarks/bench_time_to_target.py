@@ -8,8 +8,10 @@ method evaluates ``P`` whole networks: onn_jax's six per-joint swarms of ``P`` p
 together form ``P`` networks, and the peers' one swarm has ``P`` particles of 63
 dimensions.
 
-- ``onn_jax_ngpso`` and ``onn_jax_pso``: :func:`onn_jax.train` (exact natural gradient,
-  or c3 = 0), compiled chunks, compile time measured apart (a first, discarded run).
+- ``onn_jax_ngpso``, ``onn_jax_ngpso_sampled`` and ``onn_jax_pso``:
+  :func:`onn_jax.train` (exact natural gradient over all steps, the same from 32
+  stratified steps, ``TrainConfig.fisher_samples``, or c3 = 0), compiled chunks,
+  compile time measured apart (a first, discarded run).
 - ``evosax_pso``: evosax's PSO (its defaults w = 0.75, c1 = 1.5, c2 = 2), jitted
   ask/eval/tell in a ``lax.scan``, as its users would write it.
 - ``pyswarms_gbest``: PySwarms' GlobalBestPSO (w = 0.7298, c1 = c2 = 1.49618, bounds)
@@ -44,6 +46,7 @@ from onn_jax.pso import PSOHyperparams
 from onn_jax.training import TrainConfig, frequency_bands, joint_bounds, train
 
 TARGET = 0.05
+SAMPLES = 32  # time steps of the sampled-time Gauss-Newton natural gradient
 
 
 def flat_box(spec, bounds):
@@ -81,13 +84,14 @@ def numpy_rmse(spec, theta, t, y):
     return np.sqrt(np.mean((out - y) ** 2, axis=(1, 2)))
 
 
-def run_onn(spec, t, y, period, size, estimator, max_iters):
+def run_onn(spec, t, y, period, size, estimator, max_iters, fisher_samples=None):
     config = TrainConfig(
         num_particles=size,
         stages=(("bias", 10), ("neurons", max_iters)),
         target_rmse=0.0,
         estimator=estimator,
         patience=10**9,
+        fisher_samples=fisher_samples,
     )
     hp = PSOHyperparams(c3=0.5 if estimator == "exact" else 0.0)
 
@@ -284,6 +288,9 @@ def main(argv=None):
         methods = {
             "onn_jax_ngpso": lambda size=size: run_onn(
                 spec, t, y, gait.period, size, "exact", args.max_iters
+            ),
+            "onn_jax_ngpso_sampled": lambda size=size: run_onn(
+                spec, t, y, gait.period, size, "exact", args.max_iters, SAMPLES
             ),
             "onn_jax_pso": lambda size=size: run_onn(
                 spec, t, y, gait.period, size, "none", args.max_iters

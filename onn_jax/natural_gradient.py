@@ -400,13 +400,16 @@ def _joint_output(spec, block, shift, t):
     return jnp.clip(total, -spec.M1, spec.M1)
 
 
-def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active):
+def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active, weight=1.0):
     """Exact natural gradient of one joint's output in its own coordinates.
 
     ``z = [w_0, v1_0, v2_0, ..., bias, D]`` (``3 N + 2``) with ``D`` the joint's phase
     shift (the ``d`` of its incoming edge), ``y_j (T,)``, ``t (T,)``. Coordinates with
     ``active`` 0 are held fixed: their Jacobian columns are dropped and their entries
-    of the result are 0.
+    of the result are 0. ``weight`` multiplies both sums over time, ``F = weight J^T
+    J / sigma^2 + damping I`` and ``grad = 2 weight J^T (y - g)``: with ``t`` a sample
+    of K of an episode's T steps, ``weight = T / K`` makes them estimates of the whole
+    episode's sums, so that ``damping`` keeps its meaning (:func:`stratified_steps`).
     """
     b = 3 * spec.neurons_per_joint + 1
 
@@ -415,10 +418,30 @@ def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active):
 
     g = f(z)
     jac = jax.jacfwd(f)(z) * active
-    gram = jac.T @ jac / sigma**2
+    gram = weight * (jac.T @ jac) / sigma**2
     # Inactive coordinates get a unit diagonal so that the block stays solvable.
     fisher = gram + jnp.diag(damping * active + (1.0 - active))
-    return psd_solve(fisher, 2.0 * jac.T @ (y_j - g))
+    return psd_solve(fisher, 2.0 * weight * (jac.T @ (y_j - g)))
+
+
+def stratified_steps(key: Array, num_steps: int, num_samples: int) -> Array:
+    """``num_samples`` step indices ``(K,)`` of ``range(num_steps)``, one drawn
+    uniformly from each of K equal strata (sorted, distinct).
+
+    The sampled-time Gauss-Newton estimate uses them: ``J_K^T J_K T / K`` and ``J_K^T
+    r_K T / K`` are unbiased for the episode's ``J^T J`` and ``J^T r``, and with one
+    sample a stratum every part of the gait cycle is represented, so that the K-row
+    Fisher block stays well conditioned (K >= 3 N + 2 rows for its rank). With ``K =
+    T`` it returns every step and the estimate is the exact one.
+    """
+    if not 1 <= num_samples <= num_steps:
+        raise ValueError(
+            f"num_samples must be in [1, num_steps = {num_steps}], got {num_samples}"
+        )
+    edges = (np.arange(num_samples + 1) * num_steps) // num_samples
+    lo, width = jnp.asarray(edges[:-1]), jnp.asarray(np.diff(edges))
+    u = jax.random.uniform(key, (num_samples,))
+    return lo + jnp.minimum((u * width).astype(jnp.int32), width - 1)
 
 
 def _is_shallow(spec) -> bool:

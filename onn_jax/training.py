@@ -87,6 +87,11 @@ class TrainConfig:
         the sample times must lie on the grid ``k spec.dt``).
       trust_region: largest move of any coordinate by one Gauss-Newton step of the
         natural-gradient term, as a fraction of its box (None: no limit).
+      fisher_samples: for the exact estimator, the number K of time steps (one per
+        stratum, drawn afresh each iteration) at which the Jacobian, Fisher and
+        gradient are formed (sums scaled by T / K); None: all T steps. The cost of
+        the natural gradient falls by about T / K, the fitness still uses every
+        step (:func:`onn_jax.natural_gradient.stratified_steps`).
     """
 
     num_particles: int = 64
@@ -103,6 +108,7 @@ class TrainConfig:
     chunk: int = 20
     trust_region: float | None = 0.05
     fitness: str = "closed_form"
+    fisher_samples: int | None = None
 
     def __post_init__(self):
         if self.num_particles < 1:
@@ -124,6 +130,13 @@ class TrainConfig:
             raise ValueError(f"sigma must be positive, got {self.sigma}")
         if self.damping < 0 or self.chunk < 1 or self.patience < 1:
             raise ValueError("damping must be >= 0, chunk and patience >= 1")
+        if self.fisher_samples is not None and (
+            int(self.fisher_samples) != self.fisher_samples or self.fisher_samples < 1
+        ):
+            raise ValueError(
+                f"fisher_samples must be a positive integer or None, got "
+                f"{self.fisher_samples!r}"
+            )
         if self.v1_range is not None and not 0 <= self.v1_range[0] < self.v1_range[1]:
             raise ValueError(
                 f"v1_range must satisfy 0 <= low < high, got {self.v1_range}"
@@ -219,10 +232,17 @@ def _joint_fitness(spec, t, y_j, has_edge, z):
 def _ng_term(spec, config, t, y_j, active, key, positions):
     """Natural gradient for each particle ``(S, 3 N + 2)``: ascent of the return."""
     if config.estimator == "exact":
+        weight = 1.0
+        if config.fisher_samples is not None:
+            # Sampled-time Gauss-Newton: the same K steps for the whole swarm of this
+            # joint, fresh every iteration (ng.stratified_steps).
+            steps = ng.stratified_steps(key, t.shape[0], config.fisher_samples)
+            weight = t.shape[0] / config.fisher_samples
+            t, y_j = t[steps], y_j[steps]
 
         def one(z):
             return ng.joint_natural_gradient(
-                spec, z, y_j, t, config.sigma, config.damping, active
+                spec, z, y_j, t, config.sigma, config.damping, active, weight
             )
 
         return jax.vmap(one)(positions)
@@ -332,6 +352,13 @@ def _validate(spec, t, y_teach, config: TrainConfig):
             "fitness='simulate' needs sample times t_k = k * spec.dt "
             f"(dt = {spec.dt} s); resample the trajectory "
             "(onn_jax.gaits.resample) or use fitness='closed_form'"
+        )
+    k = config.fisher_samples
+    rows = 3 * spec.neurons_per_joint + 2
+    if k is not None and not (config.estimator == "exact" and rows <= k <= len(t)):
+        raise ValueError(
+            f"fisher_samples = {k} needs estimator='exact' and {rows} <= "
+            f"fisher_samples <= T = {len(t)} (the rows of a joint's Fisher block)"
         )
     if not ng._is_shallow(spec):
         raise ValueError(

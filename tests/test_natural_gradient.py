@@ -380,3 +380,61 @@ def test_batched_solves_use_no_lapack_kernel():
     )
     # (The HLO's metadata names this test, so match the call target, not the word.)
     assert 'custom_call_target="lapack' not in hlo
+
+
+def test_stratified_steps_take_one_distinct_step_from_each_stratum():
+    every = ng.stratified_steps(jax.random.key(0), 50, 50)
+    np.testing.assert_array_equal(every, np.arange(50))
+    edges = (np.arange(33) * 1000) // 32
+    draws = np.stack(
+        [ng.stratified_steps(jax.random.key(s), 1000, 32) for s in range(200)]
+    )
+    assert np.all((draws >= edges[:-1]) & (draws < edges[1:]))
+    # Uniform within its stratum: the mean offset is near the stratum's middle.
+    offset = (draws - edges[:-1]) / np.diff(edges)
+    assert abs(offset.mean() - 0.5) < 0.02
+    assert len({tuple(d) for d in draws}) > 190  # fresh steps for every key
+    with pytest.raises(ValueError, match="num_samples"):
+        ng.stratified_steps(jax.random.key(0), 10, 11)
+
+
+def test_sampled_time_natural_gradient_weights_and_limit():
+    """All steps reproduce the exact block; ``weight`` rescales ``J^T J`` and ``J^T
+    r`` alike, so without damping it cancels and with damping it acts as ``damping /
+    weight``; the stratified estimate approaches the exact one as K grows."""
+    spec = oj.NetworkSpec.single_joint(3)
+    z = jnp.array([0.6, 6.0, 0.3, 0.25, 12.9, 1.2, -0.15, 18.5, -0.7, 0.1, 0.0])
+    target = jnp.array(
+        [0.5, 2 * math.pi, 0.4, 0.3, 4 * math.pi, 1.0, -0.1, 6 * math.pi]
+    )
+    t = oj.time_grid(spec, 400)
+    y = ng._joint_output(spec, jnp.concatenate([target, jnp.array([0.05])]), 0.0, t)
+    active = jnp.arange(11) < 10
+    args = (spec, z, y, t, 0.1)
+    exact = ng.joint_natural_gradient(*args, 1e-3, active)
+    np.testing.assert_allclose(
+        ng.joint_natural_gradient(*args, 1e-3, active, 1.0), exact, rtol=1e-6
+    )
+    np.testing.assert_allclose(
+        ng.joint_natural_gradient(*args, 0.0, active, 7.0),
+        ng.joint_natural_gradient(*args, 0.0, active),
+        rtol=2e-3,
+        atol=1e-6,
+    )
+    np.testing.assert_allclose(
+        ng.joint_natural_gradient(*args, 4e-3, active, 4.0),
+        ng.joint_natural_gradient(*args, 1e-3, active),
+        rtol=2e-3,
+        atol=1e-6,
+    )
+
+    def sampled_error(k, seed):
+        steps = ng.stratified_steps(jax.random.key(seed), 400, k)
+        est = ng.joint_natural_gradient(
+            spec, z, y[steps], t[steps], 0.1, 1e-3, active, 400 / k
+        )
+        return float(jnp.linalg.norm(est - exact) / jnp.linalg.norm(exact))
+
+    err = {k: np.mean([sampled_error(k, s) for s in range(8)]) for k in (16, 100)}
+    assert err[100] < 0.5 * err[16], err
+    assert err[100] < 0.1, err

@@ -84,21 +84,28 @@ def test_natural_gradient_term_reaches_the_target_in_fewer_iterations():
         chunk=10,
         patience=budget,
     )
-    iters = {"exact": [], "none": []}
+    # "sampled": the exact estimator from 24 of the 200 steps (fisher_samples).
+    fields = {
+        "exact": {"estimator": "exact"},
+        "sampled": {"estimator": "exact", "fisher_samples": 24},
+        "none": {"estimator": "none"},
+    }
+    iters = {name: [] for name in fields}
     for seed in range(4):
-        for est in iters:
+        for name, extra in fields.items():
             r = train(
                 jax.random.key(seed),
                 spec,
                 t,
                 y,
-                TrainConfig(estimator=est, **config),
+                TrainConfig(**extra, **config),
                 period=1.0,
             )
-            iters[est].append(r.iterations if r.rmse <= 2e-3 else budget + 1)
+            iters[name].append(r.iterations if r.rmse <= 2e-3 else budget + 1)
     # Measured: NG-PSO about 60-90 iterations, plain PSO about 120-170 or never.
-    assert np.median(iters["exact"]) < 0.8 * np.median(iters["none"]), iters
-    assert max(iters["exact"]) <= budget, iters
+    for name in ("exact", "sampled"):
+        assert np.median(iters[name]) < 0.8 * np.median(iters["none"]), iters
+        assert max(iters[name]) <= budget, iters
 
 
 def test_bad_training_input_raises(walk):
@@ -123,6 +130,19 @@ def test_bad_training_input_raises(walk):
         TrainConfig(fitness="mujoco")
     with pytest.raises(ValueError, match=r"t_k = k \* spec.dt"):
         train(jax.random.key(0), spec, 2 * t, y, TrainConfig(fitness="simulate"))
+    with pytest.raises(ValueError, match="fisher_samples must be a positive"):
+        TrainConfig(fisher_samples=0)
+    for bad in (TrainConfig(fisher_samples=8), TrainConfig(fisher_samples=len(t) + 1)):
+        with pytest.raises(ValueError, match=r"11 <= fisher_samples <= T"):
+            train(jax.random.key(0), spec, t, y, bad)
+    with pytest.raises(ValueError, match="needs estimator='exact'"):
+        train(
+            jax.random.key(0),
+            spec,
+            t,
+            y,
+            TrainConfig(estimator="none", fisher_samples=20),
+        )
 
 
 def test_simulated_fitness_equals_the_closed_form_and_trains(walk):
