@@ -47,12 +47,14 @@ def environment() -> dict:
 def time_jitted(fn, *args, repeats: int = 3) -> dict:
     """Compile ``jax.jit(fn)`` for ``args`` (timed apart), then time ``repeats`` runs.
 
-    Returns compile seconds, every run's seconds, and their median and minimum.
+    Returns compile seconds, every run's seconds, their median and minimum, and
+    the compiled buffer sizes (:func:`memory_bytes`).
     """
     jitted = jax.jit(fn)
     start = time.perf_counter()
     compiled = jitted.lower(*args).compile()
     compile_s = time.perf_counter() - start
+    memory = memory_bytes(compiled)
     jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations
     runs = []
     for _ in range(repeats):
@@ -64,6 +66,23 @@ def time_jitted(fn, *args, repeats: int = 3) -> dict:
         "run_s": runs,
         "run_s_median": statistics.median(runs),
         "run_s_min": min(runs),
+        **memory,
+    }
+
+
+def memory_bytes(compiled) -> dict:
+    """XLA's buffer plan of a compiled function: arguments, outputs and temporaries
+    (bytes; the peak device memory of one call is about their sum)."""
+    try:
+        stats = compiled.memory_analysis()
+    except (AttributeError, NotImplementedError, RuntimeError):
+        stats = None
+    if stats is None:
+        return {}
+    return {
+        "argument_bytes": int(stats.argument_size_in_bytes),
+        "output_bytes": int(stats.output_size_in_bytes),
+        "temp_bytes": int(stats.temp_size_in_bytes),
     }
 
 

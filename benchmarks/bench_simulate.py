@@ -5,7 +5,9 @@ The biped network (6 joints x 3 O-neurons), float32, ``--steps`` Euler steps, sw
 6)`` trajectories, and the RMSE against a reference trajectory (what a fitness needs;
 nothing of size P T leaves the kernel). A fifth kernel, ``fitness``, is
 :func:`onn_jax.fitness.closed_form_fitness`, the swarm fitness that training calls,
-which computes with time as the minor axis. Throughput is neuron-steps per second,
+which computes with time as the minor axis, and a sixth, ``simulate_fitness``, is
+:func:`onn_jax.fitness.simulate_fitness`, the scan that sums the squared error in its
+carry instead of storing the trajectory. Throughput is neuron-steps per second,
 ``P T J N / run time``; compile time is reported apart. Results go to
 ``benchmarks/results/simulate_<backend>_<device>.json``.
 
@@ -25,7 +27,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import time_jitted, write_result
 
 import onn_jax as oj
-from onn_jax.fitness import closed_form_fitness, overall_rmse
+from onn_jax.fitness import closed_form_fitness, overall_rmse, simulate_fitness
 
 # Naive lax.scan of this network, measured for the project (REFERENCES.md section 6).
 REFERENCE_NEURON_STEPS = {"cpu (2 cores)": 4.4e7, "H100": 6.7e10}
@@ -57,9 +59,13 @@ def main(argv=None) -> None:
     def fitness(p):  # the swarm fitness of training: per-joint RMSE, time minor
         return overall_rmse(closed_form_fitness(spec, p, t, target))
 
+    def sim_fitness(p):  # the squared error summed in the scan, no trajectory
+        return overall_rmse(simulate_fitness(spec, p, target))
+
     kernels = {
         "simulate_full": sim_full,
         "simulate_rmse": rmse(sim_full),
+        "simulate_fitness": sim_fitness,
         "closed_form_full": cf_full,
         "closed_form_rmse": rmse(cf_full),
         "fitness": fitness,

@@ -18,7 +18,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from onn_jax.network import NetworkSpec, ONNParams, _closed_form_jt, check_params
+from onn_jax import network
+from onn_jax.network import (
+    NetworkSpec,
+    NeuronInputs,
+    ONNParams,
+    _closed_form_jt,
+    check_params,
+)
 
 
 def joint_rmse(outputs: Array, y_teach: Array) -> Array:
@@ -45,6 +52,34 @@ def closed_form_fitness(
     for _ in batch:
         one = jax.vmap(one)
     return one(params)
+
+
+def simulate_fitness(
+    spec: NetworkSpec,
+    params: ONNParams,
+    y_teach: Array,
+    inputs: NeuronInputs | None = None,
+) -> Array:
+    """Per-joint RMSE of :func:`onn_jax.simulate` against ``y_teach (T, J)``,
+    ``batch + (J,)``, without storing the trajectory.
+
+    The squared errors ``(y_k - y_teach,k)^2`` of every step are summed in the
+    ``lax.scan`` carry, so memory is that of the states, ``O(batch J N)``, against
+    ``O(batch T J)`` for ``joint_rmse(simulate(...), y_teach)``; the values are the
+    same (float32 sums over T steps, relative differences of order 1e-6). ``inputs``
+    as :func:`onn_jax.simulate`, over the same ``T`` steps.
+    """
+    batch = check_params(spec, params)
+    y_teach = jnp.asarray(y_teach)
+    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
+        raise ValueError(
+            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
+        )
+    num_steps = y_teach.shape[0]
+    inputs, axes = network._check_inputs(spec, inputs, num_steps, batch)
+    params = ONNParams(*(jnp.asarray(x) for x in params))
+    y_teach = y_teach.astype(jnp.result_type(params.w))
+    return network._simulate_fitness_jit(spec, num_steps, axes, params, inputs, y_teach)
 
 
 def harmonic_fit(t, y, period: float, num_harmonics: int):

@@ -572,6 +572,29 @@ def _simulate_single(spec, num_steps, return_states, params, inputs):
     return out
 
 
+def _simulate_sse_single(spec, num_steps, params, inputs, y_teach):
+    """Per-joint RMSE ``(J,)`` of one simulated network against ``y_teach (T, J)``,
+    the squared error summed in the scan's carry (no trajectory is stored)."""
+
+    def body(carry, xs):
+        state, sse = carry
+        step_inputs, y_k = xs
+        err = network_output(spec, params, state) - y_k
+        return (network_step(spec, params, state, step_inputs), sse + err * err), None
+
+    sse0 = jnp.zeros(spec.num_joints, params.w.dtype)
+    carry = (network_init(spec, params), sse0)
+    (_, sse), _ = jax.lax.scan(body, carry, (inputs, y_teach), length=num_steps)
+    return jnp.sqrt(sse / num_steps)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _simulate_fitness_jit(spec, num_steps, input_axes, params, inputs, y_teach):
+    fn = functools.partial(_simulate_sse_single, spec, num_steps)
+    batch_dims = params.w.ndim - 2
+    return _batched(fn, batch_dims, (0, input_axes, None))(params, inputs, y_teach)
+
+
 def _simulate_impl(spec, num_steps, return_states, input_axes, params, inputs):
     fn = functools.partial(_simulate_single, spec, num_steps, return_states)
     batch_dims = params.w.ndim - 2

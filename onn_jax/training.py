@@ -271,8 +271,9 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
         return jax.vmap(joint)(y.T, has_edge, positions)
     # Particle i of every joint's swarm make network i; simulate all S networks.
     params = jax.vmap(functools.partial(assemble_params, spec), in_axes=1)(positions)
-    out = network._simulate_impl(spec, t.shape[0], False, None, params, None)
-    return jnp.sqrt(jnp.mean((out - y) ** 2, axis=1)).T  # (S, T, J) -> (J, S)
+    # The squared error is summed inside the scan: no (S, T, J) trajectory is stored.
+    fn = functools.partial(network._simulate_sse_single, spec, t.shape[0])
+    return jax.vmap(fn, in_axes=(0, None, None))(params, None, y).T  # (J, S)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))

@@ -1,12 +1,19 @@
-"""The swarm fitness (time as the minor axis) against the plain closed form."""
+"""The fast swarm fitnesses against the plain paths: the time-minor closed form, and
+the simulated RMSE summed in the scan."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import onn_jax as oj
 from onn_jax import natural_gradient as ng
-from onn_jax.fitness import closed_form_fitness, joint_rmse, overall_rmse
+from onn_jax.fitness import (
+    closed_form_fitness,
+    joint_rmse,
+    overall_rmse,
+    simulate_fitness,
+)
 
 
 def test_swarm_fitness_equals_the_rmse_of_closed_form():
@@ -41,3 +48,31 @@ def test_training_joint_output_equals_the_closed_form():
         )
         out = ng._joint_output(spec, block, shifts[j], t)
         np.testing.assert_allclose(out, full[:, j], atol=2e-5)
+
+
+def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
+    spec = oj.NetworkSpec.biped()
+    params = oj.init_params(jax.random.key(2), spec, (4, 2))
+    steps = 300
+    y = oj.closed_form(
+        spec, jax.tree.map(lambda x: x[0, 0], params), oj.time_grid(spec, steps)
+    )
+    # Inputs shared by the batch, and per network on one field, so coupling and
+    # perturbations both enter the scan.
+    pa = 0.3 * jax.random.normal(jax.random.key(3), (steps, 6, 3))
+    pc = 0.1 * jax.random.normal(jax.random.key(4), (4, 2, steps, 6, 3))
+    inputs = oj.NeuronInputs(pa=pa, pc=pc)
+    summed = simulate_fitness(spec, params, y, inputs)
+    stored = joint_rmse(oj.simulate(spec, params, steps, inputs), y)
+    assert summed.shape == (4, 2, spec.num_joints)
+    assert float(jnp.min(stored)) > 0.01  # the inputs moved the outputs off y
+    np.testing.assert_allclose(summed, stored, rtol=1e-5, atol=1e-7)
+    free = simulate_fitness(spec, params, y)
+    np.testing.assert_allclose(
+        free,
+        closed_form_fitness(spec, params, oj.time_grid(spec, steps), y),
+        rtol=1e-3,
+        atol=1e-5,
+    )
+    with pytest.raises(ValueError, match=r"y_teach must have shape \(T, 6\)"):
+        simulate_fitness(spec, params, y[:, :5])
