@@ -1,8 +1,8 @@
 """Cost of one NG-PSO generation against one swarm fitness evaluation, in one run.
 
 The training loop of :func:`onn_jax.train` (six per-joint swarms of ``P`` particles,
-together ``P`` biped networks; 1000 steps of 2 steady cycles of the built-in gait,
-float32). A generation is one iteration of the compiled chunk: the PSO move (with the
+together ``P`` biped networks; ``--cycles`` steady cycles of the built-in gait at 100
+samples a cycle, 10 by default for the issue's 1000 steps, float32). A generation is one iteration of the compiled chunk: the PSO move (with the
 natural-gradient term of Eq. 8 where the estimator has one), the swarm fitness of the
 moved particles, and the personal and global bests. It is timed as a chunk of
 ``--chunk`` iterations divided by ``--chunk``, against the swarm fitness alone on the
@@ -52,13 +52,14 @@ def main(argv=None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     parser.add_argument("--samples", type=int, nargs="*", default=[16, 32, 64])
     parser.add_argument("--episodes", type=int, nargs="*", default=[])
+    parser.add_argument("--cycles", type=int, default=10, help="gait cycles")
     parser.add_argument("--chunk", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
     gait = nao_walk()
-    t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, 2))
+    t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, args.cycles))
     spec = oj.NetworkSpec.biped()
     base = tr.TrainConfig()
     bounds = tr.joint_bounds(spec, y, tr.frequency_bands(spec, base, t, y, gait.period))

@@ -1,0 +1,210 @@
+"""The README's performance table, generated from the committed JSON in ``results/``.
+
+Every row names the card, the sizes, the figure and its ratio to the peer or target it
+is measured against, and the JSON file it came from. Rows whose JSON is missing (a GPU
+run not made yet) are left out. ``--write README.md`` replaces the text between the
+``<!-- perf-table -->`` and ``<!-- /perf-table -->`` markers; without it the table is
+printed. ``tests/test_benchmarks.py`` checks that the README matches.
+
+    python benchmarks/perf_table.py [--write README.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+RESULTS = os.path.join(HERE, "results")
+ENGINE = {"cpu": "MuJoCo C engine", "mjx": "MJX"}
+START, END = "<!-- perf-table -->", "<!-- /perf-table -->"
+
+
+def _files(prefix):
+    for path in sorted(glob.glob(os.path.join(RESULTS, f"{prefix}_*.json"))):
+        with open(path) as f:
+            data = json.load(f)
+        env = data["environment"]
+        card = env["device_kind"] if env["backend"] == "gpu" else "2-core CPU"
+        yield card, os.path.relpath(path, os.path.dirname(HERE)), data
+
+
+def _find(rows, **match):
+    for r in rows:
+        if all(r.get(k) == v for k, v in match.items()):
+            return r
+    return None
+
+
+def _sci(x):
+    return f"{x:.2g}" if x < 1e3 else f"{x:.2e}".replace("e+0", "e").replace("e+", "e")
+
+
+def throughput_rows():
+    out = []
+    for card, path, data in _files("simulate"):
+        ref = data.get("reference_naive_scan_neuron_steps_per_s", {})
+        naive = ref.get("H100") if "gpu" in data["environment"]["backend"] else None
+        naive = naive or ref.get("cpu (2 cores)")
+        sizes = sorted({r["particles"] for r in data["results"]})
+        big = 4096 if data["environment"]["backend"] == "cpu" else sizes[-1]
+        for kernel, what in (
+            ("fitness", "swarm fitness (closed form, time minor)"),
+            ("closed_form_rmse", "closed form + RMSE"),
+            ("simulate_fitness", "simulate, error summed in the scan"),
+            ("simulate_rmse", "simulate (Euler scan) + RMSE"),
+        ):
+            r = _find(data["results"], kernel=kernel, particles=big)
+            if r is None:
+                continue
+            rate = r["neuron_steps_per_s"]
+            out.append(
+                (
+                    what,
+                    card,
+                    f"{big} particles x {data['steps']} steps",
+                    f"{_sci(rate)} neuron-steps/s",
+                    f"{rate / naive:.0f}x the naive scan ({_sci(naive)})",
+                    path,
+                )
+            )
+    return out
+
+
+def generation_rows():
+    out = []
+    for card, path, data in _files("generation"):
+        for r in data["results"]:
+            if r["kernel"] == "fitness" or r["particles"] != 4096:
+                continue
+            out.append(
+                (
+                    f"NG-PSO generation, estimator `{r['kernel']}`",
+                    card,
+                    f"4096 particles x 6 joints, {data['steps']} steps",
+                    f"{r['generation_s'] * 1e3:.1f} ms",
+                    f"{r['ratio_to_fitness']:.1f}x one swarm fitness (target <= 3x)",
+                    path,
+                )
+            )
+    return out
+
+
+def time_to_target_rows():
+    out = []
+    names = {
+        "onn_jax_pso": "onn_jax PSO",
+        "onn_jax_ngpso": "onn_jax NG-PSO (exact)",
+        "onn_jax_ngpso_sampled": "onn_jax NG-PSO (32 sampled steps)",
+        "evosax_pso": "evosax PSO",
+        "pyswarms_gbest": "PySwarms GlobalBestPSO",
+    }
+    for card, path, data in _files("time_to_target"):
+        rows = data["results"]
+        sizes = sorted({r["particles"] for r in rows})
+        size = 4096 if 4096 in sizes else sizes[-1]
+        ref = _find(rows, method="onn_jax_pso", particles=size)
+        for method, label in names.items():
+            r = _find(rows, method=method, particles=size)
+            if r is None:
+                continue
+            secs = r["seconds_to_target"]
+            figure = "not in 300 iterations" if secs is None else f"{secs:.3g} s"
+            ratio = ""
+            if secs is not None and ref and ref["seconds_to_target"]:
+                ratio = f"{secs / ref['seconds_to_target']:.1f}x onn_jax PSO"
+            out.append(
+                (
+                    f"time to RMSE < 0.05 rad, {label}",
+                    card,
+                    f"{size} particles",
+                    figure,
+                    ratio,
+                    path,
+                )
+            )
+    return out
+
+
+def mjx_rows():
+    out = []
+    for card, path, data in _files("mjx"):
+        for r in data["results"]:
+            if r["backend_engine"] != "mjx" or r["rollouts"] < 16384:
+                continue
+            rate = r["physics_steps_per_s"]
+            out.append(
+                (
+                    "MJX biped rollouts, closed loop",
+                    card,
+                    f"{r['rollouts']} rollouts",
+                    f"{_sci(rate)} physics steps/s",
+                    f"{rate / 1e7:.2f}x the 1e7 goal",
+                    path,
+                )
+            )
+    return out
+
+
+def walker_rows():
+    out = []
+    for card, path, data in _files("walker"):
+        for r in data["results"]:
+            if r["test"] != "push" or r["open_loop"]:
+                continue
+            out.append(
+                (
+                    f"pushes up to {r['max_force_n']:g} N, 0.1 s: rollouts walking",
+                    f"{card}, {ENGINE[data['backend_engine']]}",
+                    f"{r['rollouts']} rollouts of 20 s",
+                    f"{100 * r['share_walking']:.1f}%",
+                    "goal 90%",
+                    path,
+                )
+            )
+    return out
+
+
+def table() -> str:
+    rows = (
+        throughput_rows()
+        + generation_rows()
+        + time_to_target_rows()
+        + mjx_rows()
+        + walker_rows()
+    )
+    lines = [
+        "| measure | card | size | figure | against | JSON |",
+        "|---|---|---|---:|---|---|",
+    ]
+    lines += ["| " + " | ".join(r[:5]) + f" | `{r[5]}` |" for r in rows]
+    return "\n".join(lines)
+
+
+def replace_between_markers(text: str, body: str) -> str:
+    if START not in text or END not in text:
+        raise ValueError(f"the file lacks the {START} ... {END} markers")
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{START}\n{body}\n{END}{tail}"
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", default=None, help="a file with the markers")
+    args = parser.parse_args(argv)
+    body = table()
+    if args.write is None:
+        print(body)
+        return
+    with open(args.write) as f:
+        text = f.read()
+    with open(args.write, "w") as f:
+        f.write(replace_between_markers(text, body))
+    print(f"updated {args.write}")
+
+
+if __name__ == "__main__":
+    main()

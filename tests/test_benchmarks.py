@@ -1,0 +1,76 @@
+"""The benchmark reporting tools: the README's performance table is the one generated
+from the committed JSON, and the scaling plots draw from any results directory."""
+
+import importlib.util
+import json
+import os
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def load(name):
+    path = os.path.join(ROOT, "benchmarks", f"{name}.py")
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_readme_performance_table_is_generated_from_the_committed_json():
+    perf = load("perf_table")
+    with open(os.path.join(ROOT, "README.md")) as f:
+        readme = f.read()
+    body = perf.table()
+    assert body.count("\n") >= 10  # rows from every committed benchmark
+    assert perf.replace_between_markers(readme, body) == readme, (
+        "README.md's performance table is stale: run "
+        "python benchmarks/perf_table.py --write README.md"
+    )
+    for line in body.splitlines()[2:]:
+        path = line.rsplit("`", 2)[-2]
+        assert os.path.exists(os.path.join(ROOT, path)), path
+    with pytest.raises(ValueError, match="markers"):
+        perf.replace_between_markers("no markers here", body)
+
+
+def test_scaling_plots_are_drawn_from_a_results_directory(tmp_path):
+    plot = load("plot_scaling")
+    env = {"backend": "cpu", "device_kind": "cpu"}
+    rows = [
+        {
+            "sweep": "particles",
+            "kernel": "fitness",
+            "particles": p,
+            "neuron_steps_per_s": 1e9,
+            "temp_bytes": 4 * p * 6000,
+        }
+        for p in (64, 1024)
+    ]
+    rows += [
+        {
+            "sweep": "steps",
+            "kernel": "fitness",
+            "particles": 64,
+            "steps": s,
+            "run_s_median": s * 1e-6,
+        }
+        for s in (100, 200)
+    ]
+    rows += [
+        {
+            "sweep": "ng_params",
+            "kernel": "ng_dense",
+            "num_params": d,
+            "us_per_particle": d**2,
+        }
+        for d in (27, 63)
+    ]
+    with open(tmp_path / "scaling_cpu_cpu.json", "w") as f:
+        json.dump({"environment": env, "results": rows}, f)
+    plot.main(["--results", str(tmp_path)])
+    for name in ("particles", "steps", "neurons", "ng_params"):
+        assert (tmp_path / f"scaling_{name}.png").stat().st_size > 1000
+    with pytest.raises(SystemExit, match="no scaling"):
+        plot.main(["--results", str(tmp_path / "empty")])
