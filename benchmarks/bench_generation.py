@@ -2,9 +2,10 @@
 
 The training loop of :func:`onn_jax.train` (six per-joint swarms of ``P`` particles,
 together ``P`` biped networks; ``--cycles`` steady cycles of the built-in gait at 100
-samples a cycle, 10 by default for the issue's 1000 steps, float32). A generation is one iteration of the compiled chunk: the PSO move (with the
-natural-gradient term of Eq. 8 where the estimator has one), the swarm fitness of the
-moved particles, and the personal and global bests. It is timed as a chunk of
+samples a cycle, 10 by default for the issue's 1000 steps, float32). A generation is
+one iteration of the compiled chunk: the PSO move (with the natural-gradient term of
+Eq. 8 where the estimator has one), the swarm fitness of the moved particles, and the
+personal and global bests. It is timed as a chunk of
 ``--chunk`` iterations divided by ``--chunk``, against the swarm fitness alone on the
 same positions (the closed form of Eq. 11 and its RMSE, every joint):
 

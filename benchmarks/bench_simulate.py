@@ -7,8 +7,9 @@ nothing of size P T leaves the kernel). A fifth kernel, ``fitness``, is
 :func:`onn_jax.fitness.closed_form_fitness`, the swarm fitness that training calls,
 which computes with time as the minor axis, and a sixth, ``simulate_fitness``, is
 :func:`onn_jax.fitness.simulate_fitness`, the scan that sums the squared error in its
-carry instead of storing the trajectory. Throughput is neuron-steps per second,
-``P T J N / run time``; compile time is reported apart. Results go to
+carry instead of storing the trajectory (``_unroll8``: eight steps a loop
+iteration). Throughput is neuron-steps per second, ``P T J N / run time``; compile
+time is reported apart. Results go to
 ``benchmarks/results/simulate_<backend>_<device>.json``.
 
     python benchmarks/bench_simulate.py [--sizes 256 1024 ...] [--steps 1000]
@@ -62,10 +63,14 @@ def main(argv=None) -> None:
     def sim_fitness(p):  # the squared error summed in the scan, no trajectory
         return overall_rmse(simulate_fitness(spec, p, target))
 
+    def sim_fitness_unrolled(p):  # 8 steps a loop iteration, for the GPU's fusion
+        return overall_rmse(simulate_fitness(spec, p, target, unroll=8))
+
     kernels = {
         "simulate_full": sim_full,
         "simulate_rmse": rmse(sim_full),
         "simulate_fitness": sim_fitness,
+        "simulate_fitness_unroll8": sim_fitness_unrolled,
         "closed_form_full": cf_full,
         "closed_form_rmse": rmse(cf_full),
         "fitness": fitness,

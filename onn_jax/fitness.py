@@ -59,6 +59,8 @@ def simulate_fitness(
     params: ONNParams,
     y_teach: Array,
     inputs: NeuronInputs | None = None,
+    *,
+    unroll: int = 1,
 ) -> Array:
     """Per-joint RMSE of :func:`onn_jax.simulate` against ``y_teach (T, J)``,
     ``batch + (J,)``, without storing the trajectory.
@@ -67,7 +69,9 @@ def simulate_fitness(
     ``lax.scan`` carry, so memory is that of the states, ``O(batch J N)``, against
     ``O(batch T J)`` for ``joint_rmse(simulate(...), y_teach)``; the values are the
     same (float32 sums over T steps, relative differences of order 1e-6). ``inputs``
-    as :func:`onn_jax.simulate`, over the same ``T`` steps.
+    as :func:`onn_jax.simulate`, over the same ``T`` steps. ``unroll`` steps of the
+    scan form one loop iteration (``lax.scan``'s ``unroll``): on a GPU that lets XLA
+    fuse several steps into one kernel, on the CPU it was slower (1 is the default).
     """
     batch = check_params(spec, params)
     y_teach = jnp.asarray(y_teach)
@@ -79,7 +83,11 @@ def simulate_fitness(
     inputs, axes = network._check_inputs(spec, inputs, num_steps, batch)
     params = ONNParams(*(jnp.asarray(x) for x in params))
     y_teach = y_teach.astype(jnp.result_type(params.w))
-    return network._simulate_fitness_jit(spec, num_steps, axes, params, inputs, y_teach)
+    if isinstance(unroll, bool) or int(unroll) != unroll or unroll < 1:
+        raise ValueError(f"unroll must be a positive integer, got {unroll!r}")
+    return network._simulate_fitness_jit(
+        spec, num_steps, axes, int(unroll), params, inputs, y_teach
+    )
 
 
 def harmonic_fit(t, y, period: float, num_harmonics: int):

@@ -572,7 +572,7 @@ def _simulate_single(spec, num_steps, return_states, params, inputs):
     return out
 
 
-def _simulate_sse_single(spec, num_steps, params, inputs, y_teach):
+def _simulate_sse_single(spec, num_steps, params, inputs, y_teach, unroll=1):
     """Per-joint RMSE ``(J,)`` of one simulated network against ``y_teach (T, J)``,
     the squared error summed in the scan's carry (no trajectory is stored)."""
 
@@ -584,13 +584,15 @@ def _simulate_sse_single(spec, num_steps, params, inputs, y_teach):
 
     sse0 = jnp.zeros(spec.num_joints, params.w.dtype)
     carry = (network_init(spec, params), sse0)
-    (_, sse), _ = jax.lax.scan(body, carry, (inputs, y_teach), length=num_steps)
+    (_, sse), _ = jax.lax.scan(
+        body, carry, (inputs, y_teach), length=num_steps, unroll=unroll
+    )
     return jnp.sqrt(sse / num_steps)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _simulate_fitness_jit(spec, num_steps, input_axes, params, inputs, y_teach):
-    fn = functools.partial(_simulate_sse_single, spec, num_steps)
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _simulate_fitness_jit(spec, num_steps, input_axes, unroll, params, inputs, y_teach):
+    fn = functools.partial(_simulate_sse_single, spec, num_steps, unroll=unroll)
     batch_dims = params.w.ndim - 2
     return _batched(fn, batch_dims, (0, input_axes, None))(params, inputs, y_teach)
 

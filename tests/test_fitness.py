@@ -67,6 +67,8 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
     assert summed.shape == (4, 2, spec.num_joints)
     assert float(jnp.min(stored)) > 0.01  # the inputs moved the outputs off y
     np.testing.assert_allclose(summed, stored, rtol=1e-5, atol=1e-7)
+    unrolled = simulate_fitness(spec, params, y, inputs, unroll=7)  # 300 = 42 x 7 + 6
+    np.testing.assert_allclose(unrolled, stored, rtol=1e-5, atol=1e-7)
     free = simulate_fitness(spec, params, y)
     np.testing.assert_allclose(
         free,
@@ -76,3 +78,5 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
     )
     with pytest.raises(ValueError, match=r"y_teach must have shape \(T, 6\)"):
         simulate_fitness(spec, params, y[:, :5])
+    with pytest.raises(ValueError, match="unroll must be a positive integer"):
+        simulate_fitness(spec, params, y, unroll=0)
