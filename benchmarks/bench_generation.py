@@ -59,7 +59,7 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
-    gait = nao_walk()
+    gait = nao_walk(num_cycles=args.cycles + 2)  # steady cycles between transients
     t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, args.cycles))
     spec = oj.NetworkSpec.biped()
     base = tr.TrainConfig()

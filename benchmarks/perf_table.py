@@ -101,6 +101,7 @@ def time_to_target_rows():
         "evosax_pso": "evosax PSO",
         "pyswarms_gbest": "PySwarms GlobalBestPSO",
     }
+    shown = set()  # (card, method): a later run adds only the methods not yet shown
     for card, path, data in _files("time_to_target"):
         rows = data["results"]
         sizes = sorted({r["particles"] for r in rows})
@@ -108,8 +109,9 @@ def time_to_target_rows():
         ref = _find(rows, method="onn_jax_pso", particles=size)
         for method, label in names.items():
             r = _find(rows, method=method, particles=size)
-            if r is None:
+            if r is None or (card, method) in shown:
                 continue
+            shown.add((card, method))
             secs = r["seconds_to_target"]
             figure = "not in 300 iterations" if secs is None else f"{secs:.3g} s"
             ratio = ""
