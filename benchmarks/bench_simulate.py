@@ -8,7 +8,9 @@ nothing of size P T leaves the kernel). A fifth kernel, ``fitness``, is
 which computes with time as the minor axis, and a sixth, ``simulate_fitness``, is
 :func:`onn_jax.fitness.simulate_fitness`, the scan that sums the squared error in its
 carry instead of storing the trajectory (``_unroll8``: eight steps a loop
-iteration). Throughput is neuron-steps per second, ``P T J N / run time``; compile
+iteration). On a GPU, ``simulate_fitness_pallas_b<block>`` is the fused Pallas kernel
+of :mod:`onn_jax.fused` with ``block`` particles a program. Throughput is
+neuron-steps per second, ``P T J N / run time``; compile
 time is reported apart. Results go to
 ``benchmarks/results/simulate_<backend>_<device>.json``.
 
@@ -75,12 +77,24 @@ def main(argv=None) -> None:
         "closed_form_rmse": rmse(cf_full),
         "fitness": fitness,
     }
+    if jax.default_backend() == "gpu":  # interpreted elsewhere: a check, not a speed
+        from onn_jax.fused import simulate_fitness_fused
+
+        for block in (128, 256):
+            kernels[f"simulate_fitness_pallas_b{block}"] = lambda p, block=block: (
+                overall_rmse(simulate_fitness_fused(spec, p, target, block=block))
+            )
     rows = []
     for size in args.sizes:
         params = oj.init_params(jax.random.key(0), spec, (size,))
         work = size * args.steps * spec.num_neurons
         for name, fn in kernels.items():
-            timing = time_jitted(fn, params, repeats=args.repeats)
+            try:
+                timing = time_jitted(fn, params, repeats=args.repeats)
+            except Exception as err:  # a kernel that fails to lower is a result too
+                rows.append({"kernel": name, "particles": size, "error": repr(err)})
+                print(f"{name:18s} P={size:7d} failed: {err!r}"[:400], flush=True)
+                continue
             rate = work / timing["run_s_median"]
             rows.append(
                 {

@@ -55,9 +55,11 @@ def throughput_rows():
             ("closed_form_rmse", "closed form + RMSE"),
             ("simulate_fitness", "simulate, error summed in the scan"),
             ("simulate_rmse", "simulate (Euler scan) + RMSE"),
+            ("simulate_fitness_pallas_b128", "simulate, fused Pallas kernel"),
+            ("simulate_fitness_pallas_b256", "simulate, fused Pallas kernel (256)"),
         ):
             r = _find(data["results"], kernel=kernel, particles=big)
-            if r is None:
+            if r is None or "neuron_steps_per_s" not in r:
                 continue
             rate = r["neuron_steps_per_s"]
             out.append(

@@ -80,3 +80,24 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
         simulate_fitness(spec, params, y[:, :5])
     with pytest.raises(ValueError, match="unroll must be a positive integer"):
         simulate_fitness(spec, params, y, unroll=0)
+
+
+@pytest.mark.parametrize("preset", ["biped", "biped_master"])
+def test_fused_pallas_fitness_equals_the_scan_in_interpret_mode(preset):
+    """The Pallas kernel (interpreted on the CPU) against the XLA scan: same sums."""
+    from onn_jax.fused import simulate_fitness_fused
+
+    spec = getattr(oj.NetworkSpec, preset)()
+    params = oj.init_params(jax.random.key(5), spec, (3, 5))  # 15: padded to 16
+    steps = 40
+    y = oj.closed_form(
+        spec, jax.tree.map(lambda x: x[0, 0], params), oj.time_grid(spec, steps)
+    )
+    y = y + 0.05 * jnp.sin(jnp.arange(steps))[:, None]
+    fused = simulate_fitness_fused(spec, params, y, block=8, interpret=True)
+    assert fused.shape == (3, 5, spec.num_joints)
+    np.testing.assert_allclose(fused, simulate_fitness(spec, params, y), rtol=1e-6)
+    with pytest.raises(ValueError, match="power of two"):
+        simulate_fitness_fused(spec, params, y, block=12)
+    with pytest.raises(ValueError, match=r"y_teach must have shape"):
+        simulate_fitness_fused(spec, params, y[:, :2])
