@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# The GPU benchmark suite, sized for one call of the device machine (about 8 minutes on an
-# H100): bash benchmarks/gpu_suite.sh OUT_DIR. Each step is time-boxed, so that one slow
-# step cannot take the others' results with it; the JSON lands in OUT_DIR (commit it to
-# benchmarks/results/). MuJoCo needs no GL here.
+# The GPU benchmark suite, in two parts that each fit one call of the device machine (under 10
+# minutes): bash benchmarks/gpu_suite.sh OUT_DIR a, then ... b. Part a: swarm throughput, the
+# NG-PSO generation and the scaling sweeps; part b: natural gradients, time to target, MJX and
+# the walker. Each step is time-boxed, so that one slow step cannot take the others' results
+# with it; the JSON lands in OUT_DIR (commit it to benchmarks/results/). MuJoCo needs no GL.
 set -u
-out=${1:?usage: gpu_suite.sh OUT_DIR}
+out=${1:?usage: gpu_suite.sh OUT_DIR a|b}
+part=${2:?usage: gpu_suite.sh OUT_DIR a|b}
 mkdir -p "$out"
 export MUJOCO_GL=disable
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
@@ -15,13 +17,17 @@ step() {  # step SECONDS NAME ARGS...: run one benchmark, log it, never stop the
   timeout "$limit" python3 "$@" --out "$out" >>"$out/suite.log" 2>&1 \
     || echo "$name: exit $?" | tee -a "$out/suite.log"
 }
-step 90 simulate benchmarks/bench_simulate.py --sizes 4096 65536 262144 1048576
-step 90 generation benchmarks/bench_generation.py --sizes 4096 65536 262144 --samples 16 32
-step 120 natural_gradient benchmarks/bench_natural_gradient.py \
-  --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
-  --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096
-step 90 scaling benchmarks/bench_scaling.py --run-max 1048576 --fixed 65536 --ng-size 4096
-step 120 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
-  --skip numpy_algorithm1 pyswarms_gbest
-step 60 mjx benchmarks/bench_mjx.py --sizes 16384 65536
+if [ "$part" = a ]; then
+  step 150 simulate benchmarks/bench_simulate.py --sizes 4096 65536 262144
+  step 200 generation benchmarks/bench_generation.py --sizes 4096 262144 --samples 16 32
+  step 180 scaling benchmarks/bench_scaling.py --run-max 1048576 --fixed 65536 --ng-size 4096
+else
+  step 150 natural_gradient benchmarks/bench_natural_gradient.py \
+    --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
+    --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096
+  step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
+    --skip numpy_algorithm1 pyswarms_gbest
+  step 120 mjx benchmarks/bench_mjx.py --sizes 16384 65536
+  step 100 walker benchmarks/eval_walker.py --backend mjx
+fi
 tail -n 3 "$out/suite.log"
