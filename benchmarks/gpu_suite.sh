@@ -1,33 +1,37 @@
 #!/usr/bin/env bash
-# The GPU benchmark suite, in two parts that each fit one call of the device machine (under 10
-# minutes): bash benchmarks/gpu_suite.sh OUT_DIR a, then ... b. Part a: swarm throughput, the
-# NG-PSO generation and the scaling sweeps; part b: natural gradients, time to target, MJX and
-# the walker. Each step is time-boxed, so that one slow step cannot take the others' results
+# The GPU benchmark suite, in three parts that each fit one call of the device machine (under
+# 10 minutes): bash benchmarks/gpu_suite.sh OUT_DIR a, then ... b, then ... c. Part a: swarm
+# throughput, the NG-PSO generation and the scaling sweeps; part b: natural gradients, time to
+# target and MJX throughput; part c: MJX solver settings and the walker's goals. Each step is time-boxed, so that one slow step cannot take the others' results
 # with it; the JSON lands in OUT_DIR (commit it to benchmarks/results/). MuJoCo needs no GL.
 set -u
-out=${1:?usage: gpu_suite.sh OUT_DIR a|b}
-part=${2:?usage: gpu_suite.sh OUT_DIR a|b}
+out=${1:?usage: gpu_suite.sh OUT_DIR a|b|c}
+part=${2:?usage: gpu_suite.sh OUT_DIR a|b|c}
 mkdir -p "$out"
 export MUJOCO_GL=disable
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$out/gpu.txt"
-step() {  # step SECONDS NAME ARGS...: run one benchmark, log it, never stop the suite
+step() {  # step SECONDS NAME ARGS...: run one benchmark into OUT_DIR/NAME, never stop
   local limit=$1 name=$2
   shift 2
   echo "== $name" | tee -a "$out/suite.log"
-  timeout "$limit" python3 "$@" --out "$out" >>"$out/suite.log" 2>&1 \
+  timeout "$limit" python3 "$@" --out "$out/$name" >>"$out/suite.log" 2>&1 \
     || echo "$name: exit $?" | tee -a "$out/suite.log"
 }
 if [ "$part" = a ]; then
   step 150 simulate benchmarks/bench_simulate.py --sizes 4096 65536 262144
   step 200 generation benchmarks/bench_generation.py --sizes 4096 262144 --samples 16 32
   step 180 scaling benchmarks/bench_scaling.py --run-max 1048576 --fixed 65536 --ng-size 4096
-else
+elif [ "$part" = b ]; then
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
     --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096
   step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
     --skip numpy_algorithm1 pyswarms_gbest
   step 120 mjx benchmarks/bench_mjx.py --sizes 16384 65536
-  step 100 walker benchmarks/eval_walker.py --backend mjx
+else
+  step 120 mjx_cg benchmarks/bench_mjx.py --sizes 16384 65536 --solver CG
+  step 120 mjx_newton_2_4 benchmarks/bench_mjx.py --sizes 16384 65536 \
+    --iterations 2 --ls-iterations 4
+  step 150 walker benchmarks/eval_walker.py --backend mjx
 fi
 tail -n 3 "$out/suite.log"
