@@ -113,13 +113,14 @@ def _train(args: argparse.Namespace) -> int:
         estimator=args.estimator,
         sigma=args.sigma,
         fitness="simulate" if args.fitness == "simulate" else "closed_form",
+        fisher_samples=args.fisher_samples,
     )
     c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[args.estimator]
     c3 = c3 if args.c3 is None else args.c3
     hp = PSOHyperparams.paper(c3=c3) if args.pso == "paper" else None
     hp = hp or PSOHyperparams.constriction(c3=c3)
     if args.ablation == "pso":  # plain PSO: no natural-gradient term
-        config = dataclasses.replace(config, estimator="none")
+        config = dataclasses.replace(config, estimator="none", fisher_samples=None)
         hp = hp._replace(c3=0.0)
     elif args.ablation == "ng-only":  # one particle, natural-gradient steps only
         if args.estimator == "none":
@@ -194,6 +195,7 @@ def _train(args: argparse.Namespace) -> int:
             "stages": stages,
             "target_rmse": args.target,
             "estimator": args.estimator,
+            "fisher_samples": args.fisher_samples,
             "sigma": args.sigma,
             "pso": args.pso,
             "ablation": args.ablation,
@@ -387,6 +389,7 @@ def _sweep(args: argparse.Namespace) -> int:
         stages=_parse_stages(args.stages),
         estimator=args.estimator,
         sigma=args.sigma,
+        fisher_samples=args.fisher_samples,
     )
     grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
     rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
@@ -526,6 +529,14 @@ def _add_training_arguments(parser, *, out: str, particles: int, stages: str) ->
         help="natural gradient term: exact, sampled eNAC, or none (plain PSO)",
     )
     parser.add_argument("--sigma", type=float, default=0.1, help="policy std (rad)")
+    parser.add_argument(
+        "--fisher-samples",
+        type=int,
+        default=None,
+        metavar="K",
+        help="exact estimator from K stratified time steps a generation (about T / K "
+        "times cheaper; default: every step)",
+    )
     parser.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
 
 

@@ -225,6 +225,9 @@ def test_cli_train_bad_input_exits_nonzero_without_traceback(tmp_path, capsys):
     assert "missing" in capsys.readouterr().err
     assert cli.main(["train", "--particles", "0", "--out", str(tmp_path)]) == 2
     assert cli.main(["train", "--stages", "neurons", "--out", str(tmp_path)]) == 2
+    out = str(tmp_path)
+    assert cli.main(["train", "--fisher-samples", "5", "--out", out]) == 2
+    assert "fisher_samples = 5 needs" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main(["train", "--estimator", "sgd"])
 
