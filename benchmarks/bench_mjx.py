@@ -12,7 +12,6 @@ Results go to ``benchmarks/results/mjx_<backend>_<device>.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -43,11 +42,9 @@ def main(argv=None) -> None:
 
     spec = oj.NetworkSpec.biped()
     params, gains = walker_params()
-    model = BipedConfig(solver=args.solver)
-    model = dataclasses.replace(
-        model,
-        iterations=args.iterations or model.iterations,
-        ls_iterations=args.ls_iterations or model.ls_iterations,
+    solver = {"iterations": args.iterations, "ls_iterations": args.ls_iterations}
+    model = BipedConfig(
+        solver=args.solver, **{k: v for k, v in solver.items() if v is not None}
     )
     config = RolloutConfig(model=model)
     biped = make_biped(oj.closed_form(spec, params, jnp.zeros(1))[0], config)

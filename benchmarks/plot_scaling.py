@@ -51,6 +51,19 @@ def legend(ax):
         ax.text(0.5, 0.5, "no results", transform=ax.transAxes, ha="center")
 
 
+def finish(fig, ax, out, xlabel, ylabel, xbase=10):
+    """Log-log axes, labels, grid and legend; save ``fig`` to ``out`` and close it."""
+    ax.set_xscale("log", base=xbase)
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    legend(ax)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
 def rows_of(results, sweep, kernel):
     return [r for r in results if r["sweep"] == sweep and r["kernel"] == kernel]
 
@@ -112,15 +125,7 @@ def plot_fixed(runs, sweep, key, xlabel, out):
                     style,
                     label=f"{kernel}, {label}, {rows[0]['particles']} particles",
                 )
-    ax.set_xscale("log", base=2)
-    ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel("run time (ms)")
-    ax.grid(alpha=0.3)
-    legend(ax)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    finish(fig, ax, out, xlabel, "run time (ms)", xbase=2)
 
 
 def plot_ng(runs, out):
@@ -143,15 +148,13 @@ def plot_ng(runs, out):
                         lw=1,
                         label=f"d^{power} slope" if label == runs[0][0] else None,
                     )
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("parameters d (biped, 1 to 6 neurons a joint)")
-    ax.set_ylabel("exact natural gradient, us / particle")
-    ax.grid(alpha=0.3)
-    legend(ax)
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    finish(
+        fig,
+        ax,
+        out,
+        "parameters d (biped, 1 to 6 neurons a joint)",
+        "exact natural gradient, us / particle",
+    )
 
 
 def main(argv=None) -> None:

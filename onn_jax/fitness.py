@@ -54,6 +54,16 @@ def closed_form_fitness(
     return one(params)
 
 
+def check_teaching_signal(spec: NetworkSpec, y_teach) -> Array:
+    """``y_teach`` as an array, or a ValueError naming the expected ``(T, J)``."""
+    y_teach = jnp.asarray(y_teach)
+    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
+        raise ValueError(
+            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
+        )
+    return y_teach
+
+
 def simulate_fitness(
     spec: NetworkSpec,
     params: ONNParams,
@@ -74,17 +84,13 @@ def simulate_fitness(
     fuse several steps into one kernel, on the CPU it was slower (1 is the default).
     """
     batch = check_params(spec, params)
-    y_teach = jnp.asarray(y_teach)
-    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
-        raise ValueError(
-            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
-        )
+    y_teach = check_teaching_signal(spec, y_teach)
+    if isinstance(unroll, bool) or int(unroll) != unroll or unroll < 1:
+        raise ValueError(f"unroll must be a positive integer, got {unroll!r}")
     num_steps = y_teach.shape[0]
     inputs, axes = network._check_inputs(spec, inputs, num_steps, batch)
     params = ONNParams(*(jnp.asarray(x) for x in params))
     y_teach = y_teach.astype(jnp.result_type(params.w))
-    if isinstance(unroll, bool) or int(unroll) != unroll or unroll < 1:
-        raise ValueError(f"unroll must be a positive integer, got {unroll!r}")
     return network._simulate_fitness_jit(
         spec, num_steps, axes, int(unroll), params, inputs, y_teach
     )

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from onn_jax import network
+from onn_jax.fitness import check_teaching_signal
 from onn_jax.network import NetworkSpec, ONNParams, check_params
 from onn_jax.neuron import o_function
 
@@ -151,11 +152,7 @@ def simulate_fitness_fused(
     interprets everywhere but on a GPU. float32 only.
     """
     batch = check_params(spec, params)
-    y_teach = jnp.asarray(y_teach, jnp.float32)
-    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
-        raise ValueError(
-            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
-        )
+    y_teach = check_teaching_signal(spec, y_teach).astype(jnp.float32)
     if block < 1 or block & (block - 1):
         raise ValueError(f"block must be a power of two, got {block}")
     if interpret is None:
