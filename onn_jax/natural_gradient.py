@@ -131,11 +131,56 @@ def psd_solve(matrix: Array, rhs: Array) -> Array:
     and two batched factorisations that XLA schedules at once (the two sides of a
     vmapped fallback, the blocks of several joints) can each wait on that pool for
     ever. On the 2-core CI machine a 1024-particle swarm hung about half the time
-    (``benchmarks/repro_large_swarm_hang.py``). The loop below is plain fused
-    arithmetic and holds no thread. Cost ``O(d^3)`` in d sequential steps.
+    (``benchmarks/repro_large_swarm_hang.py``). The loops below are plain fused
+    arithmetic and hold no thread. Cost ``O(d^3)`` in d sequential steps; up to
+    ``d = 16`` the same arithmetic is unrolled (:func:`_psd_solve_unrolled`).
     """
+    if matrix.shape[-1] <= _UNROLL_MAX:
+        return _psd_solve_unrolled(matrix, rhs)
     low, keep = _cholesky(matrix)
     return _solve_triangular_pair(low, keep, rhs)
+
+
+# Up to this size psd_solve is unrolled into scalar arithmetic (about d^3 / 3 multiply-
+# adds in the graph); above it the d-step loops keep the graph small.
+_UNROLL_MAX = 16
+
+
+def _psd_solve_unrolled(matrix: Array, rhs: Array) -> Array:
+    """:func:`psd_solve` unrolled over the entries, for small static ``d``.
+
+    The same factorisation, pivot rule and triangular solves as the loops, written
+    entry by entry: under vmap every entry is a vector over the batch, so the solve
+    is elementwise arithmetic that XLA fuses. The loops' batched ``(d, d)`` products
+    and column updates cost about 3 times more for a swarm of 11 x 11 Fisher blocks
+    on the CPU (``benchmarks/bench_generation.py``).
+    """
+    d = matrix.shape[-1]
+    a = [[matrix[..., i, j] for j in range(d)] for i in range(d)]
+    eps = jnp.finfo(matrix.dtype).eps
+    tol = eps * functools.reduce(jnp.maximum, [jnp.abs(a[i][i]) for i in range(d)])
+    low = [[None] * d for _ in range(d)]  # low[i][j], i >= j
+    keep, diag = [], []
+    for j in range(d):
+        pivot = a[j][j] - sum((low[j][k] ** 2 for k in range(j)), 0.0)
+        ok = pivot > tol
+        # A dependent column (pivot <= tol) stays zero, as in _cholesky.
+        inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, pivot, 1.0)), 0.0)
+        low[j][j] = pivot * inv
+        for i in range(j + 1, d):
+            v = a[i][j] - sum((low[i][k] * low[j][k] for k in range(j)), 0.0)
+            low[i][j] = v * inv
+        keep.append(ok)
+        diag.append(jnp.where(ok, low[j][j], 1.0))
+    y = []
+    for j in range(d):
+        v = rhs[..., j] - sum((low[j][k] * y[k] for k in range(j)), 0.0)
+        y.append(jnp.where(keep[j], v / diag[j], 0.0))
+    x = [None] * d
+    for j in reversed(range(d)):
+        v = y[j] - sum((low[i][j] * x[i] for i in range(j + 1, d)), 0.0)
+        x[j] = jnp.where(keep[j], v / diag[j], 0.0)
+    return jnp.stack(x, axis=-1)
 
 
 def _jacobian(mean_fn, theta):

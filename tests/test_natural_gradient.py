@@ -340,11 +340,12 @@ def test_network_gradient_bad_input(biped):
         oj.exact_natural_gradient(lambda th: th, theta, theta, SIGMA, solver="lu")
 
 
-def test_psd_solve_matches_scipy_and_solves_singular_systems_exactly():
+@pytest.mark.parametrize("d", [11, 20])  # unrolled (d <= 16) and looped
+def test_psd_solve_matches_scipy_and_solves_singular_systems_exactly(d):
     rng = np.random.default_rng(0)
-    a = rng.normal(size=(5, 11, 11))
-    spd = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(11)
-    rhs = rng.normal(size=(5, 11))
+    a = rng.normal(size=(5, d, d))
+    spd = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(d)
+    rhs = rng.normal(size=(5, d))
     got = jax.vmap(ng.psd_solve)(jnp.asarray(spd, jnp.float32), jnp.asarray(rhs))
     want = np.stack(
         [
@@ -353,10 +354,10 @@ def test_psd_solve_matches_scipy_and_solves_singular_systems_exactly():
         ]
     )
     np.testing.assert_allclose(got, want, rtol=2e-3, atol=2e-3 * np.abs(want).max())
-    # Rank 4 of 11 with a right-hand side in its range: still an exact solution.
-    low = rng.normal(size=(11, 4))
+    # Rank 4 of d with a right-hand side in its range: still an exact solution.
+    low = rng.normal(size=(d, 4))
     sing = low @ low.T
-    b = sing @ rng.normal(size=11)
+    b = sing @ rng.normal(size=d)
     x = ng.psd_solve(jnp.asarray(sing, jnp.float32), jnp.asarray(b, jnp.float32))
     assert np.all(np.isfinite(x))
     np.testing.assert_allclose(
