@@ -44,9 +44,11 @@ def environment() -> dict:
     }
 
 
-def time_jitted(fn, *args, repeats: int = 3) -> dict:
+def time_jitted(fn, *args, repeats: int = 3, after_compile=None) -> dict:
     """Compile ``jax.jit(fn)`` for ``args`` (timed apart), then time ``repeats`` runs.
 
+    ``after_compile``, if given, is called between the compile and the first run
+    (a barrier, so that processes that compile at different speeds start together).
     Returns compile seconds, every run's seconds, their median and minimum, and
     the compiled buffer sizes (:func:`memory_bytes`).
     """
@@ -55,6 +57,8 @@ def time_jitted(fn, *args, repeats: int = 3) -> dict:
     compiled = jitted.lower(*args).compile()
     compile_s = time.perf_counter() - start
     memory = memory_bytes(compiled)
+    if after_compile is not None:
+        after_compile()
     jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations
     runs = []
     for _ in range(repeats):

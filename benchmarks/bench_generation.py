@@ -53,6 +53,13 @@ def main(argv=None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096])
     parser.add_argument("--samples", type=int, nargs="*", default=[16, 32, 64])
     parser.add_argument("--episodes", type=int, nargs="*", default=[])
+    parser.add_argument(
+        "--skip",
+        nargs="*",
+        default=[],
+        help="variants to leave out (the exact estimator over all steps needs "
+        "J x P x 11 x T floats: 69 GB at 262144 particles)",
+    )
     parser.add_argument("--cycles", type=int, default=10, help="gait cycles")
     parser.add_argument("--chunk", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=3)
@@ -90,6 +97,8 @@ def main(argv=None) -> None:
         rows.append(row)
         print(row, flush=True)
         for name, fields in variants(args.samples, args.episodes).items():
+            if name in args.skip:
+                continue
             config = tr._compiled_part(dataclasses.replace(base, **fields))
             c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[config.estimator]
             hp = PSOHyperparams.constriction(c3=c3 / (2 * config.sigma**2))

@@ -135,6 +135,24 @@ class Workloads:
         self.hp = tr.PSOHyperparams.constriction(c3=0.5 / (2 * self.config.sigma**2))
         self.steps = int(t.shape[0])
         self._biped = None
+        self._barriers = 0
+
+    def barrier(self):
+        """Wait for every process (a no-op in one process). A compiled program's
+        first cross-process collective gives its peers 30 s to join (gloo on the
+        CPU), and one process may still be compiling MJX for longer than that."""
+        import jax
+
+        if jax.process_count() == 1:
+            return
+        # The coordination service's barrier: no collective, so no such deadline.
+        # (jax.distributed exposes no barrier of its own.)
+        from jax._src import distributed
+
+        self._barriers += 1
+        distributed.global_state.client.wait_at_barrier(
+            f"onn_jax_bench_{self._barriers}", 600_000
+        )
 
     def ngpso(self, mesh, size):
         import jax
@@ -184,7 +202,13 @@ class Workloads:
                 self.has_edge,
             )
 
-        res = time_jitted(chunk, jax.random.key(1), states, repeats=self.args.repeats)
+        res = time_jitted(
+            chunk,
+            jax.random.key(1),
+            states,
+            repeats=self.args.repeats,
+            after_compile=self.barrier,
+        )
         res["generation_s"] = res["run_s_median"] / self.args.chunk
         res["neuron_steps"] = size * self.spec.num_joints * 3 * self.steps
         return res
@@ -216,7 +240,9 @@ class Workloads:
         def run(p, g):
             return rollout(biped, spec, p, steps, g, config=config).score
 
-        res = time_jitted(run, batch_p, batch_g, repeats=self.args.repeats)
+        res = time_jitted(
+            run, batch_p, batch_g, repeats=self.args.repeats, after_compile=self.barrier
+        )
         sub = config.model.substeps
         res["physics_steps_per_s"] = size * steps * sub / res["run_s_median"]
         return res
@@ -310,11 +336,13 @@ def distributed(args, argv):
             log.seek(0)
             outputs.append(log.read())
             log.close()
-        for rank, (p, out) in enumerate(zip(procs, outputs, strict=True)):
-            if p.returncode:
-                raise SystemExit(
-                    f"worker {rank} of {n} failed ({p.returncode}):\n{out[-2000:]}"
-                )
+        failed = [
+            f"worker {rank} of {n} failed ({p.returncode}):\n{out[-3000:]}"
+            for rank, (p, out) in enumerate(zip(procs, outputs, strict=True))
+            if p.returncode
+        ]
+        if failed:
+            raise SystemExit("\n".join(failed))
         per_rank = [
             [json.loads(ln[5:]) for ln in out.splitlines() if ln.startswith("ROW: ")]
             for out in outputs

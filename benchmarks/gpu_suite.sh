@@ -2,8 +2,11 @@
 # The GPU benchmark suite, in three parts that each fit one call of the device machine (under
 # 10 minutes): bash benchmarks/gpu_suite.sh OUT_DIR a, then ... b, then ... c. Part a: swarm
 # throughput, the NG-PSO generation and the scaling sweeps; part b: natural gradients, time to
-# target and MJX throughput; part c: MJX solver settings and the walker's goals. Each step is time-boxed, so that one slow step cannot take the others' results
-# with it; the JSON lands in OUT_DIR (commit it to benchmarks/results/). MuJoCo needs no GL.
+# target and MJX throughput; part c: MJX solver settings and the walker's goals, and the
+# multi-device scaling run (all the host's GPUs; on a multi-GPU kind run it alone, with
+# --mode distributed as a second call). Each step is time-boxed, so that one slow step
+# cannot take the others' results with it; the JSON lands in OUT_DIR (commit it to
+# benchmarks/results/). MuJoCo needs no GL.
 set -u
 out=${1:?usage: gpu_suite.sh OUT_DIR a|b|c}
 part=${2:?usage: gpu_suite.sh OUT_DIR a|b|c}
@@ -18,9 +21,13 @@ step() {  # step SECONDS NAME ARGS...: run one benchmark into OUT_DIR/NAME, neve
     || echo "$name: exit $?" | tee -a "$out/suite.log"
 }
 if [ "$part" = a ]; then
-  step 150 simulate benchmarks/bench_simulate.py --sizes 4096 65536 262144
-  step 200 generation benchmarks/bench_generation.py --sizes 4096 262144 --samples 16 32
-  step 180 scaling benchmarks/bench_scaling.py --run-max 1048576 --fixed 65536 --ng-size 4096
+  # Time boxes from the first H200 run (2026-12-14): bench_simulate took over 150 s for
+  # three sizes, the swarm fitness of training compiles in about 30 s a size on the GPU,
+  # and the exact estimator over all steps does not fit at 262144 (69 GB of Jacobians).
+  step 240 simulate benchmarks/bench_simulate.py --sizes 65536 262144
+  step 180 generation benchmarks/bench_generation.py --sizes 4096 262144 --samples 16 32 \
+    --skip exact
+  step 150 scaling benchmarks/bench_scaling.py --run-max 1048576 --fixed 65536 --ng-size 4096
 elif [ "$part" = b ]; then
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
@@ -33,5 +40,7 @@ else
   step 120 mjx_newton_2_4 benchmarks/bench_mjx.py --sizes 16384 65536 \
     --iterations 2 --ls-iterations 4
   step 150 walker benchmarks/eval_walker.py --backend mjx
+  step 150 multi_device benchmarks/bench_multi_device.py --per-device 262144 \
+    --total 1048576 --mjx-per-device 8192 --mjx-total 32768
 fi
 tail -n 3 "$out/suite.log"

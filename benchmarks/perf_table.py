@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import itertools
 import json
 import os
 
@@ -49,14 +50,19 @@ def throughput_rows():
         naive = ref.get("H100") if "gpu" in data["environment"]["backend"] else None
         naive = naive or ref.get("cpu (2 cores)")
         sizes = sorted({r["particles"] for r in data["results"]})
-        big = 4096 if data["environment"]["backend"] == "cpu" else sizes[-1]
-        for kernel, what in (
-            ("fitness", "swarm fitness (closed form, time minor)"),
-            ("closed_form_rmse", "closed form + RMSE"),
-            ("simulate_fitness", "simulate, error summed in the scan"),
-            ("simulate_rmse", "simulate (Euler scan) + RMSE"),
-            ("simulate_fitness_pallas_b128", "simulate, fused Pallas kernel"),
-            ("simulate_fitness_pallas_b256", "simulate, fused Pallas kernel (256)"),
+        bigs = [4096]  # the CPU target's size; on a GPU the target's, >= 262144
+        if data["environment"]["backend"] != "cpu":
+            bigs = [s for s in sizes if s >= 262144] or sizes[-1:]
+        for big, (kernel, what) in itertools.product(
+            bigs,
+            (
+                ("fitness", "swarm fitness (closed form, time minor)"),
+                ("closed_form_rmse", "closed form + RMSE"),
+                ("simulate_fitness", "simulate, error summed in the scan"),
+                ("simulate_rmse", "simulate (Euler scan) + RMSE"),
+                ("simulate_fitness_pallas_b128", "simulate, fused Pallas kernel"),
+                ("simulate_fitness_pallas_b256", "simulate, fused Pallas kernel (256)"),
+            ),
         ):
             r = _find(data["results"], kernel=kernel, particles=big)
             if r is None or "neuron_steps_per_s" not in r:
@@ -78,15 +84,19 @@ def throughput_rows():
 def generation_rows():
     out = []
     for card, path, data in _files("generation"):
+        largest = max(r["particles"] for r in data["results"])
         for r in data["results"]:
-            if r["kernel"] == "fitness" or r["particles"] != 4096:
+            gpu_large = data["environment"]["backend"] == "gpu" and (
+                r["particles"] == largest
+            )
+            if r["kernel"] == "fitness" or not (r["particles"] == 4096 or gpu_large):
                 continue
             out.append(
                 (
                     f"NG-PSO generation, estimator `{r['kernel']}`",
                     card,
-                    f"4096 particles x 6 joints, {data['steps']} steps",
-                    f"{r['generation_s'] * 1e3:.1f} ms",
+                    f"{r['particles']} particles x 6 joints, {data['steps']} steps",
+                    f"{r['generation_s'] * 1e3:.3g} ms",
                     f"{r['ratio_to_fitness']:.1f}x one swarm fitness (target <= 3x)",
                     path,
                 )

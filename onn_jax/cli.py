@@ -112,7 +112,7 @@ def _train(args: argparse.Namespace) -> int:
         target_rmse=args.target,
         estimator=args.estimator,
         sigma=args.sigma,
-        fitness="simulate" if args.fitness == "simulate" else "closed_form",
+        fitness="closed_form" if args.fitness in ("rmse", "mjx") else args.fitness,
         fisher_samples=args.fisher_samples,
     )
     c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[args.estimator]
@@ -611,10 +611,11 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.add_argument(
         "--fitness",
-        choices=("rmse", "simulate", "mjx"),
+        choices=("rmse", "simulate", "fused", "mjx"),
         default="rmse",
-        help="RMSE of the closed form, of the simulated network, or (mjx) RMSE "
-        "first and then the walking score of MJX rollouts (writes controller.npz)",
+        help="RMSE of the closed form, of the simulated network (fused: through the "
+        "Pallas kernel on a GPU), or (mjx) RMSE first and then the walking score of "
+        "MJX rollouts (writes controller.npz)",
     )
     tr.add_argument("--walk-particles", type=int, default=16)
     tr.add_argument("--walk-iterations", type=int, default=20)

@@ -45,6 +45,7 @@ from jax import Array
 from onn_jax import natural_gradient as ng
 from onn_jax import network
 from onn_jax.fitness import closed_form_fitness, overall_rmse
+from onn_jax.fused import simulate_fitness_fused
 from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import (
     CLIP,
@@ -84,7 +85,10 @@ class TrainConfig:
       harmonic_bands: see ``v1_range``.
       chunk: iterations per compiled chunk.
       fitness: ``"closed_form"`` (Eq. 11) or ``"simulate"`` (Euler steps of Eq. 1-3;
-        the sample times must lie on the grid ``k spec.dt``).
+        the sample times must lie on the grid ``k spec.dt``). ``"fused"`` is
+        ``"simulate"`` through the fused Pallas kernel on a GPU
+        (:func:`onn_jax.fused.simulate_fitness_fused`, 10 times the scan there) and
+        through the scan elsewhere, where Pallas would only interpret it.
       trust_region: largest move of any coordinate by one Gauss-Newton step of the
         natural-gradient term, as a fraction of its box (None: no limit).
       fisher_samples: for the exact estimator, the number K of time steps (one per
@@ -122,9 +126,10 @@ class TrainConfig:
             raise ValueError(
                 f"estimator must be 'exact', 'enac' or 'none', got {self.estimator!r}"
             )
-        if self.fitness not in ("closed_form", "simulate"):
+        if self.fitness not in ("closed_form", "simulate", "fused"):
             raise ValueError(
-                f"fitness must be 'closed_form' or 'simulate', got {self.fitness!r}"
+                "fitness must be 'closed_form', 'simulate' or 'fused', got "
+                f"{self.fitness!r}"
             )
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma must be positive, got {self.sigma}")
@@ -271,6 +276,8 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
         return jax.vmap(joint)(y.T, has_edge, positions)
     # Particle i of every joint's swarm make network i; simulate all S networks.
     params = jax.vmap(functools.partial(assemble_params, spec), in_axes=1)(positions)
+    if config.fitness == "fused" and jax.default_backend() == "gpu":
+        return simulate_fitness_fused(spec, params, y).T  # (J, S)
     # The squared error is summed inside the scan: no (S, T, J) trajectory is stored.
     fn = functools.partial(network._simulate_sse_single, spec, t.shape[0])
     return jax.vmap(fn, in_axes=(0, None, None))(params, None, y).T  # (J, S)
@@ -346,11 +353,11 @@ def _validate(spec, t, y_teach, config: TrainConfig):
         )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
         raise ValueError("t and y_teach must be finite")
-    if config.fitness == "simulate" and not np.allclose(
+    if config.fitness in ("simulate", "fused") and not np.allclose(
         t, np.arange(len(t)) * spec.dt, rtol=0, atol=1e-6 * max(1.0, t[-1])
     ):
         raise ValueError(
-            "fitness='simulate' needs sample times t_k = k * spec.dt "
+            f"fitness={config.fitness!r} needs sample times t_k = k * spec.dt "
             f"(dt = {spec.dt} s); resample the trajectory "
             "(onn_jax.gaits.resample) or use fitness='closed_form'"
         )
@@ -665,7 +672,7 @@ def train(
         save_checkpoint(checkpoint, progress, fingerprint, start)
     states = progress.states
     params = assemble_params(spec, _host(states.gbest))
-    if config.fitness == "simulate":
+    if config.fitness in ("simulate", "fused"):
         out = network.simulate(spec, params, len(t))
         per_joint = np.sqrt(np.mean((np.asarray(out) - y) ** 2, axis=0))
     else:

@@ -74,3 +74,49 @@ def test_scaling_plots_are_drawn_from_a_results_directory(tmp_path):
         assert (tmp_path / f"scaling_{name}.png").stat().st_size > 1000
     with pytest.raises(SystemExit, match="no scaling"):
         plot.main(["--results", str(tmp_path / "empty")])
+
+
+def test_multi_device_efficiencies_device_counts_and_plot(tmp_path):
+    bench = load("bench_multi_device")
+    assert bench.device_counts(1) == [1]
+    assert bench.device_counts(8) == [1, 2, 4, 8]
+    assert bench.device_counts(6) == [1, 2, 4, 6]
+    rows = [
+        {
+            "workload": "ngpso",
+            "scaling": s,
+            "devices": n,
+            "size": size,
+            "run_s_median": t,
+        }
+        for s, n, size, t in (
+            ("weak", 1, 64, 1.0),
+            ("weak", 4, 256, 1.25),
+            ("strong", 1, 256, 4.0),
+            ("strong", 4, 256, 2.0),
+        )
+    ]
+    got = {
+        (r["scaling"], r["devices"]): r["efficiency"] for r in bench.efficiencies(rows)
+    }
+    # weak: t1 / tn; strong: t1 / (n tn)
+    assert got == {
+        ("weak", 1): 1.0,
+        ("weak", 4): 0.8,
+        ("strong", 1): 1.0,
+        ("strong", 4): 0.5,
+    }
+    with pytest.raises(SystemExit):
+        bench.parse(["--per-device", "0"])
+    with pytest.raises(SystemExit):
+        bench.parse(["--workloads", "nope"])
+    path = tmp_path / "multi_device_sharded_cpu_cpu.json"
+    data = {
+        "environment": {"backend": "cpu", "device_kind": "cpu"},
+        "mode": "sharded",
+        "host_devices": 4,
+        "results": rows,
+    }
+    path.write_text(json.dumps(data))
+    png = load("plot_multi_device").plot(str(path))
+    assert os.path.getsize(png) > 1000

@@ -169,6 +169,45 @@ def test_simulated_fitness_equals_the_closed_form_and_trains(walk):
     assert b.history[-1].max() < 0.5 * b.history[0].max()
 
 
+def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
+    walk, monkeypatch
+):
+    from onn_jax import fused
+    from onn_jax import training as module
+
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(fitness="fused")
+    bounds = module.joint_bounds(
+        spec, y, module.frequency_bands(spec, config, t, y, period)
+    )
+    keys = jax.random.split(jax.random.key(0), spec.num_joints)
+    mask = jnp.asarray(module._stage_mask(spec, "all"))
+    positions = jax.vmap(lambda k, b, m: module.swarm_draw(k, 4, b, m)[0])(
+        keys, bounds, mask
+    )
+    has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
+    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
+
+    def fitness(name):
+        cfg = dataclasses.replace(config, fitness=name)
+        return module._swarm_fitness(spec, cfg, t32, y32, has, positions)
+
+    want = fitness("simulate")  # (J, S), the scan
+    np.testing.assert_array_equal(fitness("fused"), want)  # CPU: the scan itself
+    calls = []
+
+    def kernel(*args, **kwargs):  # the kernel, interpreted, as a GPU would run it
+        calls.append(1)
+        return fused.simulate_fitness_fused(*args, interpret=True, **kwargs)
+
+    monkeypatch.setattr(module.jax, "default_backend", lambda: "gpu")
+    monkeypatch.setattr(module, "simulate_fitness_fused", kernel)
+    got = fitness("fused")
+    assert calls and got.shape == want.shape
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+
+
 def test_changing_the_stopping_rules_does_not_recompile(walk):
     from onn_jax import training as module
 

@@ -138,11 +138,15 @@ class Biped(NamedTuple):
 def make_biped(
     initial_joints, config: RolloutConfig = RolloutConfig(), impl: str = "jax"
 ) -> Biped:
-    """Load the model and stand it on the floor at ``initial_joints (6,)`` (rad)."""
+    """Load the model and stand it on the floor at ``initial_joints (6,)`` (rad).
+
+    The MJX model goes to this process's first local device: MJX's default is
+    ``jax.devices()[0]``, which under ``jax.distributed`` belongs to process 0 only.
+    """
     m = biped_model(config.model)
     return Biped(
         m,
-        mjx.put_model(m, impl=impl),
+        mjx.put_model(m, device=jax.local_devices()[0], impl=impl),
         standing_qpos(m, np.asarray(initial_joints)),
         float(np.sum(m.body_mass)),
     )
