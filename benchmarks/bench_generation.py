@@ -27,16 +27,12 @@ import os
 import sys
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+from _problem import gait_problem
 from _timing import time_jitted, write_result
 
-import onn_jax as oj
 from onn_jax import training as tr
-from onn_jax.gaits import nao_walk, steady_cycles
-from onn_jax.pso import PSOHyperparams
 
 
 def variants(samples, episodes):
@@ -66,30 +62,16 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
-    gait = nao_walk(num_cycles=args.cycles + 2)  # steady cycles between transients
-    t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, args.cycles))
-    spec = oj.NetworkSpec.biped()
-    base = tr.TrainConfig()
-    bounds = tr.joint_bounds(spec, y, tr.frequency_bands(spec, base, t, y, gait.period))
-    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
-    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-    mask = jnp.asarray(tr._stage_mask(spec, "all"))
+    problem = gait_problem(args.cycles)
+    spec, base = problem.spec, tr.TrainConfig()
     rows = []
     for size in args.sizes:
-        states = tr._init_swarms(
-            spec,
-            tr._compiled_part(base),
-            size,
-            jax.random.key(0),
-            bounds,
-            t32,
-            y32,
-            mask,
-            has_edge,
-        )
+        states = problem.init(base, size, jax.random.key(0))
 
         def fitness(position):
-            return tr._swarm_fitness(spec, base, t32, y32, has_edge, position)
+            return tr._swarm_fitness(
+                spec, base, problem.t, problem.y, problem.has_edge, position
+            )
 
         fit = time_jitted(fitness, states.position, repeats=args.repeats)
         fit_s = fit["run_s_median"]
@@ -99,24 +81,10 @@ def main(argv=None) -> None:
         for name, fields in variants(args.samples, args.episodes).items():
             if name in args.skip:
                 continue
-            config = tr._compiled_part(dataclasses.replace(base, **fields))
-            c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[config.estimator]
-            hp = PSOHyperparams.constriction(c3=c3 / (2 * config.sigma**2))
+            config = dataclasses.replace(base, **fields)
 
-            def chunk(key, states, config=config, hp=hp):
-                return tr._run_chunk(
-                    spec,
-                    config,
-                    args.chunk,
-                    key,
-                    states,
-                    hp,
-                    bounds,
-                    t32,
-                    y32,
-                    mask,
-                    has_edge,
-                )
+            def chunk(key, states, config=config):
+                return problem.chunk(config, args.chunk, key, states)
 
             res = time_jitted(chunk, jax.random.key(1), states, repeats=args.repeats)
             per_gen = res["run_s_median"] / args.chunk
@@ -134,7 +102,7 @@ def main(argv=None) -> None:
         "generation",
         {
             "network": "biped, 6 joints x 3 neurons, d = 63",
-            "steps": int(t.shape[0]),
+            "steps": int(problem.t.shape[0]),
             "chunk": args.chunk,
             "note": "generation_s = chunk time / chunk; ratio_to_fitness against the "
             "swarm fitness of the same positions in the same run",

@@ -110,31 +110,16 @@ class Workloads:
     """The compiled pieces, built once for the run; ``measure`` times one size."""
 
     def __init__(self, args):
-        import jax.numpy as jnp
-        import numpy as np
+        from _problem import gait_problem
 
-        import onn_jax as oj
         from onn_jax import training as tr
-        from onn_jax.gaits import nao_walk, steady_cycles
 
         self.args = args
-        self.spec = oj.NetworkSpec.biped()
-        gait = nao_walk(num_cycles=args.cycles + 2)
-        t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, args.cycles))
-        self.config = tr._compiled_part(
-            tr.TrainConfig(estimator="exact", fisher_samples=args.fisher_samples)
+        self.problem = gait_problem(args.cycles)
+        self.config = tr.TrainConfig(
+            estimator="exact", fisher_samples=args.fisher_samples
         )
-        self.bounds = tr.joint_bounds(
-            self.spec, y, tr.frequency_bands(self.spec, self.config, t, y, gait.period)
-        )
-        self.t, self.y = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
-        self.has_edge = jnp.asarray(
-            np.asarray(self.spec.incoming_edge()) >= 0, jnp.float32
-        )
-        self.mask = jnp.asarray(tr._stage_mask(self.spec, "all"))
-        self.hp = tr.PSOHyperparams.constriction(c3=0.5 / (2 * self.config.sigma**2))
-        self.steps = int(t.shape[0])
-        self._biped = None
+        self._walker = None  # (biped, params, gains), loaded on first use
         self._barriers = 0
 
     def barrier(self):
@@ -160,7 +145,6 @@ class Workloads:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P
 
-        from onn_jax import training as tr
         from onn_jax.pso import SwarmState
 
         particle = NamedSharding(mesh, P(None, "p"))
@@ -168,39 +152,15 @@ class Workloads:
         placed = SwarmState(
             particle, particle, particle, particle, replicated, replicated, replicated
         )
-        spec, config = self.spec, self.config
-
+        problem, config, length = self.problem, self.config, self.args.chunk
         # Drawn and scored straight into their shards: no device holds the whole
         # swarm, as none may at the largest sizes.
-        def init(key):
-            return tr._init_swarms(
-                spec,
-                config,
-                size,
-                key,
-                self.bounds,
-                self.t,
-                self.y,
-                self.mask,
-                self.has_edge,
-            )
-
-        states = jax.jit(init, out_shardings=placed)(jax.random.key(0))
+        states = jax.jit(
+            lambda key: problem.init(config, size, key), out_shardings=placed
+        )(jax.random.key(0))
 
         def chunk(key, states):
-            return tr._run_chunk(
-                spec,
-                config,
-                self.args.chunk,
-                key,
-                states,
-                self.hp,
-                self.bounds,
-                self.t,
-                self.y,
-                self.mask,
-                self.has_edge,
-            )
+            return problem.chunk(config, length, key, states)
 
         res = time_jitted(
             chunk,
@@ -209,8 +169,11 @@ class Workloads:
             repeats=self.args.repeats,
             after_compile=self.barrier,
         )
-        res["generation_s"] = res["run_s_median"] / self.args.chunk
-        res["neuron_steps"] = size * self.spec.num_joints * 3 * self.steps
+        spec = problem.spec
+        res["generation_s"] = res["run_s_median"] / length
+        res["neuron_steps"] = (
+            size * spec.num_joints * spec.neurons_per_joint * problem.t.shape[0]
+        )
         return res
 
     def mjx(self, mesh, size):
@@ -224,12 +187,12 @@ class Workloads:
         from onn_jax.sim import RolloutConfig, make_biped, rollout
         from onn_jax.sim.walker import walker_params
 
-        params, gains = walker_params()
-        config = RolloutConfig()
-        if self._biped is None:
-            start = oj.closed_form(self.spec, params, jnp.zeros(1))[0]
-            self._biped = make_biped(start, config)
-        biped, spec, steps = self._biped, self.spec, self.args.steps
+        spec, steps, config = self.problem.spec, self.args.steps, RolloutConfig()
+        if self._walker is None:
+            params, gains = walker_params()
+            start = oj.closed_form(spec, params, jnp.zeros(1))[0]
+            self._walker = make_biped(start, config), params, gains
+        biped, params, gains = self._walker
         batch = NamedSharding(mesh, P("p"))
 
         def broadcast(tree):

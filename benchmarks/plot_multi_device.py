@@ -38,9 +38,9 @@ def plot(path: str) -> str:
                 key=lambda r: r["devices"],
             )
             if rows:
-                label = f"{workload} ({rows[0]['size'] // rows[0]['devices']} a device)"
-                if scaling == "strong":
-                    label = f"{workload} ({rows[0]['size']} in all)"
+                size = rows[0]["size"]  # the one-device row's
+                each = "in all" if scaling == "strong" else "a device"
+                label = f"{workload} ({size} {each})"
                 ax.plot(
                     [r["devices"] for r in rows],
                     [100 * r["efficiency"] for r in rows],

@@ -228,6 +228,10 @@ def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
     return bands
 
 
+# The fitnesses that integrate Eq. 1-3 on the grid k spec.dt (the others: closed form).
+_SIMULATED = ("simulate", "fused")
+
+
 def _joint_fitness(spec, t, y_j, has_edge, z):
     b = 3 * spec.neurons_per_joint + 1
     out = ng._joint_output(spec, z[:b], z[b] * has_edge, t)
@@ -319,6 +323,20 @@ def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_ed
     return jax.lax.scan(body, states, jax.random.split(key, length))
 
 
+def _loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
+    """``hp`` (default: the constriction preset with ``c3`` 0.5 for the exact
+    estimator, 0.25 for eNAC, 0 for none) with ``c3`` in the compiled loop's units.
+
+    ``c3`` multiplies ``F^-1 grad J = 2 sigma^2 x`` (the Gauss-Newton step): dividing
+    it by ``2 sigma^2`` makes ``c3 = 1`` add one Gauss-Newton step to the velocity,
+    whatever sigma is. Fields may be batched (a sweep's).
+    """
+    if hp is None:
+        c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[config.estimator]
+        hp = PSOHyperparams.constriction(c3=c3)
+    return hp._replace(c3=hp.c3 / (2 * config.sigma**2))
+
+
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _init_swarms(spec, config, num_particles, key, bounds, t, y, mask, has_edge):
     def place(k, bnd, m):
@@ -353,7 +371,7 @@ def _validate(spec, t, y_teach, config: TrainConfig):
         )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
         raise ValueError("t and y_teach must be finite")
-    if config.fitness in ("simulate", "fused") and not np.allclose(
+    if config.fitness in _SIMULATED and not np.allclose(
         t, np.arange(len(t)) * spec.dt, rtol=0, atol=1e-6 * max(1.0, t[-1])
     ):
         raise ValueError(
@@ -555,12 +573,7 @@ def train(
       :class:`TrainResult`.
     """
     t, y = _validate(spec, t, y_teach, config)
-    if hp is None:
-        c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[config.estimator]
-        hp = PSOHyperparams.constriction(c3=c3)
-    # c3 multiplies F^-1 grad J = 2 sigma^2 x (Gauss-Newton step): scale it away so
-    # that c3 = 1 adds one Gauss-Newton step to the velocity, whatever sigma is.
-    hp = hp._replace(c3=hp.c3 / (2 * config.sigma**2))
+    hp = _loop_hyperparams(config, hp)
     start = time.perf_counter()
     bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
     t_j = jnp.asarray(t, jnp.float32)
@@ -672,7 +685,7 @@ def train(
         save_checkpoint(checkpoint, progress, fingerprint, start)
     states = progress.states
     params = assemble_params(spec, _host(states.gbest))
-    if config.fitness in ("simulate", "fused"):
+    if config.fitness in _SIMULATED:
         out = network.simulate(spec, params, len(t))
         per_joint = np.sqrt(np.mean((np.asarray(out) - y) ** 2, axis=0))
     else:
@@ -749,7 +762,7 @@ def sweep(
     hps = PSOHyperparams(
         *(jnp.broadcast_to(jnp.asarray(v, jnp.float32), (num,)) for v in hps)
     )
-    hps = hps._replace(c3=hps.c3 / (2 * config.sigma**2))
+    hps = _loop_hyperparams(config, hps)
     bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
     masks = tuple(jnp.asarray(_stage_mask(spec, name)) for name, _ in config.stages)
     has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
