@@ -70,3 +70,54 @@ def gait_problem(cycles: int) -> GaitProblem:
         jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32),
         jnp.asarray(tr._stage_mask(spec, "all")),
     )
+
+
+def flat_box(spec, bounds):
+    """Per-joint boxes in ``ravel_params`` order: ``(lower, upper)``, 63 values each."""
+    b = 3 * spec.neurons_per_joint + 1
+    lo, hi = np.asarray(bounds.lower), np.asarray(bounds.upper)
+    edge = [spec.incoming_edge().index(e) for e in range(spec.num_edges)]
+    lower = np.concatenate([lo[:, :b].reshape(-1), lo[edge, b]])
+    upper = np.concatenate([hi[:, :b].reshape(-1), hi[edge, b]])
+    return lower, upper
+
+
+def evosax_pso(spec, t, y, box, size, length):
+    """evosax's PSO (its default w, c1, c2) on the overall RMSE of the biped's Eq. 11
+    outputs against ``y (T, J)``, as its users would write it: jitted
+    ``start(key) -> state`` draws ``size`` particles uniformly in ``box`` (``flat_box``)
+    and scores them; jitted ``chunk(state, key) -> (state, best (length,))`` runs
+    ``length`` ask / evaluate / tell generations in a ``lax.scan``."""
+    from evosax.algorithms import PSO
+
+    lower, upper = (jnp.asarray(x, jnp.float32) for x in box)
+    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
+
+    def fitness(pop):
+        out = jax.vmap(
+            lambda th: oj.network._closed_form_single(
+                spec, oj.unravel_params(spec, th), t32
+            )
+        )(pop)
+        return jnp.sqrt(jnp.mean((out - y32) ** 2, axis=(1, 2)))
+
+    es = PSO(population_size=size, solution=jnp.zeros(lower.shape))
+    params = es.default_params
+
+    @jax.jit
+    def start(key):
+        k1, k2 = jax.random.split(key)
+        pop = jax.random.uniform(k1, (size, lower.shape[0]), minval=lower, maxval=upper)
+        return es.init(k2, pop, fitness(pop), params)
+
+    @jax.jit
+    def chunk(state, key):
+        def body(state, k):
+            k_ask, k_tell = jax.random.split(k)
+            pop, state = es.ask(k_ask, state, params)
+            state, _ = es.tell(k_tell, pop, fitness(pop), state, params)
+            return state, state.best_fitness
+
+        return jax.lax.scan(body, state, jax.random.split(key, length))
+
+    return start, chunk

@@ -16,6 +16,9 @@ same positions (the closed form of Eq. 11 and its RMSE, every joint):
 - ``enac_M<m>``: sampled eNAC with ``m`` episodes a particle.
 
 The ratio ``generation / fitness`` is the issue's target (<= 3 at 4096 particles).
+With ``--peers``, an ``evosax_pso`` row times a chunk of evosax's PSO generations on
+the same gait and ``P`` networks (one swarm of ``P`` particles of 63 dimensions, the
+peer of ``bench_time_to_target.py``), against the same fitness.
 Results go to ``benchmarks/results/generation_<backend>_<device>.json``.
 """
 
@@ -29,7 +32,7 @@ import sys
 import jax
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _problem import gait_problem
+from _problem import evosax_pso, flat_box, gait_problem
 from _timing import time_jitted, write_result
 
 from onn_jax import training as tr
@@ -59,6 +62,9 @@ def main(argv=None) -> None:
     parser.add_argument("--cycles", type=int, default=10, help="gait cycles")
     parser.add_argument("--chunk", type=int, default=5)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--peers", action="store_true", help="also time evosax's PSO generations"
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
@@ -92,6 +98,21 @@ def main(argv=None) -> None:
                 "kernel": name,
                 "particles": size,
                 **fields,
+                **res,
+                "generation_s": per_gen,
+                "ratio_to_fitness": per_gen / fit_s,
+            }
+            rows.append(row)
+            print(row, flush=True)
+        if args.peers:
+            box = flat_box(spec, problem.bounds)
+            start, chunk = evosax_pso(spec, problem.t, problem.y, box, size, args.chunk)
+            state = start(jax.random.key(0))
+            res = time_jitted(chunk, state, jax.random.key(1), repeats=args.repeats)
+            per_gen = res["run_s_median"] / args.chunk
+            row = {
+                "kernel": "evosax_pso",
+                "particles": size,
                 **res,
                 "generation_s": per_gen,
                 "ratio_to_fitness": per_gen / fit_s,

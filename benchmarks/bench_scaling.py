@@ -88,6 +88,7 @@ def measure(sweep, spec, steps, size, repeats, run):
         rate = row.get("neuron_steps_per_s")
         print(
             f"{sweep:9s} {name:14s} P={size:8d} T={steps:5d} N={spec.neurons_per_joint}"
+            f" compile {row['compile_s']:6.2f}s"
             f" temp {row.get('temp_bytes', 0) / 1e6:10.1f} MB"
             + (f"  {rate:.3e} neuron-steps/s" if rate else "  (compiled only)"),
             flush=True,
@@ -160,26 +161,36 @@ def main(argv=None) -> None:
 
     biped = oj.NetworkSpec.biped()
     rows = []
+
+    def save(complete):
+        # Written after every size, so that a run cut short by a time box keeps what
+        # it measured (``complete`` false until every sweep has run).
+        return write_result(
+            "scaling",
+            {
+                "network": "biped (6 joints), float32; 3 neurons a joint unless varied",
+                "flops_per_neuron_step": 15,
+                "complete": complete,
+                "results": rows,
+            },
+            args.out,
+        )
+
     for size in args.particles:
         rows += measure(
             "particles", biped, 1000, size, args.repeats, size <= args.run_max
         )
+        save(False)
     for steps in args.steps:
         rows += measure("steps", biped, steps, args.fixed, args.repeats, True)
+        save(False)
     for n in args.neurons:
         spec = oj.NetworkSpec.biped(neurons_per_joint=n)
         rows += measure("neurons", spec, 1000, args.fixed, args.repeats, True)
+        save(False)
     if args.ng_neurons:
         rows += ng_rows(args.ng_neurons, 1000, args.ng_size, args.repeats)
-    path = write_result(
-        "scaling",
-        {
-            "network": "biped (6 joints), float32; 3 neurons a joint unless varied",
-            "flops_per_neuron_step": 15,
-            "results": rows,
-        },
-        args.out,
-    )
+    path = save(True)
     print(f"wrote {path}")
 
 

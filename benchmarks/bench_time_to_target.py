@@ -34,10 +34,10 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
+from _problem import evosax_pso, flat_box
 from _timing import write_result
 
 import onn_jax as oj
@@ -47,16 +47,6 @@ from onn_jax.training import TrainConfig, frequency_bands, joint_bounds, train
 
 TARGET = 0.05
 SAMPLES = 32  # time steps of the sampled-time Gauss-Newton natural gradient
-
-
-def flat_box(spec, bounds):
-    """Per-joint boxes in ``ravel_params`` order: ``(lower, upper)``, 63 values each."""
-    b = 3 * spec.neurons_per_joint + 1
-    lo, hi = np.asarray(bounds.lower), np.asarray(bounds.upper)
-    edge = [spec.incoming_edge().index(e) for e in range(spec.num_edges)]
-    lower = np.concatenate([lo[:, :b].reshape(-1), lo[edge, b]])
-    upper = np.concatenate([hi[:, :b].reshape(-1), hi[edge, b]])
-    return lower, upper
 
 
 def numpy_outputs(spec, theta, t):
@@ -128,37 +118,7 @@ def run_onn(spec, t, y, period, size, estimator, max_iters, fisher_samples=None)
 
 
 def run_evosax(spec, t, y, box, size, max_iters):
-    from evosax.algorithms import PSO
-
-    lower, upper = (jnp.asarray(x, jnp.float32) for x in box)
-    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
-
-    def fitness(pop):
-        out = jax.vmap(
-            lambda th: oj.network._closed_form_single(
-                spec, oj.unravel_params(spec, th), t32
-            )
-        )(pop)
-        return jnp.sqrt(jnp.mean((out - y32) ** 2, axis=(1, 2)))
-
-    es = PSO(population_size=size, solution=jnp.zeros(lower.shape))
-    params = es.default_params
-
-    @jax.jit
-    def start(key):
-        k1, k2 = jax.random.split(key)
-        pop = jax.random.uniform(k1, (size, lower.shape[0]), minval=lower, maxval=upper)
-        return es.init(k2, pop, fitness(pop), params)
-
-    @jax.jit
-    def chunk(state, key):
-        def body(state, k):
-            k_ask, k_tell = jax.random.split(k)
-            pop, state = es.ask(k_ask, state, params)
-            state, _ = es.tell(k_tell, pop, fitness(pop), state, params)
-            return state, state.best_fitness
-
-        return jax.lax.scan(body, state, jax.random.split(key, 5))
+    start, chunk = evosax_pso(spec, t, y, box, size, 5)
 
     def once(seed):
         key = jax.random.key(seed)
@@ -284,6 +244,25 @@ def main(argv=None):
     bands = frequency_bands(spec, TrainConfig(), t, y, gait.period)
     box = flat_box(spec, joint_bounds(spec, y, bands))
     rows = []
+
+    def save(complete):
+        # Written after every size: a run cut short by a time box keeps its sizes.
+        return write_result(
+            "time_to_target",
+            {
+                "target_rmse_rad": TARGET,
+                "fitness": "overall RMSE of the biped's Eq. 11 "
+                "outputs against 2 steady cycles of nao_walk()",
+                "max_iterations": args.max_iters,
+                "max_size": max_size,
+                "note": "a method that did not reach the target has "
+                "seconds_to_target null",
+                "complete": complete,
+                "results": rows,
+            },
+            args.out,
+        )
+
     for size in args.sizes:
         methods = {
             "onn_jax_ngpso": lambda size=size: run_onn(
@@ -324,19 +303,8 @@ def main(argv=None):
                     "time_ratio_to_onn_jax_ngpso": ratio,
                 }
             )
-    path = write_result(
-        "time_to_target",
-        {
-            "target_rmse_rad": TARGET,
-            "fitness": "overall RMSE of the biped's Eq. 11 "
-            "outputs against 2 steady cycles of nao_walk()",
-            "max_iterations": args.max_iters,
-            "max_size": max_size,
-            "note": "a method that did not reach the target has seconds_to_target null",
-            "results": rows,
-        },
-        args.out,
-    )
+        save(False)
+    path = save(True)
     print(f"wrote {path}")
 
 
