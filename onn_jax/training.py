@@ -529,6 +529,17 @@ def assemble_params(spec: NetworkSpec, gbest: Array) -> ONNParams:
     )
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _final_fit(spec, simulated, gbest, t, y):
+    """The network of the joints' best positions ``gbest (J, 3 N + 2)`` and its
+    per-joint RMSE ``(J,)``, simulated (Eq. 1-3) or closed form (Eq. 11)."""
+    # One compiled call: op by op, these few dozen small ops cost a GPU ~20 ms.
+    params = assemble_params(spec, gbest)
+    if simulated:
+        return params, network._simulate_sse_single(spec, t.shape[0], params, None, y)
+    return params, closed_form_fitness(spec, params, t, y)
+
+
 def train(
     key: Array,
     spec: NetworkSpec,
@@ -614,10 +625,12 @@ def train(
             raise ValueError("checkpoints of a multi-process run are not supported yet")
         progress = progress._replace(states=shard_swarms(progress.states))
     last_saved = progress.iterations
+    # On the device once, not a transfer every chunk.
+    masks = {name: jnp.asarray(_stage_mask(spec, name)) for name, _ in config.stages}
     try:
         while progress.stage < len(config.stages):
             name, budget = config.stages[progress.stage]
-            mask = jnp.asarray(_stage_mask(spec, name))
+            mask = masks[name]
             if not progress.started:  # a stage starts at rest from the current bests
                 states = progress.states
                 progress = progress._replace(
@@ -683,13 +696,10 @@ def train(
         raise
     if checkpoint is not None:
         save_checkpoint(checkpoint, progress, fingerprint, start)
-    states = progress.states
-    params = assemble_params(spec, _host(states.gbest))
-    if config.fitness in _SIMULATED:
-        out = network.simulate(spec, params, len(t))
-        per_joint = np.sqrt(np.mean((np.asarray(out) - y) ** 2, axis=0))
-    else:
-        per_joint = np.asarray(closed_form_fitness(spec, params, t_j, y_j))
+    params, per_joint = _final_fit(
+        spec, config.fitness in _SIMULATED, _host(progress.states.gbest), t_j, y_j
+    )
+    per_joint = np.asarray(per_joint)
     return TrainResult(
         params=params,
         rmse=float(overall_rmse(per_joint)),
