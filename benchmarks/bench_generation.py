@@ -19,7 +19,8 @@ The ratio ``generation / fitness`` is the issue's target (<= 3 at 4096 particles
 With ``--peers``, an ``evosax_pso`` row times a chunk of evosax's PSO generations on
 the same gait and ``P`` networks (one swarm of ``P`` particles of 63 dimensions, the
 peer of ``bench_time_to_target.py``), against the same fitness.
-Results go to ``benchmarks/results/generation_<backend>_<device>.json``.
+Results go to ``benchmarks/results/generation_<backend>_<device>.json``
+(``generation_T<steps>_...`` for other than 10 cycles).
 """
 
 from __future__ import annotations
@@ -119,11 +120,13 @@ def main(argv=None) -> None:
             }
             rows.append(row)
             print(row, flush=True)
+    steps = int(problem.t.shape[0])
     path = write_result(
-        "generation",
+        # The issue's 1000 steps keep the plain name; other lengths are tagged.
+        "generation" if steps == 1000 else f"generation_T{steps}",
         {
             "network": "biped, 6 joints x 3 neurons, d = 63",
-            "steps": int(problem.t.shape[0]),
+            "steps": steps,
             "chunk": args.chunk,
             "note": "generation_s = chunk time / chunk; ratio_to_fitness against the "
             "swarm fitness of the same positions in the same run",

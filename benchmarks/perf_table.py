@@ -91,13 +91,22 @@ def generation_rows():
             )
             if r["kernel"] == "fitness" or not (r["particles"] == 4096 or gpu_large):
                 continue
+            label = f"NG-PSO generation, estimator `{r['kernel']}`"
+            against = f"{r['ratio_to_fitness']:.1f}x one swarm fitness (target <= 3x)"
+            pso = _find(data["results"], kernel="none", particles=r["particles"])
+            if r["kernel"] == "evosax_pso":
+                label = "evosax PSO generation (peer, the same networks)"
+                against = f"{r['ratio_to_fitness']:.1f}x one swarm fitness"
+                if pso:
+                    ratio = r["generation_s"] / pso["generation_s"]
+                    against += f", {ratio:.1f}x onn_jax's PSO generation"
             out.append(
                 (
-                    f"NG-PSO generation, estimator `{r['kernel']}`",
+                    label,
                     card,
                     f"{r['particles']} particles x 6 joints, {data['steps']} steps",
                     f"{r['generation_s'] * 1e3:.3g} ms",
-                    f"{r['ratio_to_fitness']:.1f}x one swarm fitness (target <= 3x)",
+                    against,
                     path,
                 )
             )

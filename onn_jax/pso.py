@@ -10,6 +10,8 @@ then velocity clamping ``|v| <= v_max (upper - lower)``, bounds handling per dim
 (clip, reflect or periodic) and Algorithm 1's bookkeeping: a particle whose new fitness
 is lower than its personal best replaces it, and the lowest personal best is the global
 best. Non-finite fitness counts as +inf, so NaN or inf never becomes a best.
+``r1`` and ``r2`` share one 32-bit draw, 16 bits each (:func:`pso_coefficients`): on
+multiples of ``2^-16`` in ``[0, 1)``.
 
 The printed Eq. 8 has no inertia (w = 1), under which velocities grow without bound;
 :meth:`PSOHyperparams.paper` keeps that form, and the default is Clerc's constriction
@@ -163,6 +165,16 @@ def swarm_from_positions(position, velocity, fitness_fn) -> SwarmState:
     )
 
 
+def pso_coefficients(key: Array, shape, dtype=jnp.float32) -> tuple[Array, Array]:
+    """Eq. 8's ``r1, r2`` of ``shape``, independent and uniform on the multiples of
+    ``2^-16`` in ``[0, 1)``: the low and high 16 bits of one 32-bit draw each."""
+    # Threefry was most of a PSO move on the CPU (two float draws a coordinate); one
+    # draw halves it, and a 2^-16 grid is far finer than anything Eq. 8 resolves.
+    bits = jax.random.bits(key, shape, jnp.uint32)
+    scale = jnp.asarray(2.0**-16, dtype)
+    return (bits & 0xFFFF).astype(dtype) * scale, (bits >> 16).astype(dtype) * scale
+
+
 def swarm_move(
     key: Array,
     state: SwarmState,
@@ -177,7 +189,7 @@ def swarm_move(
     second. Split so that a fitness which needs several swarms' new positions at once
     (one network simulated from every joint's particle) can sit between them.
     """
-    r1, r2 = jax.random.uniform(key, (2,) + state.position.shape)
+    r1, r2 = pso_coefficients(key, state.position.shape, state.position.dtype)
     p = state.position
     v = (
         hp.inertia * state.velocity

@@ -12,6 +12,7 @@ from onn_jax.pso import (
     Bounds,
     PSOHyperparams,
     poli_stable,
+    pso_coefficients,
     swarm_init,
     swarm_step,
 )
@@ -41,6 +42,20 @@ def rastrigin(p):
 
 
 BOX5 = Bounds.box(np.full(5, -5.12), np.full(5, 5.12))
+
+
+def test_coefficients_are_independent_uniforms():
+    from scipy import stats
+
+    r1, r2 = (np.asarray(r) for r in pso_coefficients(jax.random.key(4), (200, 1000)))
+    assert r1.dtype == np.float32 and r1.shape == (200, 1000)
+    for r in (r1, r2):
+        assert r.min() >= 0.0 and r.max() < 1.0
+        assert np.all(r * 2**16 == np.round(r * 2**16))  # on the 2^-16 grid
+        assert stats.kstest(r.ravel(), "uniform").pvalue > 1e-3
+    # Independent halves: no correlation, and their sum is the triangular law.
+    assert abs(np.corrcoef(r1.ravel(), r2.ravel())[0, 1]) < 0.01
+    assert stats.kstest((r1 + r2).ravel() / 2, stats.triang(0.5).cdf).pvalue > 1e-3
 
 
 def test_constriction_converges_on_a_quadratic():
@@ -82,8 +97,10 @@ def test_presets_and_stability_region():
     # Without inertia the velocities keep their energy: the paper's swarm never settles.
     unclamped = paper._replace(v_max=1e6)
     wide = Bounds.box(np.full(5, -1e6), np.full(5, 1e6))
-    s_paper, _ = run(sphere, wide, unclamped, 300)
-    s_default, _ = run(sphere, wide, default._replace(v_max=1e6), 300)
+    # 500 iterations: at 300 the constricted spread was still 1e-4 to 5e-2 of a unit,
+    # depending on the seed; by 500 every seed tried is at float32 rounding (1e-8).
+    s_paper, _ = run(sphere, wide, unclamped, 500)
+    s_default, _ = run(sphere, wide, default._replace(v_max=1e6), 500)
     spread_paper = float(jnp.std(s_paper.position))
     spread_default = float(jnp.std(s_default.position))
     assert spread_default < 1e-3 < spread_paper
