@@ -24,16 +24,21 @@ if [ "$part" = a ]; then
   # Time boxes from the first H200 run (2026-12-14): bench_simulate took over 150 s for
   # three sizes, the swarm fitness of training compiles in about 30 s a size on the GPU,
   # and the exact estimator over all steps does not fit at 262144 (69 GB of Jacobians).
-  step 240 simulate benchmarks/bench_simulate.py --sizes 65536 262144
+  # The scaling sweep saves after every size, so a cut keeps what it measured.
+  step 200 simulate benchmarks/bench_simulate.py --sizes 65536 262144
   step 180 generation benchmarks/bench_generation.py --sizes 4096 262144 --samples 16 32 \
     --skip exact
-  step 150 scaling benchmarks/bench_scaling.py --run-max 1048576 --fixed 65536 --ng-size 4096
+  step 180 scaling benchmarks/bench_scaling.py --particles 64 1024 16384 262144 1048576 \
+    --run-max 1048576 --fixed 65536 --steps 250 1000 4000 --neurons 1 3 8 --ng-size 4096
 elif [ "$part" = b ]; then
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
     --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096
-  step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
+  step 100 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
     --skip numpy_algorithm1 pyswarms_gbest
+  step 60 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536
+  step 60 generation_T200 benchmarks/bench_generation.py --cycles 2 \
+    --sizes 4096 65536 --samples 32 --skip exact --peers
   step 120 mjx benchmarks/bench_mjx.py --sizes 16384 65536
 else
   step 120 mjx_cg benchmarks/bench_mjx.py --sizes 16384 65536 --solver CG

@@ -1,0 +1,158 @@
+"""Where the wall time of a run to target goes: ``train`` against its compiled parts.
+
+The run of ``bench_time_to_target.py`` (plain PSO, c3 = 0, on 2 steady cycles of the
+built-in gait, the bias stage then the neuron stage, chunks of 5 iterations, stopping
+at RMSE < 0.05 rad) is timed three ways, in one run, for ``--sizes`` particles:
+
+- ``train``: :func:`onn_jax.train` end to end, with the time at which every chunk's
+  callback arrived (``chunk_arrivals_ms``), after a first, compiling run;
+- ``parts``: the compiled swarm initialisation and one compiled 5-iteration chunk
+  alone (median of ``--repeats``). ``host_overhead_ms`` is the time to target less
+  the initialisation and the chunks it ran: the Python of ``train`` (validation,
+  bounds from the harmonic fits, stage changes, one host read a chunk) and dispatch;
+- ``evosax``: evosax's PSO start and one 5-generation chunk on the same networks.
+
+On a GPU a generation of these sizes is a fraction of a millisecond, so the fixed
+costs decide the time to target. Results go to
+``benchmarks/results/train_overhead_<backend>_<device>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+
+import jax
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _problem import evosax_pso, flat_box, gait_problem
+from _timing import time_jitted, write_result
+
+from onn_jax import training as tr
+from onn_jax.gaits import nao_walk
+from onn_jax.pso import PSOHyperparams
+
+TARGET = 0.05
+CHUNK = 5
+
+
+def train_run(problem, t, y, period, size):
+    """Wall time of ``train`` to the end and each chunk's callback, in ms."""
+    config = tr.TrainConfig(
+        num_particles=size,
+        stages=(("bias", 10), ("neurons", 300)),
+        target_rmse=TARGET,
+        estimator="none",
+        patience=10**9,
+        chunk=CHUNK,
+    )
+    hp = PSOHyperparams(c3=0.0)
+    arrivals = []
+
+    def callback(stage, iteration, rmse):
+        arrivals.append((time.perf_counter(), iteration, rmse))
+
+    def once(seed):
+        arrivals.clear()
+        start = time.perf_counter()
+        tr.train(
+            jax.random.key(seed),
+            problem.spec,
+            t,
+            y,
+            config,
+            hp,
+            period=period,
+            callback=callback,
+        )
+        end = time.perf_counter()
+        reached = next((a for a in arrivals if a[2] < TARGET), None)
+        return {
+            "total_ms": (end - start) * 1e3,
+            "to_target_ms": None if reached is None else (reached[0] - start) * 1e3,
+            "chunk_arrivals_ms": [(a[0] - start) * 1e3 for a in arrivals],
+            "iterations": [a[1] for a in arrivals],
+        }
+
+    once(0)  # compiles
+    return config, once(1)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[256, 4096])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+
+    problem = gait_problem(2)
+    t, y = np.asarray(problem.t, np.float64), np.asarray(problem.y, np.float64)
+    period = nao_walk().period
+    rows = []
+    for size in args.sizes:
+        config, run = train_run(problem, t, y, period, size)
+        cfg = dataclasses.replace(config, stages=(("all", CHUNK),))
+        init = time_jitted(
+            lambda k, cfg=cfg, size=size: problem.init(cfg, size, k),
+            jax.random.key(2),
+            repeats=args.repeats,
+        )
+        states = problem.init(cfg, size, jax.random.key(0))
+        chunk = time_jitted(
+            lambda k, s, cfg=cfg: problem.chunk(cfg, CHUNK, k, s),
+            jax.random.key(1),
+            states,
+            repeats=args.repeats,
+        )
+        start, evo_chunk = evosax_pso(
+            problem.spec, t, y, flat_box(problem.spec, problem.bounds), size, CHUNK
+        )
+        evo_init = time_jitted(start, jax.random.key(3), repeats=args.repeats)
+        evo_state = start(jax.random.key(0))
+        evo = time_jitted(evo_chunk, evo_state, jax.random.key(1), repeats=args.repeats)
+        init_ms = init["run_s_median"] * 1e3
+        chunk_ms = chunk["run_s_median"] * 1e3
+        chunks = sum(1 for ms in run["chunk_arrivals_ms"] if ms <= run["to_target_ms"])
+        row = {
+            "particles": size,
+            "train": run,
+            "init_ms": init_ms,
+            "chunk_ms": chunk_ms,
+            "chunks_to_target": chunks,
+            "host_overhead_ms": run["to_target_ms"] - init_ms - chunks * chunk_ms,
+            "evosax_init_ms": evo_init["run_s_median"] * 1e3,
+            "evosax_chunk_ms": evo["run_s_median"] * 1e3,
+            "compile_s": {
+                "init": init["compile_s"],
+                "chunk": chunk["compile_s"],
+                "evosax_chunk": evo["compile_s"],
+            },
+        }
+        rows.append(row)
+        print(
+            f"P={size:7d} to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
+            f" init {init_ms:.2f}, chunk {chunk_ms:.2f},"
+            f" host {row['host_overhead_ms']:.2f} ms;"
+            f" evosax init {row['evosax_init_ms']:.2f}, chunk"
+            f" {row['evosax_chunk_ms']:.2f} ms",
+            flush=True,
+        )
+    path = write_result(
+        "train_overhead",
+        {
+            "problem": "biped on 2 steady cycles of nao_walk(), plain PSO, chunks of 5",
+            "target_rmse_rad": TARGET,
+            "note": "host_overhead_ms = time to target - init - chunks x chunk time",
+            "results": rows,
+        },
+        args.out,
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
