@@ -167,12 +167,15 @@ def swarm_from_positions(position, velocity, fitness_fn) -> SwarmState:
 
 def pso_coefficients(key: Array, shape, dtype=jnp.float32) -> tuple[Array, Array]:
     """Eq. 8's ``r1, r2`` of ``shape``, independent and uniform on the multiples of
-    ``2^-16`` in ``[0, 1)``: the low and high 16 bits of one 32-bit draw each."""
+    ``2^-16`` in ``[0, 1)``: the low and high 16 bits of one 32-bit draw each. The
+    result is cast to ``dtype``; float16 and bfloat16 round a few values up to 1."""
     # Threefry was most of a PSO move on the CPU (two float draws a coordinate); one
     # draw halves it, and a 2^-16 grid is far finer than anything Eq. 8 resolves.
     bits = jax.random.bits(key, shape, jnp.uint32)
-    scale = jnp.asarray(2.0**-16, dtype)
-    return (bits & 0xFFFF).astype(dtype) * scale, (bits >> 16).astype(dtype) * scale
+    # In float32 first: 65535 overflows float16. A narrower dtype may round up to 1.
+    low = ((bits & 0xFFFF).astype(jnp.float32) * 2.0**-16).astype(dtype)
+    high = ((bits >> 16).astype(jnp.float32) * 2.0**-16).astype(dtype)
+    return low, high
 
 
 def swarm_move(

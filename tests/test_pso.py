@@ -56,6 +56,11 @@ def test_coefficients_are_independent_uniforms():
     # Independent halves: no correlation, and their sum is the triangular law.
     assert abs(np.corrcoef(r1.ravel(), r2.ravel())[0, 1]) < 0.01
     assert stats.kstest((r1 + r2).ravel() / 2, stats.triang(0.5).cdf).pvalue > 1e-3
+    # Half precision: the same draws rounded, finite and in [0, 1].
+    h1, _ = pso_coefficients(jax.random.key(4), (200, 1000), jnp.float16)
+    h1 = np.asarray(h1, np.float32)
+    assert np.all(np.isfinite(h1)) and h1.min() >= 0.0 and h1.max() <= 1.0
+    np.testing.assert_allclose(h1, r1, atol=1e-3)
 
 
 def test_constriction_converges_on_a_quadratic():
