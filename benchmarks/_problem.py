@@ -13,10 +13,30 @@ import onn_jax as oj
 from onn_jax import training as tr
 from onn_jax.gaits import nao_walk, steady_cycles
 
+TARGET = 0.05  # rad: the time-to-target runs stop at this overall RMSE
+
+
+def run_to_target_config(size, estimator="none", max_iters=300, fisher_samples=None):
+    """The ``TrainConfig`` of a time-to-target run: ``size`` particles a joint, the
+    bias stage (10 iterations) then the neurons (up to ``max_iters``), chunks of 5,
+    stopping at :data:`TARGET` and never for a stall."""
+    # Joint targets at TARGET are a sufficient condition: the overall RMSE that the
+    # callback sees is their quadratic mean.
+    return tr.TrainConfig(
+        num_particles=size,
+        stages=(("bias", 10), ("neurons", max_iters)),
+        target_rmse=TARGET,
+        estimator=estimator,
+        patience=10**9,
+        fisher_samples=fisher_samples,
+        chunk=5,
+    )
+
 
 class GaitProblem(NamedTuple):
     """The arrays of ``train``'s loop: ``t (T,)``, ``y (T, J)`` float32, the search
-    box, which joints have an incoming edge ``(J,)`` and the all-stage mask."""
+    box, which joints have an incoming edge ``(J,)``, the all-stage mask, and the
+    gait's period (s)."""
 
     spec: oj.NetworkSpec
     t: jax.Array
@@ -24,6 +44,7 @@ class GaitProblem(NamedTuple):
     bounds: tr.Bounds
     has_edge: jax.Array
     mask: jax.Array
+    period: float
 
     def init(self, config, size, key):
         """A swarm of ``size`` particles a joint, drawn and scored."""
@@ -69,6 +90,7 @@ def gait_problem(cycles: int) -> GaitProblem:
         tr.joint_bounds(spec, y, bands),
         jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32),
         jnp.asarray(tr._stage_mask(spec, "all")),
+        gait.period,
     )
 
 

@@ -28,7 +28,6 @@ method's ratio to ``onn_jax_ngpso`` in the same run.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import sys
 import time
@@ -37,15 +36,13 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _problem import evosax_pso, flat_box
+from _problem import TARGET, evosax_pso, flat_box, run_to_target_config
 from _timing import write_result
 
 import onn_jax as oj
 from onn_jax.gaits import nao_walk, steady_cycles
-from onn_jax.pso import PSOHyperparams
 from onn_jax.training import TrainConfig, frequency_bands, joint_bounds, train
 
-TARGET = 0.05
 SAMPLES = 32  # time steps of the sampled-time Gauss-Newton natural gradient
 
 
@@ -75,15 +72,8 @@ def numpy_rmse(spec, theta, t, y):
 
 
 def run_onn(spec, t, y, period, size, estimator, max_iters, fisher_samples=None):
-    config = TrainConfig(
-        num_particles=size,
-        stages=(("bias", 10), ("neurons", max_iters)),
-        target_rmse=0.0,
-        estimator=estimator,
-        patience=10**9,
-        fisher_samples=fisher_samples,
-    )
-    hp = PSOHyperparams(c3=0.5 if estimator == "exact" else 0.0)
+    # hp None: train's default, c3 0.5 for the exact estimator and 0 for none.
+    config = run_to_target_config(size, estimator, max_iters, fisher_samples)
 
     def once(seed):
         reached = {}
@@ -94,11 +84,8 @@ def run_onn(spec, t, y, period, size, estimator, max_iters, fisher_samples=None)
                 reached["t"] = time.perf_counter()
 
         start = time.perf_counter()
-        # Stop at the target: joint targets at 0.05 are a sufficient condition (the
-        # overall RMSE is their quadratic mean), and the callback sees the overall one.
-        cfg = dataclasses.replace(config, target_rmse=TARGET, chunk=5)
         result = train(
-            jax.random.key(seed), spec, t, y, cfg, hp, period=period, callback=cb
+            jax.random.key(seed), spec, t, y, config, period=period, callback=cb
         )
         end = time.perf_counter()
         if "it" not in reached:

@@ -29,28 +29,15 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _problem import evosax_pso, flat_box, gait_problem
+from _problem import TARGET, evosax_pso, flat_box, gait_problem, run_to_target_config
 from _timing import time_jitted, write_result
 
 from onn_jax import training as tr
-from onn_jax.gaits import nao_walk
-from onn_jax.pso import PSOHyperparams
-
-TARGET = 0.05
-CHUNK = 5
 
 
-def train_run(problem, t, y, period, size):
+def train_run(problem, t, y, size):
     """Wall time of ``train`` to the end and each chunk's callback, in ms."""
-    config = tr.TrainConfig(
-        num_particles=size,
-        stages=(("bias", 10), ("neurons", 300)),
-        target_rmse=TARGET,
-        estimator="none",
-        patience=10**9,
-        chunk=CHUNK,
-    )
-    hp = PSOHyperparams(c3=0.0)
+    config = run_to_target_config(size)
     arrivals = []
 
     def callback(stage, iteration, rmse):
@@ -65,8 +52,7 @@ def train_run(problem, t, y, period, size):
             t,
             y,
             config,
-            hp,
-            period=period,
+            period=problem.period,
             callback=callback,
         )
         end = time.perf_counter()
@@ -91,11 +77,11 @@ def main(argv=None) -> None:
 
     problem = gait_problem(2)
     t, y = np.asarray(problem.t, np.float64), np.asarray(problem.y, np.float64)
-    period = nao_walk().period
     rows = []
     for size in args.sizes:
-        config, run = train_run(problem, t, y, period, size)
-        cfg = dataclasses.replace(config, stages=(("all", CHUNK),))
+        config, run = train_run(problem, t, y, size)
+        length = config.chunk
+        cfg = dataclasses.replace(config, stages=(("all", length),))
         init = time_jitted(
             lambda k, cfg=cfg, size=size: problem.init(cfg, size, k),
             jax.random.key(2),
@@ -103,13 +89,13 @@ def main(argv=None) -> None:
         )
         states = problem.init(cfg, size, jax.random.key(0))
         chunk = time_jitted(
-            lambda k, s, cfg=cfg: problem.chunk(cfg, CHUNK, k, s),
+            lambda k, s, cfg=cfg: problem.chunk(cfg, cfg.chunk, k, s),
             jax.random.key(1),
             states,
             repeats=args.repeats,
         )
         start, evo_chunk = evosax_pso(
-            problem.spec, t, y, flat_box(problem.spec, problem.bounds), size, CHUNK
+            problem.spec, t, y, flat_box(problem.spec, problem.bounds), size, length
         )
         evo_init = time_jitted(start, jax.random.key(3), repeats=args.repeats)
         evo_state = start(jax.random.key(0))

@@ -93,10 +93,10 @@ def generation_rows():
                 continue
             label = f"NG-PSO generation, estimator `{r['kernel']}`"
             against = f"{r['ratio_to_fitness']:.1f}x one swarm fitness (target <= 3x)"
-            pso = _find(data["results"], kernel="none", particles=r["particles"])
             if r["kernel"] == "evosax_pso":
                 label = "evosax PSO generation (peer, the same networks)"
                 against = f"{r['ratio_to_fitness']:.1f}x one swarm fitness"
+                pso = _find(data["results"], kernel="none", particles=r["particles"])
                 if pso:
                     ratio = r["generation_s"] / pso["generation_s"]
                     against += f", {ratio:.1f}x onn_jax's PSO generation"

@@ -99,7 +99,7 @@ def _train(args: argparse.Namespace) -> int:
     from onn_jax.fitness import harmonic_fit, overall_rmse
     from onn_jax.network import NetworkSpec, closed_form
     from onn_jax.pso import PSOHyperparams
-    from onn_jax.training import TrainConfig, train
+    from onn_jax.training import DEFAULT_C3, TrainConfig, train
 
     if args.particles < 1 or args.cycles < 1:
         raise ValueError("--particles and --cycles must be positive")
@@ -115,8 +115,7 @@ def _train(args: argparse.Namespace) -> int:
         fitness="closed_form" if args.fitness in ("rmse", "mjx") else args.fitness,
         fisher_samples=args.fisher_samples,
     )
-    c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[args.estimator]
-    c3 = c3 if args.c3 is None else args.c3
+    c3 = DEFAULT_C3[args.estimator] if args.c3 is None else args.c3
     hp = PSOHyperparams.paper(c3=c3) if args.pso == "paper" else None
     hp = hp or PSOHyperparams.constriction(c3=c3)
     if args.ablation == "pso":  # plain PSO: no natural-gradient term

@@ -323,6 +323,10 @@ def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_ed
     return jax.lax.scan(body, states, jax.random.split(key, length))
 
 
+# The default c3 of each estimator, in Gauss-Newton steps (see _loop_hyperparams).
+DEFAULT_C3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}
+
+
 def _loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
     """``hp`` (default: the constriction preset with ``c3`` 0.5 for the exact
     estimator, 0.25 for eNAC, 0 for none) with ``c3`` in the compiled loop's units.
@@ -332,8 +336,7 @@ def _loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
     whatever sigma is. Fields may be batched (a sweep's).
     """
     if hp is None:
-        c3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}[config.estimator]
-        hp = PSOHyperparams.constriction(c3=c3)
+        hp = PSOHyperparams.constriction(c3=DEFAULT_C3[config.estimator])
     return hp._replace(c3=hp.c3 / (2 * config.sigma**2))
 
 
