@@ -104,12 +104,11 @@ def flat_box(spec, bounds):
     return lower, upper
 
 
-def evosax_pso(spec, t, y, box, size, length):
+def _evosax_setup(spec, t, y, box, size):
     """evosax's PSO (its default w, c1, c2) on the overall RMSE of the biped's Eq. 11
-    outputs against ``y (T, J)``, as its users would write it: jitted
-    ``start(key) -> state`` draws ``size`` particles uniformly in ``box`` (``flat_box``)
-    and scores them; jitted ``chunk(state, key) -> (state, best (length,))`` runs
-    ``length`` ask / evaluate / tell generations in a ``lax.scan``."""
+    outputs against ``y (T, J)``: a jitted ``start(key) -> state`` that draws ``size``
+    particles uniformly in ``box`` (``flat_box``) and scores them, and one
+    ask / evaluate / tell generation ``(state, key) -> (state, best)``."""
     from evosax.algorithms import PSO
 
     lower, upper = (jnp.asarray(x, jnp.float32) for x in box)
@@ -132,14 +131,49 @@ def evosax_pso(spec, t, y, box, size, length):
         pop = jax.random.uniform(k1, (size, lower.shape[0]), minval=lower, maxval=upper)
         return es.init(k2, pop, fitness(pop), params)
 
+    def generation(state, k):
+        k_ask, k_tell = jax.random.split(k)
+        pop, state = es.ask(k_ask, state, params)
+        state, _ = es.tell(k_tell, pop, fitness(pop), state, params)
+        return state, state.best_fitness
+
+    return start, generation
+
+
+def evosax_pso(spec, t, y, box, size, length):
+    """evosax's PSO as its users would write it (:func:`_evosax_setup`): jitted
+    ``start(key) -> state`` and ``chunk(state, key) -> (state, best (length,))``, which
+    runs ``length`` generations in a ``lax.scan``."""
+    start, generation = _evosax_setup(spec, t, y, box, size)
+
     @jax.jit
     def chunk(state, key):
-        def body(state, k):
-            k_ask, k_tell = jax.random.split(k)
-            pop, state = es.ask(k_ask, state, params)
-            state, _ = es.tell(k_tell, pop, fitness(pop), state, params)
-            return state, state.best_fitness
-
-        return jax.lax.scan(body, state, jax.random.split(key, length))
+        return jax.lax.scan(generation, state, jax.random.split(key, length))
 
     return start, chunk
+
+
+def evosax_pso_to_target(spec, t, y, box, size, max_iters):
+    """evosax's PSO run to :data:`TARGET` in one compiled program: jitted
+    ``run(key) -> (generations, best)``, a ``lax.while_loop`` from the start to the
+    first generation whose best is below the target (or ``max_iters``)."""
+    start, generation = _evosax_setup(spec, t, y, box, size)
+
+    @jax.jit
+    def run(key):
+        def body(carry):
+            state, key, i, _ = carry
+            key, k = jax.random.split(key)
+            state, best = generation(state, k)
+            return state, key, i + 1, best
+
+        def going(carry):
+            return (carry[2] < max_iters) & (carry[3] >= TARGET)
+
+        key, k = jax.random.split(key)
+        state = start(k)
+        init = (state, key, jnp.zeros((), jnp.int32), state.best_fitness)
+        _, _, iterations, best = jax.lax.while_loop(going, body, init)
+        return iterations, best
+
+    return run

@@ -10,10 +10,13 @@ dimensions.
 
 - ``onn_jax_ngpso``, ``onn_jax_ngpso_sampled`` and ``onn_jax_pso``:
   :func:`onn_jax.train` (exact natural gradient over all steps, the same from 32
-  stratified steps, ``TrainConfig.fisher_samples``, or c3 = 0), compiled chunks,
-  compile time measured apart (a first, discarded run).
+  stratified steps, ``TrainConfig.fisher_samples``, or c3 = 0), its stages one
+  compiled program that stops on the device at the target (no callback), compile
+  time measured apart (a first, discarded run).
 - ``evosax_pso``: evosax's PSO (its defaults w = 0.75, c1 = 1.5, c2 = 2), jitted
-  ask/eval/tell in a ``lax.scan``, as its users would write it.
+  ask/eval/tell in a ``lax.scan`` of 5 generations, the target tested on the host
+  after each, as its users would write it; ``evosax_pso_device``: the same
+  generations in one compiled ``lax.while_loop`` that stops at the target.
 - ``pyswarms_gbest``: PySwarms' GlobalBestPSO (w = 0.7298, c1 = c2 = 1.49618, bounds)
   with a vectorised NumPy fitness; time to target is its total time scaled by the
   iteration that reached the target (its per-iteration cost is constant).
@@ -36,7 +39,13 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _problem import TARGET, evosax_pso, flat_box, run_to_target_config
+from _problem import (
+    TARGET,
+    evosax_pso,
+    evosax_pso_to_target,
+    flat_box,
+    run_to_target_config,
+)
 from _timing import write_result
 
 import onn_jax as oj
@@ -71,40 +80,58 @@ def numpy_rmse(spec, theta, t, y):
     return np.sqrt(np.mean((out - y) ** 2, axis=(1, 2)))
 
 
-def run_onn(spec, t, y, period, size, estimator, max_iters, fisher_samples=None):
-    # hp None: train's default, c3 0.5 for the exact estimator and 0 for none.
-    config = run_to_target_config(size, estimator, max_iters, fisher_samples)
-
-    def once(seed):
-        reached = {}
-
-        def cb(stage, iteration, rmse):
-            if rmse < TARGET and "it" not in reached:
-                reached["it"] = iteration
-                reached["t"] = time.perf_counter()
-
-        start = time.perf_counter()
-        result = train(
-            jax.random.key(seed), spec, t, y, config, period=period, callback=cb
-        )
-        end = time.perf_counter()
-        if "it" not in reached:
-            return None, result.iterations, end - start
-        return reached["t"] - start, reached["it"], end - start
-
+def seeded(once, seeds):
+    """``once(seed) -> (seconds or None, iterations)`` for seed 0 (compiles, discarded)
+    and seeds ``1..seeds``: the median time and iterations to target (None unless
+    every seed reached it) and the per-seed figures."""
     t0 = time.perf_counter()
-    once(0)  # compiles every chunk length
+    once(0)
     compile_and_first = time.perf_counter() - t0
-    seconds, iters, total = once(1)
+    runs = [once(seed) for seed in range(1, seeds + 1)]
+    seconds = [r[0] for r in runs]
+    reached = all(x is not None for x in seconds)
     return dict(
-        seconds_to_target=seconds,
-        iterations_to_target=iters,
-        run_s=total,
+        seconds_to_target=float(np.median(seconds)) if reached else None,
+        iterations_to_target=float(np.median([r[1] for r in runs])),
+        seconds_per_seed=seconds,
+        iterations_per_seed=[r[1] for r in runs],
         compile_and_first_run_s=compile_and_first,
     )
 
 
-def run_evosax(spec, t, y, box, size, max_iters):
+def run_onn(spec, t, y, period, size, estimator, max_iters, seeds, fisher_samples=None):
+    # hp None: train's default, c3 0.5 for the exact estimator and 0 for none.
+    config = run_to_target_config(size, estimator, max_iters, fisher_samples)
+
+    def once(seed):
+        # No callback: train runs its stages as one compiled program and stops on the
+        # device once every joint is at TARGET, which implies the overall RMSE is. So
+        # the whole call is the time to target (at most a few iterations past the
+        # first one with an overall RMSE below it, which is the one counted).
+        start = time.perf_counter()
+        result = train(jax.random.key(seed), spec, t, y, config, period=period)
+        total = time.perf_counter() - start
+        overall = np.sqrt(np.mean(result.history**2, axis=1))
+        if not np.any(overall < TARGET):
+            return None, result.iterations
+        return total, int(np.argmax(overall < TARGET)) + 1
+
+    return seeded(once, seeds)
+
+
+def run_evosax_device(spec, t, y, box, size, max_iters, seeds):
+    run = evosax_pso_to_target(spec, t, y, box, size, max_iters)
+
+    def once(seed):
+        start = time.perf_counter()
+        iterations, best = run(jax.random.key(seed))
+        iterations, best = int(iterations), float(best)  # the host read ends the run
+        return (time.perf_counter() - start if best < TARGET else None), iterations
+
+    return seeded(once, seeds)
+
+
+def run_evosax(spec, t, y, box, size, max_iters, seeds):
     start, chunk = evosax_pso(spec, t, y, box, size, 5)
 
     def once(seed):
@@ -120,15 +147,7 @@ def run_evosax(spec, t, y, box, size, max_iters):
                 return time.perf_counter() - t_start, it
         return None, max_iters
 
-    t0 = time.perf_counter()
-    once(0)
-    compile_and_first = time.perf_counter() - t0
-    seconds, iters = once(1)
-    return dict(
-        seconds_to_target=seconds,
-        iterations_to_target=iters,
-        compile_and_first_run_s=compile_and_first,
-    )
+    return seeded(once, seeds)
 
 
 def run_pyswarms(spec, t, y, box, size, max_iters):
@@ -213,6 +232,13 @@ def main(argv=None):
         default=300.0,
         help="seconds before the NumPy Algorithm 1 gives up",
     )
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=5,
+        help="runs a size of the JAX methods, after a compiling one (the NumPy peers "
+        "run once)",
+    )
     parser.add_argument("--skip", nargs="*", default=[], help="methods to leave out")
     parser.add_argument(
         "--max-size",
@@ -242,8 +268,10 @@ def main(argv=None):
                 "outputs against 2 steady cycles of nao_walk()",
                 "max_iterations": args.max_iters,
                 "max_size": max_size,
-                "note": "a method that did not reach the target has "
-                "seconds_to_target null",
+                "seeds": args.seeds,
+                "note": "JAX methods: medians over seeds 1..seeds after a compiling "
+                "run (seconds_to_target null unless every seed reached the target); "
+                "NumPy peers: one run",
                 "complete": complete,
                 "results": rows,
             },
@@ -253,16 +281,27 @@ def main(argv=None):
     for size in args.sizes:
         methods = {
             "onn_jax_ngpso": lambda size=size: run_onn(
-                spec, t, y, gait.period, size, "exact", args.max_iters
+                spec, t, y, gait.period, size, "exact", args.max_iters, args.seeds
             ),
             "onn_jax_ngpso_sampled": lambda size=size: run_onn(
-                spec, t, y, gait.period, size, "exact", args.max_iters, SAMPLES
+                spec,
+                t,
+                y,
+                gait.period,
+                size,
+                "exact",
+                args.max_iters,
+                args.seeds,
+                SAMPLES,
             ),
             "onn_jax_pso": lambda size=size: run_onn(
-                spec, t, y, gait.period, size, "none", args.max_iters
+                spec, t, y, gait.period, size, "none", args.max_iters, args.seeds
             ),
             "evosax_pso": lambda size=size: run_evosax(
-                spec, t, y, box, size, args.max_iters
+                spec, t, y, box, size, args.max_iters, args.seeds
+            ),
+            "evosax_pso_device": lambda size=size: run_evosax_device(
+                spec, t, y, box, size, args.max_iters, args.seeds
             ),
             "pyswarms_gbest": lambda size=size: run_pyswarms(
                 spec, t, y, box, size, args.max_iters

@@ -4,12 +4,15 @@ The run of ``bench_time_to_target.py`` (plain PSO, c3 = 0, on 2 steady cycles of
 built-in gait, the bias stage then the neuron stage, chunks of 5 iterations, stopping
 at RMSE < 0.05 rad) is timed three ways, in one run, for ``--sizes`` particles:
 
-- ``train``: :func:`onn_jax.train` end to end, with the time at which every chunk's
-  callback arrived (``chunk_arrivals_ms``), after a first, compiling run;
+- ``train``: :func:`onn_jax.train` end to end with a callback, chunk by chunk from
+  Python, with the time at which every chunk's callback arrived
+  (``chunk_arrivals_ms``), and without one (``device_loop_ms``), its stages one
+  compiled program that stops on the device; each after a first, compiling run;
 - ``parts``: the compiled swarm initialisation and one compiled 5-iteration chunk
   alone (median of ``--repeats``). ``host_overhead_ms`` is the time to target less
-  the initialisation and the chunks it ran: the Python of ``train`` (validation,
-  bounds from the harmonic fits, stage changes, one host read a chunk) and dispatch;
+  the initialisation and the chunks it ran, with the callback: the Python of
+  ``train`` (validation, bounds from the harmonic fits, stage changes, one host read
+  a chunk) and dispatch;
 - ``evosax``: evosax's PSO start and one 5-generation chunk on the same networks.
 
 On a GPU a generation of these sizes is a fraction of a millisecond, so the fixed
@@ -36,17 +39,20 @@ from onn_jax import training as tr
 
 
 def train_run(problem, t, y, size):
-    """Wall time of ``train`` to the end and each chunk's callback, in ms."""
+    """``train`` to the target, in ms: with a callback (chunk by chunk from Python;
+    each chunk's callback time in ``chunk_arrivals_ms``) and without one
+    (``device_loop_ms``: the stages one compiled program), each after a compiling
+    run."""
     config = run_to_target_config(size)
     arrivals = []
 
     def callback(stage, iteration, rmse):
         arrivals.append((time.perf_counter(), iteration, rmse))
 
-    def once(seed):
+    def once(seed, callback):
         arrivals.clear()
         start = time.perf_counter()
-        tr.train(
+        result = tr.train(
             jax.random.key(seed),
             problem.spec,
             t,
@@ -55,17 +61,22 @@ def train_run(problem, t, y, size):
             period=problem.period,
             callback=callback,
         )
-        end = time.perf_counter()
-        reached = next((a for a in arrivals if a[2] < TARGET), None)
-        return {
-            "total_ms": (end - start) * 1e3,
-            "to_target_ms": None if reached is None else (reached[0] - start) * 1e3,
-            "chunk_arrivals_ms": [(a[0] - start) * 1e3 for a in arrivals],
-            "iterations": [a[1] for a in arrivals],
-        }
+        return start, (time.perf_counter() - start) * 1e3, result.iterations
 
-    once(0)  # compiles
-    return config, once(1)
+    once(0, None)  # compiles
+    _, device_ms, device_iterations = once(1, None)
+    once(0, callback)
+    start, total_ms, iterations = once(1, callback)
+    reached = next((a for a in arrivals if a[2] < TARGET), None)
+    return config, {
+        "total_ms": total_ms,
+        "iterations": iterations,
+        "to_target_ms": None if reached is None else (reached[0] - start) * 1e3,
+        "chunk_arrivals_ms": [(a[0] - start) * 1e3 for a in arrivals],
+        "chunk_iterations": [a[1] for a in arrivals],
+        "device_loop_ms": device_ms,
+        "device_loop_iterations": device_iterations,
+    }
 
 
 def main(argv=None) -> None:
@@ -120,7 +131,8 @@ def main(argv=None) -> None:
         }
         rows.append(row)
         print(
-            f"P={size:7d} to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
+            f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms;"
+            f" host loop to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
             f" init {init_ms:.2f}, chunk {chunk_ms:.2f},"
             f" host {row['host_overhead_ms']:.2f} ms;"
             f" evosax init {row['evosax_init_ms']:.2f}, chunk"
@@ -132,7 +144,10 @@ def main(argv=None) -> None:
         {
             "problem": "biped on 2 steady cycles of nao_walk(), plain PSO, chunks of 5",
             "target_rmse_rad": TARGET,
-            "note": "host_overhead_ms = time to target - init - chunks x chunk time",
+            "note": "train.to_target_ms: with a callback (host loop); "
+            "host_overhead_ms = that time - init - chunks x chunk time; "
+            "train.device_loop_ms: train without a callback, its stages one "
+            "compiled program, to the end of the run (which stops at the target)",
             "results": rows,
         },
         args.out,

@@ -120,6 +120,7 @@ def time_to_target_rows():
         "onn_jax_ngpso": "onn_jax NG-PSO (exact)",
         "onn_jax_ngpso_sampled": "onn_jax NG-PSO (32 sampled steps)",
         "evosax_pso": "evosax PSO",
+        "evosax_pso_device": "evosax PSO, one device while_loop",
         "pyswarms_gbest": "PySwarms GlobalBestPSO",
     }
     shown = set()  # (card, method): a later run adds only the methods not yet shown

@@ -41,13 +41,26 @@ def overall_rmse(per_joint: Array) -> Array:
 def closed_form_fitness(
     spec: NetworkSpec, params: ONNParams, t: Array, y_teach: Array
 ) -> Array:
-    """Per-joint RMSE of Eq. 11 against ``y_teach (T, J)``, ``batch + (J,)``."""
+    """Per-joint RMSE of Eq. 11 against ``y_teach (T, J)``, ``batch + (J,)``.
+
+    On the CPU the outputs are laid out ``(J, T)``, time minor, which XLA vectorises
+    (3.5 to 5 times ``joint_rmse(closed_form(...))``). On other backends they are
+    ``(T, J)``, as :func:`onn_jax.closed_form`: XLA's GPU backend took 15 s to compile
+    the time-minor reduction at 4096 particles and minutes at 262144 (H100), against
+    under a second for this layout, which runs as fast there.
+    """
     batch = check_params(spec, params)
 
-    y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
+    if jax.default_backend() == "cpu":
+        y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
 
-    def one(p):
-        return jnp.sqrt(jnp.mean((_closed_form_jt(spec, p, t) - y_t) ** 2, axis=-1))
+        def one(p):
+            out = _closed_form_jt(spec, p, t)
+            return jnp.sqrt(jnp.mean((out - y_t) ** 2, axis=-1))
+    else:
+
+        def one(p):
+            return joint_rmse(network._closed_form_single(spec, p, t), y_teach)
 
     for _ in batch:
         one = jax.vmap(one)

@@ -44,7 +44,7 @@ from jax import Array
 
 from onn_jax import natural_gradient as ng
 from onn_jax import network
-from onn_jax.fitness import closed_form_fitness, overall_rmse
+from onn_jax.fitness import closed_form_fitness
 from onn_jax.fused import simulate_fitness_fused
 from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import (
@@ -193,11 +193,12 @@ def joint_bounds(spec: NetworkSpec, y_teach: np.ndarray, bands) -> Bounds:
         lower.append(lo)
         upper.append(hi)
         mode.append(md)
-    return Bounds(
-        jnp.asarray(lower, jnp.float32),
-        jnp.asarray(upper, jnp.float32),
-        jnp.asarray(mode, jnp.int32),
+    arrays = (
+        np.asarray(lower, np.float32),
+        np.asarray(upper, np.float32),
+        np.asarray(mode, np.int32),
     )
+    return Bounds(*jax.device_put(arrays))  # one transfer: ~0.1 ms a dispatch on GPU
 
 
 def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
@@ -287,9 +288,9 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
     return jax.vmap(fn, in_axes=(0, None, None))(params, None, y).T  # (J, S)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_edge):
-    """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
+def _iteration(spec, config, hp, bounds, t, y, mask, has_edge):
+    """One NG-PSO iteration of every joint's swarm, ``(states, key) -> (states,
+    gbest_fitness (J,))``: move (Eq. 8 and 9), score, tell."""
     b = 3 * spec.neurons_per_joint + 1
 
     def joint_move(k, state, bnd, y_j, m, has):
@@ -320,7 +321,113 @@ def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_ed
         states = jax.vmap(swarm_tell)(states, *moved, fitness)
         return states, states.gbest_fitness
 
+    return body
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_edge):
+    """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
+    body = _iteration(spec, config, hp, bounds, t, y, mask, has_edge)
     return jax.lax.scan(body, states, jax.random.split(key, length))
+
+
+class _Loop(NamedTuple):
+    """The carry of :func:`_run_stages`: :class:`_Progress` on the device."""
+
+    states: SwarmState
+    key: Array
+    stage: Array
+    done: Array
+    iterations: Array
+    best_seen: Array
+    since: Array
+    history: Array  # (capacity, J) best RMSE a joint after every iteration
+    history_stage: Array  # (capacity,) stage index of each row
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _run_stages(
+    spec, config, chunk, capacity, key, states, hp, bounds, t, y, masks, budgets,
+    rules, has_edge,
+):  # fmt: skip
+    """:func:`train`'s stage loop, whole, in one compiled program.
+
+    The same steps as the host loop of :func:`train`, in the same order and with the
+    same keys: chunks of ``min(chunk, budget - done)`` iterations, each from a split of
+    the loop key, the stopping tests after every chunk, and every stage starting at
+    rest from the current bests. ``masks (S, J, 3 N + 2)`` and ``budgets (S,)`` are
+    the stages' (budgets >= 1), ``rules = (target_rmse, patience, stall_tol)``;
+    ``capacity`` rows of history hold the total budget plus one chunk.
+
+    On a GPU a chunk of small swarms is a fraction of a millisecond, less than the
+    host's work between two chunks, so the loop stays on the device. It is a
+    ``while_loop`` over whole chunks with no ``cond`` inside: each predicate that
+    XLA's GPU backend reads on the host stalls the stream, and a stall every
+    iteration cost more than the iteration (measured on an H100). A last, shorter
+    chunk of a stage runs all ``chunk`` iterations and keeps the first ``length``.
+    """
+    target, patience, stall_tol = rules
+    num_stages = budgets.shape[0]
+
+    def run(c: _Loop) -> _Loop:
+        budget = budgets[c.stage]
+        length = jnp.minimum(chunk, budget - c.done)
+        key, k = jax.random.split(c.key)
+        # split(k, length) is the first `length` keys of split(k, chunk) (threefry's
+        # split counts; tests/test_train.py checks the two loops agree bit for bit).
+        keys = jax.random.split(k, chunk)
+        body = _iteration(spec, config, hp, bounds, t, y, masks[c.stage], has_edge)
+
+        def gated(states, xs):
+            i, k_i = xs
+            moved, _ = body(states, k_i)
+            states = jax.tree.map(
+                functools.partial(jnp.where, i < length), moved, states
+            )
+            return states, states.gbest_fitness
+
+        states, hist = jax.lax.scan(gated, c.states, (jnp.arange(chunk), keys))
+        best = states.gbest_fitness
+        improved = jnp.any(best < c.best_seen - stall_tol)
+        best_seen = jnp.where(improved, jnp.minimum(best, c.best_seen), c.best_seen)
+        since = jnp.where(improved, 0, c.since + length)
+        done = c.done + length
+        stop = jnp.all(best <= target) | (since >= patience) | (done >= budget)
+        history = jax.lax.dynamic_update_slice(c.history, hist, (c.iterations, 0))
+        history_stage = jax.lax.dynamic_update_slice(
+            c.history_stage,
+            jnp.full((chunk,), c.stage, c.history_stage.dtype),
+            (c.iterations,),
+        )
+        # The next stage starts at rest from the current bests.
+        velocity = jnp.where(stop, jnp.zeros_like(states.velocity), states.velocity)
+        return _Loop(
+            states._replace(velocity=velocity),
+            key,
+            c.stage + stop,
+            jnp.where(stop, 0, done),
+            c.iterations + length,
+            jnp.where(stop, best, best_seen),
+            jnp.where(stop, 0, since),
+            history,
+            history_stage,
+        )
+
+    zero = jnp.zeros((), jnp.int32)
+    init = _Loop(
+        states._replace(velocity=jnp.zeros_like(states.velocity)),
+        key,
+        zero,
+        zero,
+        zero,
+        states.gbest_fitness,
+        zero,
+        jnp.zeros(
+            (capacity, states.gbest_fitness.shape[0]), states.gbest_fitness.dtype
+        ),
+        jnp.zeros((capacity,), jnp.int32),
+    )
+    return jax.lax.while_loop(lambda c: c.stage < num_stages, run, init)
 
 
 # The default c3 of each estimator, in Gauss-Newton steps (see _loop_hyperparams).
@@ -570,6 +677,9 @@ def train(
       period: the trajectory's period (s), for the default ``v1_range``; None detects
         it (:func:`onn_jax.gaits.detect_period`).
       callback: called after every chunk as ``callback(stage, iteration, rmse)``.
+        Without a callback or checkpoint the whole stage loop runs as one compiled
+        program, with the stopping tests on the device; with either, chunk by chunk
+        from Python. Both take the same steps with the same keys.
       checkpoint: path of an ``.npz`` file for the full training state, written
         atomically every ``checkpoint_every`` iterations (at chunk ends), at the end,
         and on Ctrl-C (KeyboardInterrupt is re-raised after saving).
@@ -590,15 +700,37 @@ def train(
     hp = _loop_hyperparams(config, hp)
     start = time.perf_counter()
     bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
-    t_j = jnp.asarray(t, jnp.float32)
-    y_j = jnp.asarray(y, jnp.float32)
-    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-    fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
+    # One transfer for the three, not a dispatch each: on a GPU each costs ~0.1 ms.
+    t_j, y_j, has_edge = jax.device_put(
+        (
+            t.astype(np.float32),
+            y.astype(np.float32),
+            (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32),
+        )
+    )
+    simulated = config.fitness in _SIMULATED
+    on_device = callback is None and checkpoint is None
+    if on_device and not shard:
+        # The whole run, from the swarms' draw to the final network, in one program.
+        per_joint, params, iterations, history, history_stage = _train_program(
+            spec, config, hp, key, bounds, t_j, y_j, has_edge
+        )
+        return TrainResult(
+            params=params,
+            rmse=float(np.sqrt(np.mean(per_joint**2))),
+            rmse_per_joint=per_joint,
+            history=history,
+            history_stage=history_stage,
+            iterations=iterations,
+            wall_time=time.perf_counter() - start,
+        )
+    fingerprint = None
+    if checkpoint is not None:
+        fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
     if resume and checkpoint is not None and os.path.exists(checkpoint):
         progress = load_checkpoint(checkpoint, fingerprint)
     else:
         key, k_init = jax.random.split(key)
-        first = config.stages[0][0] if config.stages else "all"
         states = _init_swarms(
             spec,
             _compiled_part(config),
@@ -607,7 +739,7 @@ def train(
             bounds,
             t_j,
             y_j,
-            jnp.asarray(_stage_mask(spec, first)),
+            _first_mask(spec, config),
             has_edge,
         )
         progress = _Progress(
@@ -616,7 +748,7 @@ def train(
             0,
             0,
             0,
-            _host(states.gbest_fitness),
+            states.gbest_fitness,  # read on the host when a stage starts
             0,
             False,
             np.zeros((0, spec.num_joints), np.float32),
@@ -627,6 +759,143 @@ def train(
         if checkpoint is not None and jax.process_count() > 1:
             raise ValueError("checkpoints of a multi-process run are not supported yet")
         progress = progress._replace(states=shard_swarms(progress.states))
+    if on_device:
+        progress = _device_loop(spec, config, hp, bounds, t_j, y_j, has_edge, progress)
+    else:
+        progress = _host_loop(
+            spec, config, hp, bounds, t_j, y_j, has_edge, progress, callback,
+            checkpoint, checkpoint_every, fingerprint, start,
+        )  # fmt: skip
+    params, per_joint = _final_fit(
+        spec, simulated, _host(progress.states.gbest), t_j, y_j
+    )
+    per_joint = np.asarray(per_joint)
+    return TrainResult(
+        params=params,
+        rmse=float(np.sqrt(np.mean(per_joint**2))),
+        rmse_per_joint=per_joint,
+        history=progress.history,
+        history_stage=progress.history_stage,
+        iterations=progress.iterations,
+        wall_time=progress.elapsed + time.perf_counter() - start,
+    )
+
+
+def _first_mask(spec, config) -> np.ndarray:
+    """The mask of the first stage (of every coordinate without stages): the
+    coordinates that the swarms' draw spreads (:func:`onn_jax.pso.swarm_draw`)."""
+    return _stage_mask(spec, config.stages[0][0] if config.stages else "all")
+
+
+def _stage_arrays(spec, config):
+    """The stages with iterations, and the compiled loop's arrays for them: masks
+    ``(S, J, 3 N + 2)``, budgets ``(S,)`` and ``(target_rmse, patience,
+    stall_tol)``. A stage of no iterations only sets the velocities to zero, as the
+    next stage does again, so it is left out (with none left, the loop gets one
+    stage of no iterations)."""
+    stages = [(name, int(budget)) for name, budget in config.stages if budget > 0]
+    if stages:
+        masks = np.stack([_stage_mask(spec, name) for name, _ in stages])
+        budgets = np.asarray([budget for _, budget in stages], np.int32)
+    else:  # one stage of no iterations: the loop needs arrays to index
+        masks = np.zeros((1, *_stage_mask(spec, "all").shape), np.float32)
+        budgets = np.zeros(1, np.int32)
+    rules = (
+        np.float32(config.target_rmse),
+        np.int32(min(config.patience, 2**31 - 1)),
+        np.float32(config.stall_tol),
+    )
+    return stages, masks, budgets, rules
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5))
+def _train_jit(
+    spec, config, num_particles, chunk, capacity, simulated, key, hp, bounds, t, y,
+    first_mask, masks, budgets, rules, has_edge,
+):  # fmt: skip
+    key, k_init = jax.random.split(key)
+    states = _init_swarms(
+        spec, config, num_particles, k_init, bounds, t, y, first_mask, has_edge
+    )
+    out = _run_stages(
+        spec, config, chunk, capacity, key, states, hp, bounds, t, y, masks, budgets,
+        rules, has_edge,
+    )  # fmt: skip
+    params, per_joint = _final_fit(spec, simulated, out.states.gbest, t, y)
+    return per_joint, params, out.iterations, out.history, out.history_stage
+
+
+def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
+    """A fresh :func:`train` run, without callback or checkpoint, as one compiled
+    call (:func:`_train_jit`: the swarms' draw, :func:`_run_stages` and the final
+    network) and one read back: the per-joint RMSE ``(J,)`` as NumPy, the
+    parameters, the iterations run, the history ``(iterations, J)`` and each row's
+    stage name."""
+    stages, masks, budgets, rules = _stage_arrays(spec, config)
+    per_joint, params, iterations, history, rows = _train_jit(
+        spec,
+        _compiled_part(config),
+        config.num_particles,
+        config.chunk,
+        int(budgets.sum()) + config.chunk,
+        config.fitness in _SIMULATED,
+        key,
+        hp,
+        bounds,
+        t,
+        y,
+        _first_mask(spec, config),
+        masks,
+        budgets,
+        rules,
+        has_edge,
+    )
+    per_joint, iterations, history, rows = jax.device_get(
+        (per_joint, iterations, history, rows)
+    )
+    iterations = int(iterations)
+    names = tuple(stages[i][0] for i in rows[:iterations])
+    return per_joint, params, iterations, history[:iterations], names
+
+
+def _device_loop(spec, config, hp, bounds, t, y, has_edge, progress) -> _Progress:
+    """:func:`train`'s stages on the device (:func:`_run_stages`) from the swarms in
+    ``progress`` (a fresh start: sharded swarms)."""
+    stages, masks, budgets, rules = _stage_arrays(spec, config)
+    out = _run_stages(
+        spec,
+        _compiled_part(config),
+        config.chunk,
+        int(budgets.sum()) + config.chunk,
+        progress.key,
+        progress.states,
+        hp,
+        bounds,
+        t,
+        y,
+        masks,
+        budgets,
+        rules,
+        has_edge,
+    )
+    iterations = int(_host(out.iterations))
+    rows = _host(out.history_stage)[:iterations]
+    return progress._replace(
+        states=out.states,
+        key=out.key,
+        stage=len(config.stages),
+        iterations=iterations,
+        history=_host(out.history)[:iterations],
+        history_stage=tuple(stages[i][0] for i in rows),
+    )
+
+
+def _host_loop(
+    spec, config, hp, bounds, t_j, y_j, has_edge, progress, callback, checkpoint,
+    checkpoint_every, fingerprint, start,
+) -> _Progress:  # fmt: skip
+    """:func:`train`'s stages chunk by chunk from the host, for callbacks and
+    checkpoints; the same steps and keys as :func:`_device_loop`."""
     last_saved = progress.iterations
     # On the device once, not a transfer every chunk.
     masks = {name: jnp.asarray(_stage_mask(spec, name)) for name, _ in config.stages}
@@ -699,19 +968,7 @@ def train(
         raise
     if checkpoint is not None:
         save_checkpoint(checkpoint, progress, fingerprint, start)
-    params, per_joint = _final_fit(
-        spec, config.fitness in _SIMULATED, _host(progress.states.gbest), t_j, y_j
-    )
-    per_joint = np.asarray(per_joint)
-    return TrainResult(
-        params=params,
-        rmse=float(overall_rmse(per_joint)),
-        rmse_per_joint=per_joint,
-        history=progress.history,
-        history_stage=progress.history_stage,
-        iterations=progress.iterations,
-        wall_time=progress.elapsed + time.perf_counter() - start,
-    )
+    return progress
 
 
 class SweepResult(NamedTuple):

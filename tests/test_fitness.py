@@ -16,7 +16,10 @@ from onn_jax.fitness import (
 )
 
 
-def test_swarm_fitness_equals_the_rmse_of_closed_form():
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_swarm_fitness_equals_the_rmse_of_closed_form(backend, monkeypatch):
+    # Each backend has its layout (time minor on the CPU); both run here on the CPU.
+    monkeypatch.setattr(jax, "default_backend", lambda: backend)
     spec = oj.NetworkSpec.biped()
     params = oj.init_params(jax.random.key(0), spec, (5, 3))  # two batch axes
     t = oj.time_grid(spec, 250)

@@ -213,15 +213,15 @@ def test_changing_the_stopping_rules_does_not_recompile(walk):
 
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
-    # The configuration of the reproducibility test above: its chunk is compiled.
+    # The configuration of the reproducibility test above: its loop is compiled.
     small = TrainConfig(
         num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
     )
     train(jax.random.key(0), spec, t, y, small, period=period)
-    before = module._run_chunk._cache_size()
+    before = module._run_stages._cache_size()
     other = dataclasses.replace(small, target_rmse=0.3, patience=7, stall_tol=1e-3)
     train(jax.random.key(0), spec, t, y, other, period=period)
-    assert module._run_chunk._cache_size() == before
+    assert module._run_stages._cache_size() == before
 
 
 def test_cli_train_writes_every_output(tmp_path):
@@ -325,6 +325,40 @@ def test_resume_after_interrupt_equals_an_uninterrupted_run(walk, tmp_path):
             checkpoint=path,
             resume=True,
         )
+
+
+def test_the_compiled_stage_loop_takes_the_host_loops_steps(walk):
+    # Without a callback, train runs its stages as one compiled program; with one,
+    # chunk by chunk from Python. A remainder chunk (6 = 4 + 2), an empty stage, the
+    # stall rule and the target rule must give the same steps in both.
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(
+        num_particles=8,
+        stages=(("bias", 6), ("d", 0), ("neurons", 23), ("all", 9), ("neurons", 40)),
+        chunk=4,
+        patience=4,
+        stall_tol=2e-3,
+        target_rmse=0.12,
+    )
+    calls = []
+    device = train(jax.random.key(5), spec, t, y, config, period=period)
+    host = train(
+        jax.random.key(5),
+        spec,
+        t,
+        y,
+        config,
+        period=period,
+        callback=lambda *args: calls.append(args),
+    )
+    assert calls and calls[-1][1] == host.iterations
+    assert device.iterations == host.iterations < 6 + 23 + 9 + 40  # stages stopped
+    assert device.history_stage == host.history_stage
+    assert device.history_stage[:7] == ("bias",) * 6 + ("neurons",)
+    np.testing.assert_array_equal(device.history, host.history)
+    for a, b in zip(device.params, host.params, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_cli_ablation_natural_gradient_only(tmp_path):
