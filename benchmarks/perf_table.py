@@ -123,8 +123,15 @@ def time_to_target_rows():
         "evosax_pso_device": "evosax PSO, one device while_loop",
         "pyswarms_gbest": "PySwarms GlobalBestPSO",
     }
-    shown = set()  # (card, method): a later run adds only the methods not yet shown
-    for card, path, data in _files("time_to_target"):
+    shown = set()  # (card, method): an older run adds only the methods not yet shown
+    runs = sorted(
+        _files("time_to_target"),
+        key=lambda run: run[2]["environment"].get("date", ""),
+        reverse=True,
+    )
+    for card, path, data in sorted(
+        runs, key=lambda run: run[0]
+    ):  # stable: newest first
         rows = data["results"]
         sizes = sorted({r["particles"] for r in rows})
         size = 4096 if 4096 in sizes else sizes[-1]
