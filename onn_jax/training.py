@@ -13,7 +13,10 @@ own coordinates (Algorithm 1's loop, PSO state kept between stages, velocities r
 ``bias``, then ``neurons`` (w, v1, v2), then ``d``. A stage stops at its iteration
 budget, when every joint's best RMSE is at most ``target_rmse``, or when no joint has
 improved by ``stall_tol`` for ``patience`` iterations. Iterations run as compiled
-``lax.scan`` chunks of ``chunk`` steps, so Python is out of the inner loop.
+``lax.scan`` chunks of ``chunk`` steps, and the stopping tests follow each chunk.
+Without a callback or checkpoint the whole run, stages and stopping tests included, is
+one compiled program (a ``lax.while_loop`` over chunks); with either, Python drives the
+chunks. Both take the same steps with the same keys.
 
 The fitness is the closed form (Eq. 11, open loop, fast) or, with ``fitness =
 "simulate"``, the Euler integration of Eq. 1-3 with coupling
@@ -813,6 +816,7 @@ def _train_jit(
     spec, config, num_particles, chunk, capacity, simulated, key, hp, bounds, t, y,
     first_mask, masks, budgets, rules, has_edge,
 ):  # fmt: skip
+    """The swarms' draw, :func:`_run_stages` and :func:`_final_fit`, compiled whole."""
     key, k_init = jax.random.split(key)
     states = _init_swarms(
         spec, config, num_particles, k_init, bounds, t, y, first_mask, has_edge

@@ -218,10 +218,12 @@ def test_changing_the_stopping_rules_does_not_recompile(walk):
         num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
     )
     train(jax.random.key(0), spec, t, y, small, period=period)
-    before = module._run_stages._cache_size()
+    # Without a callback the run is one compiled program, _train_jit.
+    before = module._train_jit._cache_size()
+    assert before >= 1
     other = dataclasses.replace(small, target_rmse=0.3, patience=7, stall_tol=1e-3)
     train(jax.random.key(0), spec, t, y, other, period=period)
-    assert module._run_stages._cache_size() == before
+    assert module._train_jit._cache_size() == before
 
 
 def test_cli_train_writes_every_output(tmp_path):
