@@ -20,8 +20,8 @@ def run_to_target_config(size, estimator="none", max_iters=300, fisher_samples=N
     """The ``TrainConfig`` of a time-to-target run: ``size`` particles a joint, the
     bias stage (10 iterations) then the neurons (up to ``max_iters``), chunks of 5,
     stopping at :data:`TARGET` and never for a stall."""
-    # Joint targets at TARGET are a sufficient condition: the overall RMSE that the
-    # callback sees is their quadratic mean.
+    # Joint targets at TARGET are a sufficient condition: the overall RMSE is their
+    # quadratic mean.
     return tr.TrainConfig(
         num_particles=size,
         stages=(("bias", 10), ("neurons", max_iters)),

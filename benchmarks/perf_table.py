@@ -129,9 +129,8 @@ def time_to_target_rows():
         key=lambda run: run[2]["environment"].get("date", ""),
         reverse=True,
     )
-    for card, path, data in sorted(
-        runs, key=lambda run: run[0]
-    ):  # stable: newest first
+    runs.sort(key=lambda run: run[0])  # by card; a stable sort keeps newest first
+    for card, path, data in runs:
         rows = data["results"]
         sizes = sorted({r["particles"] for r in rows})
         size = 4096 if 4096 in sizes else sizes[-1]

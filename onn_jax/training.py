@@ -711,22 +711,13 @@ def train(
             (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32),
         )
     )
-    simulated = config.fitness in _SIMULATED
     on_device = callback is None and checkpoint is None
     if on_device and not shard:
         # The whole run, from the swarms' draw to the final network, in one program.
-        per_joint, params, iterations, history, history_stage = _train_program(
+        params, per_joint, run = _train_program(
             spec, config, hp, key, bounds, t_j, y_j, has_edge
         )
-        return TrainResult(
-            params=params,
-            rmse=float(np.sqrt(np.mean(per_joint**2))),
-            rmse_per_joint=per_joint,
-            history=history,
-            history_stage=history_stage,
-            iterations=iterations,
-            wall_time=time.perf_counter() - start,
-        )
+        return _result(params, per_joint, *run, time.perf_counter() - start)
     fingerprint = None
     if checkpoint is not None:
         fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
@@ -770,17 +761,28 @@ def train(
             checkpoint, checkpoint_every, fingerprint, start,
         )  # fmt: skip
     params, per_joint = _final_fit(
-        spec, simulated, _host(progress.states.gbest), t_j, y_j
+        spec, config.fitness in _SIMULATED, _host(progress.states.gbest), t_j, y_j
     )
-    per_joint = np.asarray(per_joint)
+    return _result(
+        params,
+        np.asarray(per_joint),
+        progress.iterations,
+        progress.history,
+        progress.history_stage,
+        progress.elapsed + time.perf_counter() - start,
+    )
+
+
+def _result(params, per_joint, iterations, history, history_stage, wall_time):
+    """The :class:`TrainResult`; ``per_joint (J,)`` a host array."""
     return TrainResult(
         params=params,
-        rmse=float(np.sqrt(np.mean(per_joint**2))),
+        rmse=float(np.sqrt(np.mean(per_joint**2))),  # overall_rmse, on the host
         rmse_per_joint=per_joint,
-        history=progress.history,
-        history_stage=progress.history_stage,
-        iterations=progress.iterations,
-        wall_time=progress.elapsed + time.perf_counter() - start,
+        history=history,
+        history_stage=history_stage,
+        iterations=iterations,
+        wall_time=wall_time,
     )
 
 
@@ -790,12 +792,12 @@ def _first_mask(spec, config) -> np.ndarray:
     return _stage_mask(spec, config.stages[0][0] if config.stages else "all")
 
 
-def _stage_arrays(spec, config):
-    """The stages with iterations, and the compiled loop's arrays for them: masks
-    ``(S, J, 3 N + 2)``, budgets ``(S,)`` and ``(target_rmse, patience,
-    stall_tol)``. A stage of no iterations only sets the velocities to zero, as the
-    next stage does again, so it is left out (with none left, the loop gets one
-    stage of no iterations)."""
+def _loop_args(spec, config):
+    """What :func:`_run_stages` needs of ``config`` beyond the data: the stages with
+    iterations, its static ``(config, chunk, capacity)`` and its arrays ``(masks
+    (S, J, 3 N + 2), budgets (S,), (target_rmse, patience, stall_tol))``. A stage of
+    no iterations only sets the velocities to zero, as the next stage does again, so
+    it is left out (with none left, the loop gets one stage of no iterations)."""
     stages = [(name, int(budget)) for name, budget in config.stages if budget > 0]
     if stages:
         masks = np.stack([_stage_mask(spec, name) for name, _ in stages])
@@ -808,12 +810,22 @@ def _stage_arrays(spec, config):
         np.int32(min(config.patience, 2**31 - 1)),
         np.float32(config.stall_tol),
     )
-    return stages, masks, budgets, rules
+    static = (_compiled_part(config), config.chunk, int(budgets.sum()) + config.chunk)
+    return stages, static, (masks, budgets, rules)
+
+
+def _loop_history(stages, iterations, history, rows):
+    """The iterations that :func:`_run_stages` ran, its ``history (capacity, J)`` cut
+    to them and each row's stage name, from ``rows (capacity,)`` (indices into
+    ``stages``), all on the host."""
+    iterations = int(iterations)
+    names = tuple(stages[i][0] for i in np.asarray(rows)[:iterations])
+    return iterations, np.asarray(history)[:iterations], names
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5))
 def _train_jit(
-    spec, config, num_particles, chunk, capacity, simulated, key, hp, bounds, t, y,
+    spec, config, chunk, capacity, num_particles, simulated, key, hp, bounds, t, y,
     first_mask, masks, budgets, rules, has_edge,
 ):  # fmt: skip
     """The swarms' draw, :func:`_run_stages` and :func:`_final_fit`, compiled whole."""
@@ -826,22 +838,18 @@ def _train_jit(
         rules, has_edge,
     )  # fmt: skip
     params, per_joint = _final_fit(spec, simulated, out.states.gbest, t, y)
-    return per_joint, params, out.iterations, out.history, out.history_stage
+    return params, per_joint, out.iterations, out.history, out.history_stage
 
 
 def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
     """A fresh :func:`train` run, without callback or checkpoint, as one compiled
-    call (:func:`_train_jit`: the swarms' draw, :func:`_run_stages` and the final
-    network) and one read back: the per-joint RMSE ``(J,)`` as NumPy, the
-    parameters, the iterations run, the history ``(iterations, J)`` and each row's
-    stage name."""
-    stages, masks, budgets, rules = _stage_arrays(spec, config)
-    per_joint, params, iterations, history, rows = _train_jit(
+    call (:func:`_train_jit`) and one read back: the final parameters, the per-joint
+    RMSE ``(J,)`` as NumPy and ``(iterations, history, history_stage)``."""
+    stages, static, arrays = _loop_args(spec, config)
+    out = _train_jit(
         spec,
-        _compiled_part(config),
+        *static,
         config.num_particles,
-        config.chunk,
-        int(budgets.sum()) + config.chunk,
         config.fitness in _SIMULATED,
         key,
         hp,
@@ -849,48 +857,30 @@ def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
         t,
         y,
         _first_mask(spec, config),
-        masks,
-        budgets,
-        rules,
+        *arrays,
         has_edge,
     )
-    per_joint, iterations, history, rows = jax.device_get(
-        (per_joint, iterations, history, rows)
-    )
-    iterations = int(iterations)
-    names = tuple(stages[i][0] for i in rows[:iterations])
-    return per_joint, params, iterations, history[:iterations], names
+    per_joint, *counts = jax.device_get(out[1:])
+    return out[0], per_joint, _loop_history(stages, *counts)
 
 
 def _device_loop(spec, config, hp, bounds, t, y, has_edge, progress) -> _Progress:
     """:func:`train`'s stages on the device (:func:`_run_stages`) from the swarms in
     ``progress`` (a fresh start: sharded swarms)."""
-    stages, masks, budgets, rules = _stage_arrays(spec, config)
+    stages, static, arrays = _loop_args(spec, config)
     out = _run_stages(
-        spec,
-        _compiled_part(config),
-        config.chunk,
-        int(budgets.sum()) + config.chunk,
-        progress.key,
-        progress.states,
-        hp,
-        bounds,
-        t,
-        y,
-        masks,
-        budgets,
-        rules,
+        spec, *static, progress.key, progress.states, hp, bounds, t, y, *arrays,
         has_edge,
-    )
-    iterations = int(_host(out.iterations))
-    rows = _host(out.history_stage)[:iterations]
+    )  # fmt: skip
+    counts = (_host(x) for x in (out.iterations, out.history, out.history_stage))
+    iterations, history, names = _loop_history(stages, *counts)
     return progress._replace(
         states=out.states,
         key=out.key,
         stage=len(config.stages),
         iterations=iterations,
-        history=_host(out.history)[:iterations],
-        history_stage=tuple(stages[i][0] for i in rows),
+        history=history,
+        history_stage=names,
     )
 
 
