@@ -79,6 +79,24 @@ def train_run(problem, t, y, size):
     }
 
 
+def time_minor_chunk(problem, cfg, states, repeats):
+    """The chunk's timing with the CPU's time-minor swarm fitness, ``(J, S, T)``,
+    for comparison with the time-major one that ``train`` uses off the CPU."""
+    real = jax.default_backend
+    jax.default_backend = lambda: "cpu"
+    jax.clear_caches()  # the traced chunk would keep the other layout
+    try:
+        return time_jitted(
+            lambda k, s: problem.chunk(cfg, cfg.chunk, k, s),
+            jax.random.key(1),
+            states,
+            repeats=repeats,
+        )
+    finally:
+        jax.default_backend = real
+        jax.clear_caches()
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 4096])
@@ -129,6 +147,9 @@ def main(argv=None) -> None:
                 "evosax_chunk": evo["compile_s"],
             },
         }
+        if jax.default_backend() != "cpu":
+            minor = time_minor_chunk(problem, cfg, states, args.repeats)
+            row["chunk_ms_time_minor_fitness"] = minor["run_s_median"] * 1e3
         rows.append(row)
         print(
             f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms;"
@@ -147,7 +168,9 @@ def main(argv=None) -> None:
             "note": "train.to_target_ms: with a callback (host loop); "
             "host_overhead_ms = that time - init - chunks x chunk time; "
             "train.device_loop_ms: train without a callback, its stages one "
-            "compiled program, to the end of the run (which stops at the target)",
+            "compiled program, to the end of the run (which stops at the target); "
+            "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
+            "(J, S, T) fitness layout instead of the (T, J, S) one",
             "results": rows,
         },
         args.out,

@@ -433,12 +433,19 @@ def enac_natural_gradient(
 
 
 def _joint_output(spec, block, shift, t):
-    """One joint's output ``(T,)`` from its ``3 N + 1`` parameters and shift D_j."""
+    """One joint's output ``(T,) + batch`` from its ``3 N + 1`` parameters ``block
+    (3 N + 1,) + batch`` and shift D_j ``batch`` (broadcast), at times ``t (T,)``.
+
+    Unbatched, the time axis is the only one; with a batch in the block it is the
+    leading, major one (training's fitness on a GPU, ``training._swarm_fitness``).
+    """
     n = spec.neurons_per_joint
-    neurons = block[: 3 * n].reshape(n, 3)
-    w, v1, v2 = neurons[:, 0], neurons[:, 1], neurons[:, 2]
+    batch = block.shape[1:]
+    neurons = block[: 3 * n].reshape((n, 3) + batch)
+    w, v1, v2 = neurons[:, 0], neurons[:, 1], neurons[:, 2]  # (N,) + batch
     theta0 = v2 + network._safe_ratio(v1, v1[:1]) * shift
-    o = o_function(1.0, v1[:, None] * t + theta0[:, None])  # (N, T): time minor
+    t = t.reshape(t.shape + (1,) * len(batch))
+    o = o_function(1.0, v1[:, None] * t + theta0[:, None])  # (N, T) + batch
     total = block[3 * n]
     for k in range(n):
         total = total + w[k] * o[k]

@@ -275,13 +275,22 @@ def _ng_term(spec, config, t, y_j, active, key, positions):
 
 def _swarm_fitness(spec, config, t, y, has_edge, positions):
     """Every joint's fitness ``(J, S)`` for positions ``(J, S, 3 N + 2)``."""
-    if config.fitness == "closed_form":
-
+    if config.fitness == "closed_form" and jax.default_backend() == "cpu":
+        # Time minor, (J, S, T): XLA's CPU backend vectorises along it.
         def joint(y_j, has, p):
             f = functools.partial(_joint_fitness, spec, t, y_j, has)
             return jax.vmap(f)(p)
 
         return jax.vmap(joint)(y.T, has_edge, positions)
+    if config.fitness == "closed_form":
+        # Time major, (T, J, S): on an H100 at 4096 particles this ran in 0.12 ms
+        # against 0.16 ms time minor (benchmarks/results/logs/
+        # compile_swarm_fitness_nvidia-h100.log, F_time_major and A_training).
+        b = 3 * spec.neurons_per_joint + 1
+        block = jnp.moveaxis(positions[..., :b], -1, 0)  # (3 N + 1, J, S)
+        shift = positions[..., b] * has_edge[:, None]
+        out = ng._joint_output(spec, block, shift, t)
+        return jnp.sqrt(jnp.mean((out - y[:, :, None]) ** 2, axis=0))
     # Particle i of every joint's swarm make network i; simulate all S networks.
     params = jax.vmap(functools.partial(assemble_params, spec), in_axes=1)(positions)
     if config.fitness == "fused" and jax.default_backend() == "gpu":

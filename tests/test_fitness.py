@@ -53,6 +53,37 @@ def test_training_joint_output_equals_the_closed_form():
         np.testing.assert_allclose(out, full[:, j], atol=2e-5)
 
 
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_training_swarm_fitness_equals_the_assembled_networks_rmse(
+    backend, monkeypatch
+):
+    # Training scores per-joint positions (J, S, 3 N + 2), time minor on the CPU and
+    # time major elsewhere; both are the RMSE of the assembled networks' Eq. 11.
+    from onn_jax import training as tr
+
+    monkeypatch.setattr(jax, "default_backend", lambda: backend)
+    spec = oj.NetworkSpec.biped()
+    n, size = spec.neurons_per_joint, 7
+    k = jax.random.split(jax.random.key(5), 5)
+    shape = (spec.num_joints, size)
+    w = jax.random.uniform(k[0], shape + (n,), minval=0.1, maxval=1.0)
+    v1 = jax.random.uniform(k[1], shape + (n,), minval=3.0, maxval=9.0)
+    v2 = jax.random.uniform(k[2], shape + (n,), minval=-3.0, maxval=3.0)
+    neurons = jnp.stack([w, v1, v2], -1).reshape(shape + (3 * n,))
+    bias = jax.random.uniform(k[3], shape + (1,), minval=-0.2, maxval=0.2)
+    d = jax.random.uniform(k[4], shape + (1,), minval=0.0, maxval=2.0)
+    positions = jnp.concatenate([neurons, bias, d], -1)
+    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
+    t = oj.time_grid(spec, 300)
+    params = jax.vmap(lambda p: tr.assemble_params(spec, p), in_axes=1)(positions)
+    y = oj.closed_form(spec, jax.tree.map(lambda x: x[2], params), t) + 0.03
+    got = tr._swarm_fitness(spec, tr.TrainConfig(), t, y, has_edge, positions)
+    want = closed_form_fitness(spec, params, t, y).T  # (J, S)
+    assert got.shape == (spec.num_joints, size)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-7)
+    np.testing.assert_allclose(got[:, 2], 0.03, rtol=1e-4)  # the copied network
+
+
 def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
     spec = oj.NetworkSpec.biped()
     params = oj.init_params(jax.random.key(2), spec, (4, 2))
