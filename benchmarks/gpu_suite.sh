@@ -31,13 +31,14 @@ if [ "$part" = a ]; then
   step 180 scaling benchmarks/bench_scaling.py --particles 64 1024 16384 262144 1048576 \
     --run-max 1048576 --fixed 65536 --steps 250 1000 4000 --neurons 1 3 8 --ng-size 4096
 elif [ "$part" = b ]; then
+  # Time to target and train's overhead took 80 s together on an H100 (5 seeds). They
+  # come first: the README's GPU time to target waits on them.
+  step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
+    --skip numpy_algorithm1 pyswarms_gbest
+  step 90 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
     --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096
-  # Time to target and train's overhead took 80 s together on an H100 (5 seeds).
-  step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
-    --skip numpy_algorithm1 pyswarms_gbest
-  step 70 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536
   step 60 generation_T200 benchmarks/bench_generation.py --cycles 2 \
     --sizes 4096 65536 --samples 32 --skip exact --peers
   step 120 mjx benchmarks/bench_mjx.py --sizes 16384 65536

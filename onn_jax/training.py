@@ -283,8 +283,8 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
 
         return jax.vmap(joint)(y.T, has_edge, positions)
     if config.fitness == "closed_form":
-        # Time major, (T, J, S): on an H100 at 4096 particles this ran in 0.12 ms
-        # against 0.16 ms time minor (benchmarks/results/logs/
+        # Time major, (T, J, S): on an H100 at 4096 particles and 1000 steps this ran
+        # in 0.12 ms against 0.16 ms time minor (benchmarks/results/logs/
         # compile_swarm_fitness_nvidia-h100.log, F_time_major and A_training).
         b = 3 * spec.neurons_per_joint + 1
         block = jnp.moveaxis(positions[..., :b], -1, 0)  # (3 N + 1, J, S)
