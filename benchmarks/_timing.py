@@ -7,6 +7,7 @@ import importlib.metadata
 import json
 import os
 import platform
+import re
 import statistics
 import time
 
@@ -44,19 +45,24 @@ def environment() -> dict:
     }
 
 
-def time_jitted(fn, *args, repeats: int = 3, after_compile=None) -> dict:
+def time_jitted(
+    fn, *args, repeats: int = 3, after_compile=None, count_kernels: bool = False
+) -> dict:
     """Compile ``jax.jit(fn)`` for ``args`` (timed apart), then time ``repeats`` runs.
 
     ``after_compile``, if given, is called between the compile and the first run
     (a barrier, so that processes that compile at different speeds start together).
     Returns compile seconds, every run's seconds, their median and minimum, and
-    the compiled buffer sizes (:func:`memory_bytes`).
+    the compiled buffer sizes (:func:`memory_bytes`); with ``count_kernels``, also
+    ``kernels``, :func:`kernel_counts` of the compiled program.
     """
     jitted = jax.jit(fn)
     start = time.perf_counter()
     compiled = jitted.lower(*args).compile()
     compile_s = time.perf_counter() - start
-    memory = memory_bytes(compiled)
+    facts = memory_bytes(compiled)
+    if count_kernels:
+        facts["kernels"] = kernel_counts(compiled.as_text())
     if after_compile is not None:
         after_compile()
     jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations
@@ -70,7 +76,49 @@ def time_jitted(fn, *args, repeats: int = 3, after_compile=None) -> dict:
         "run_s": runs,
         "run_s_median": statistics.median(runs),
         "run_s_min": min(runs),
-        **memory,
+        **facts,
+    }
+
+
+# Instructions of compiled HLO that launch no work of their own.
+_NOT_KERNELS = frozenset(
+    {"parameter", "constant", "get-tuple-element", "tuple", "bitcast", "while",
+     "conditional", "call", "after-all"}
+)  # fmt: skip
+
+
+def kernel_counts(hlo: str) -> dict:
+    """The operations that launch work in a compiled program's HLO text, counted
+    statically: fusions, copies, sorts, custom calls and the like, in the entry
+    computation and in the loops' bodies and conditions, not inside the fused or
+    reducer computations that those call. ``{"total": n, "loop_bodies": [n for
+    each while body]}``. On a GPU each is about one kernel launch, so a loop body's
+    count is the launches of one iteration: a diagnostic of launch overhead, not a
+    profile.
+    """
+    ops: dict[str, list[str]] = {}
+    called, bodies, name = set(), [], None
+    for line in hlo.splitlines():
+        if line and not line[0].isspace() and line.rstrip().endswith("{"):
+            name = re.match(r"(?:ENTRY\s+)?%?([\w.\-]+)", line).group(1)
+            ops[name] = []
+        elif line.startswith("}"):
+            name = None
+        elif name is not None and " = " in line:
+            rest = line.split(" = ", 1)[1]
+            # The opcode is the first `word(` after the result's type.
+            op = re.search(r"(?<![\w.%\-])([a-z][a-z0-9\-]*)\(", rest)
+            if op:
+                ops[name].append(op.group(1))
+            called.update(re.findall(r"(?:calls|to_apply)=%?([\w.\-]+)", rest))
+            bodies += re.findall(r"body=%?([\w.\-]+)", rest)
+
+    def count(computation):
+        return sum(op not in _NOT_KERNELS for op in ops.get(computation, []))
+
+    return {
+        "total": sum(count(c) for c in ops if c not in called),
+        "loop_bodies": [count(b) for b in bodies],
     }
 
 

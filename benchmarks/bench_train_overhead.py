@@ -15,6 +15,11 @@ at RMSE < 0.05 rad) is timed three ways, in one run, for ``--sizes`` particles:
   a chunk) and dispatch;
 - ``evosax``: evosax's PSO start and one 5-generation chunk on the same networks.
 
+``kernels`` counts the launching operations of the compiled chunks, onn_jax's and
+evosax's (``_timing.kernel_counts``; a loop body's count is one iteration's), and off
+the CPU the chunk is also timed with the CPU's time-minor fitness layout
+(``chunk_ms_time_minor_fitness``).
+
 On a GPU a generation of these sizes is a fraction of a millisecond, so the fixed
 costs decide the time to target. Results go to
 ``benchmarks/results/train_overhead_<backend>_<device>.json``.
@@ -91,6 +96,7 @@ def time_minor_chunk(problem, cfg, states, repeats):
             jax.random.key(1),
             states,
             repeats=repeats,
+            count_kernels=True,
         )
     finally:
         jax.default_backend = real
@@ -122,13 +128,20 @@ def main(argv=None) -> None:
             jax.random.key(1),
             states,
             repeats=args.repeats,
+            count_kernels=True,
         )
         start, evo_chunk = evosax_pso(
             problem.spec, t, y, flat_box(problem.spec, problem.bounds), size, length
         )
         evo_init = time_jitted(start, jax.random.key(3), repeats=args.repeats)
         evo_state = start(jax.random.key(0))
-        evo = time_jitted(evo_chunk, evo_state, jax.random.key(1), repeats=args.repeats)
+        evo = time_jitted(
+            evo_chunk,
+            evo_state,
+            jax.random.key(1),
+            repeats=args.repeats,
+            count_kernels=True,
+        )
         init_ms = init["run_s_median"] * 1e3
         chunk_ms = chunk["run_s_median"] * 1e3
         chunks = sum(1 for ms in run["chunk_arrivals_ms"] if ms <= run["to_target_ms"])
@@ -141,6 +154,9 @@ def main(argv=None) -> None:
             "host_overhead_ms": run["to_target_ms"] - init_ms - chunks * chunk_ms,
             "evosax_init_ms": evo_init["run_s_median"] * 1e3,
             "evosax_chunk_ms": evo["run_s_median"] * 1e3,
+            # Launching operations of the compiled 5-iteration chunks (a loop body's
+            # count is one iteration's): _timing.kernel_counts.
+            "kernels": {"chunk": chunk["kernels"], "evosax_chunk": evo["kernels"]},
             "compile_s": {
                 "init": init["compile_s"],
                 "chunk": chunk["compile_s"],
@@ -150,6 +166,7 @@ def main(argv=None) -> None:
         if jax.default_backend() != "cpu":
             minor = time_minor_chunk(problem, cfg, states, args.repeats)
             row["chunk_ms_time_minor_fitness"] = minor["run_s_median"] * 1e3
+            row["kernels"]["chunk_time_minor_fitness"] = minor["kernels"]
         rows.append(row)
         print(
             f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms;"
@@ -157,7 +174,9 @@ def main(argv=None) -> None:
             f" init {init_ms:.2f}, chunk {chunk_ms:.2f},"
             f" host {row['host_overhead_ms']:.2f} ms;"
             f" evosax init {row['evosax_init_ms']:.2f}, chunk"
-            f" {row['evosax_chunk_ms']:.2f} ms",
+            f" {row['evosax_chunk_ms']:.2f} ms; kernels an iteration"
+            f" {chunk['kernels']['loop_bodies']} vs evosax"
+            f" {evo['kernels']['loop_bodies']}",
             flush=True,
         )
     path = write_result(

@@ -120,3 +120,35 @@ def test_multi_device_efficiencies_device_counts_and_plot(tmp_path):
     path.write_text(json.dumps(data))
     png = load("plot_multi_device").plot(str(path))
     assert os.path.getsize(png) > 1000
+
+
+def test_kernel_counts_counts_a_loop_bodys_launching_operations():
+    import jax
+    import jax.numpy as jnp
+
+    counts = load("_timing").kernel_counts
+
+    def program(body):
+        scan = jax.jit(lambda x: jax.lax.scan(body, x, None, length=5))
+        return scan.lower(jnp.ones(8)).compile().as_text()
+
+    # The elementwise body fuses into one operation (plus the loop's own counter);
+    # a sort cannot fuse, so the same body with one adds at least one launch.
+    plain = counts(program(lambda c, _: (c * 2 + 1, None)))
+    sorted_ = counts(program(lambda c, _: (jnp.sort(c) * 2 + 1, None)))
+    assert len(plain["loop_bodies"]) == len(sorted_["loop_bodies"]) == 1
+    assert 1 <= plain["loop_bodies"][0] < sorted_["loop_bodies"][0]
+    assert plain["total"] >= plain["loop_bodies"][0]
+    # A fusion is one launch: the operations of the computation it calls are not.
+    hlo = """%fused (p: f32[8]) -> f32[8] {
+  %p = f32[8]{0} parameter(0)
+  %s = f32[8]{0} sine(%p)
+  ROOT %m = f32[8]{0} multiply(%s, %s)
+}
+
+ENTRY %main (x: f32[8]) -> f32[8] {
+  %x = f32[8]{0} parameter(0)
+  ROOT %f = f32[8]{0} fusion(%x), kind=kLoop, calls=%fused
+}
+"""
+    assert counts(hlo) == {"total": 1, "loop_bodies": []}
