@@ -274,7 +274,8 @@ def _ng_term(spec, config, t, y_j, active, key, positions):
 
 
 def _swarm_fitness(spec, config, t, y, has_edge, positions):
-    """Every joint's fitness ``(J, S)`` for positions ``(J, S, 3 N + 2)``."""
+    """Every joint's fitness ``(J, S)`` for positions ``(J, S, 3 N + 2)``: the RMSE of
+    Eq. 11 (closed form, laid out for the backend) or of Eq. 1-3 (simulated)."""
     if config.fitness == "closed_form" and jax.default_backend() == "cpu":
         # Time minor, (J, S, T): XLA's CPU backend vectorises along it.
         def joint(y_j, has, p):
