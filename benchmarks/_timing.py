@@ -1,4 +1,5 @@
-"""Timing helper shared by the benchmarks: compile time apart from run time, JSON."""
+"""Timing helper shared by the benchmarks: compile time apart from run time, buffer
+sizes and launch counts of the compiled program, JSON."""
 
 from __future__ import annotations
 

@@ -84,20 +84,26 @@ def train_run(problem, t, y, size):
     }
 
 
+def time_chunk(problem, cfg, states, repeats):
+    """One compiled chunk of ``cfg.chunk`` iterations from ``states``: timing and
+    launch counts (``_timing.time_jitted``)."""
+    return time_jitted(
+        lambda k, s: problem.chunk(cfg, cfg.chunk, k, s),
+        jax.random.key(1),
+        states,
+        repeats=repeats,
+        count_kernels=True,
+    )
+
+
 def time_minor_chunk(problem, cfg, states, repeats):
-    """The chunk's timing with the CPU's time-minor swarm fitness, ``(J, S, T)``,
+    """:func:`time_chunk` with the CPU's time-minor swarm fitness, ``(J, S, T)``,
     for comparison with the time-major one that ``train`` uses off the CPU."""
     real = jax.default_backend
     jax.default_backend = lambda: "cpu"
     jax.clear_caches()  # the traced chunk would keep the other layout
     try:
-        return time_jitted(
-            lambda k, s: problem.chunk(cfg, cfg.chunk, k, s),
-            jax.random.key(1),
-            states,
-            repeats=repeats,
-            count_kernels=True,
-        )
+        return time_chunk(problem, cfg, states, repeats)
     finally:
         jax.default_backend = real
         jax.clear_caches()
@@ -123,13 +129,7 @@ def main(argv=None) -> None:
             repeats=args.repeats,
         )
         states = problem.init(cfg, size, jax.random.key(0))
-        chunk = time_jitted(
-            lambda k, s, cfg=cfg: problem.chunk(cfg, cfg.chunk, k, s),
-            jax.random.key(1),
-            states,
-            repeats=args.repeats,
-            count_kernels=True,
-        )
+        chunk = time_chunk(problem, cfg, states, args.repeats)
         start, evo_chunk = evosax_pso(
             problem.spec, t, y, flat_box(problem.spec, problem.bounds), size, length
         )

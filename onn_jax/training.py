@@ -870,8 +870,8 @@ def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
         *arrays,
         has_edge,
     )
-    per_joint, *counts = jax.device_get(out[1:])
-    return out[0], per_joint, _loop_history(stages, *counts)
+    per_joint, *ran = jax.device_get(out[1:])  # iterations, history, its stages
+    return out[0], per_joint, _loop_history(stages, *ran)
 
 
 def _device_loop(spec, config, hp, bounds, t, y, has_edge, progress) -> _Progress:
@@ -882,8 +882,8 @@ def _device_loop(spec, config, hp, bounds, t, y, has_edge, progress) -> _Progres
         spec, *static, progress.key, progress.states, hp, bounds, t, y, *arrays,
         has_edge,
     )  # fmt: skip
-    counts = (_host(x) for x in (out.iterations, out.history, out.history_stage))
-    iterations, history, names = _loop_history(stages, *counts)
+    ran = (_host(x) for x in (out.iterations, out.history, out.history_stage))
+    iterations, history, names = _loop_history(stages, *ran)
     return progress._replace(
         states=out.states,
         key=out.key,
