@@ -7,7 +7,9 @@ at RMSE < 0.05 rad) is timed three ways, in one run, for ``--sizes`` particles:
 - ``train``: :func:`onn_jax.train` end to end with a callback, chunk by chunk from
   Python, with the time at which every chunk's callback arrived
   (``chunk_arrivals_ms``), and without one (``device_loop_ms``), its stages one
-  compiled program that stops on the device; each after a first, compiling run;
+  compiled program that stops on the device; each after a first, compiling run.
+  ``device_loop_ms_by_chunk`` times the device loop with ``--device-chunks``
+  iterations a chunk: its stopping tests follow each chunk;
 - ``parts``: the compiled swarm initialisation and one compiled 5-iteration chunk
   alone (median of ``--repeats``). ``host_overhead_ms`` is the time to target less
   the initialisation and the chunks it ran, with the callback: the Python of
@@ -43,18 +45,21 @@ from _timing import time_jitted, write_result
 from onn_jax import training as tr
 
 
-def train_run(problem, t, y, size):
+def train_run(problem, t, y, size, device_chunks=()):
     """``train`` to the target, in ms: with a callback (chunk by chunk from Python;
     each chunk's callback time in ``chunk_arrivals_ms``) and without one
     (``device_loop_ms``: the stages one compiled program), each after a compiling
-    run."""
+    run. ``device_loop_ms_by_chunk`` times the device loop again (median of 3) for
+    each of ``device_chunks`` iterations a chunk: the loop tests its stopping rules
+    after every chunk, so a long chunk runs past the target and a short one tests
+    more often."""
     config = run_to_target_config(size)
     arrivals = []
 
     def callback(stage, iteration, rmse):
         arrivals.append((time.perf_counter(), iteration, rmse))
 
-    def once(seed, callback):
+    def once(seed, callback, config=config):
         arrivals.clear()
         start = time.perf_counter()
         result = tr.train(
@@ -68,6 +73,15 @@ def train_run(problem, t, y, size):
         )
         return start, (time.perf_counter() - start) * 1e3, result.iterations
 
+    by_chunk = {}
+    for chunk in device_chunks:
+        cfg = dataclasses.replace(config, chunk=chunk)
+        once(0, None, cfg)  # compiles
+        runs = [once(1, None, cfg)[1:] for _ in range(3)]
+        by_chunk[str(chunk)] = {
+            "ms": float(np.median([ms for ms, _ in runs])),
+            "iterations": runs[0][1],
+        }
     once(0, None)  # compiles
     _, device_ms, device_iterations = once(1, None)
     once(0, callback)
@@ -81,6 +95,7 @@ def train_run(problem, t, y, size):
         "chunk_iterations": [a[1] for a in arrivals],
         "device_loop_ms": device_ms,
         "device_loop_iterations": device_iterations,
+        "device_loop_ms_by_chunk": by_chunk,
     }
 
 
@@ -113,6 +128,14 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[256, 4096])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--device-chunks",
+        type=int,
+        nargs="*",
+        default=[1, 5],
+        help="iterations a chunk to time the device loop with (its stopping tests "
+        "follow each chunk)",
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
 
@@ -120,7 +143,7 @@ def main(argv=None) -> None:
     t, y = np.asarray(problem.t, np.float64), np.asarray(problem.y, np.float64)
     rows = []
     for size in args.sizes:
-        config, run = train_run(problem, t, y, size)
+        config, run = train_run(problem, t, y, size, args.device_chunks)
         length = config.chunk
         cfg = dataclasses.replace(config, stages=(("all", length),))
         init = time_jitted(
@@ -188,6 +211,8 @@ def main(argv=None) -> None:
             "host_overhead_ms = that time - init - chunks x chunk time; "
             "train.device_loop_ms: train without a callback, its stages one "
             "compiled program, to the end of the run (which stops at the target); "
+            "train.device_loop_ms_by_chunk: the same, median of 3, by iterations a "
+            "chunk (the stopping tests follow each chunk); "
             "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
             "(J, S, T) fitness layout instead of the (T, J, S) one",
             "results": rows,

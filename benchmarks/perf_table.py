@@ -122,6 +122,7 @@ def time_to_target_rows():
         "evosax_pso": "evosax PSO",
         "evosax_pso_device": "evosax PSO, one device while_loop",
         "pyswarms_gbest": "PySwarms GlobalBestPSO",
+        "numpy_algorithm1": "NumPy Algorithm 1 (the paper's NG-PSO)",
     }
     shown = set()  # (card, method): an older run adds only the methods not yet shown
     runs = sorted(
@@ -134,17 +135,24 @@ def time_to_target_rows():
         rows = data["results"]
         sizes = sorted({r["particles"] for r in rows})
         size = 4096 if 4096 in sizes else sizes[-1]
-        ref = _find(rows, method="onn_jax_pso", particles=size)
         for method, label in names.items():
             r = _find(rows, method=method, particles=size)
+            # The NumPy Algorithm 1 is an NG-PSO: against onn_jax's exact NG-PSO.
+            peer = "onn_jax_ngpso" if method == "numpy_algorithm1" else "onn_jax_pso"
+            ref = _find(rows, method=peer, particles=size)
             if r is None or (card, method) in shown:
                 continue
             shown.add((card, method))
             secs = r["seconds_to_target"]
-            figure = "not in 300 iterations" if secs is None else f"{secs:.3g} s"
+            if secs is not None:
+                figure = f"{secs:.3g} s"
+            elif r.get("stopped_after_s"):
+                figure = f"not in {r['stopped_after_s']:g} s"
+            else:
+                figure = f"not in {data['max_iterations']} iterations"
             ratio = ""
             if secs is not None and ref and ref["seconds_to_target"]:
-                ratio = f"{secs / ref['seconds_to_target']:.1f}x onn_jax PSO"
+                ratio = f"{secs / ref['seconds_to_target']:.1f}x {names[peer]}"
             out.append(
                 (
                     f"time to RMSE < 0.05 rad, {label}",
