@@ -49,10 +49,10 @@ def train_run(problem, t, y, size, device_chunks=()):
     """``train`` to the target, in ms: with a callback (chunk by chunk from Python;
     each chunk's callback time in ``chunk_arrivals_ms``) and without one
     (``device_loop_ms``: the stages one compiled program), each after a compiling
-    run. ``device_loop_ms_by_chunk`` times the device loop again (median of 3) for
-    each of ``device_chunks`` iterations a chunk: the loop tests its stopping rules
-    after every chunk, so a long chunk runs past the target and a short one tests
-    more often."""
+    run. The device loop is timed (median of 3) for each of ``device_chunks``
+    iterations a chunk and the run's own, in ``device_loop_ms_by_chunk``: the loop
+    tests its stopping rules after every chunk, so a long chunk runs past the target
+    and a short one tests more often."""
     config = run_to_target_config(size)
     arrivals = []
 
@@ -74,16 +74,16 @@ def train_run(problem, t, y, size, device_chunks=()):
         return start, (time.perf_counter() - start) * 1e3, result.iterations
 
     by_chunk = {}
-    for chunk in device_chunks:
+    # The run's own chunk length always: it gives device_loop_ms.
+    for chunk in sorted({*device_chunks, config.chunk}):
         cfg = dataclasses.replace(config, chunk=chunk)
         once(0, None, cfg)  # compiles
         runs = [once(1, None, cfg)[1:] for _ in range(3)]
         by_chunk[str(chunk)] = {
             "ms": float(np.median([ms for ms, _ in runs])),
-            "iterations": runs[0][1],
+            "iterations": runs[0][1],  # the same seed: the same iterations
         }
-    once(0, None)  # compiles
-    _, device_ms, device_iterations = once(1, None)
+    device = by_chunk[str(config.chunk)]
     once(0, callback)
     start, total_ms, iterations = once(1, callback)
     reached = next((a for a in arrivals if a[2] < TARGET), None)
@@ -93,8 +93,8 @@ def train_run(problem, t, y, size, device_chunks=()):
         "to_target_ms": None if reached is None else (reached[0] - start) * 1e3,
         "chunk_arrivals_ms": [(a[0] - start) * 1e3 for a in arrivals],
         "chunk_iterations": [a[1] for a in arrivals],
-        "device_loop_ms": device_ms,
-        "device_loop_iterations": device_iterations,
+        "device_loop_ms": device["ms"],
+        "device_loop_iterations": device["iterations"],
         "device_loop_ms_by_chunk": by_chunk,
     }
 
@@ -210,8 +210,8 @@ def main(argv=None) -> None:
             "note": "train.to_target_ms: with a callback (host loop); "
             "host_overhead_ms = that time - init - chunks x chunk time; "
             "train.device_loop_ms: train without a callback, its stages one "
-            "compiled program, to the end of the run (which stops at the target); "
-            "train.device_loop_ms_by_chunk: the same, median of 3, by iterations a "
+            "compiled program, to the end of the run (which stops at the target), "
+            "median of 3; train.device_loop_ms_by_chunk: the same by iterations a "
             "chunk (the stopping tests follow each chunk); "
             "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
             "(J, S, T) fitness layout instead of the (T, J, S) one",

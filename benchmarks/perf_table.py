@@ -137,12 +137,12 @@ def time_to_target_rows():
         size = 4096 if 4096 in sizes else sizes[-1]
         for method, label in names.items():
             r = _find(rows, method=method, particles=size)
-            # The NumPy Algorithm 1 is an NG-PSO: against onn_jax's exact NG-PSO.
-            peer = "onn_jax_ngpso" if method == "numpy_algorithm1" else "onn_jax_pso"
-            ref = _find(rows, method=peer, particles=size)
             if r is None or (card, method) in shown:
                 continue
             shown.add((card, method))
+            # The NumPy Algorithm 1 is an NG-PSO: against onn_jax's exact NG-PSO.
+            peer = "onn_jax_ngpso" if method == "numpy_algorithm1" else "onn_jax_pso"
+            ref = _find(rows, method=peer, particles=size)
             secs = r["seconds_to_target"]
             if secs is not None:
                 figure = f"{secs:.3g} s"
