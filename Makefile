@@ -28,16 +28,17 @@ test: $(STAMP)
 BENCH_OUT ?= bench
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py --sizes 256 4096 --out $(BENCH_OUT)
-	$(BIN)/python benchmarks/bench_generation.py --sizes 1024 4096 --out $(BENCH_OUT)
+	$(BIN)/python benchmarks/bench_generation.py --sizes 4096 --samples 32 --repeats 1 \
+	  --out $(BENCH_OUT)
 	$(BIN)/python benchmarks/bench_natural_gradient.py --sizes 1 1024 --repeats 1 \
 	  --max-size exact_dense=1024 enac_M64=1 enac_M630=1 --out $(BENCH_OUT)
-	$(BIN)/python benchmarks/bench_scaling.py --particles 64 1024 16384 1048576 \
-	  --run-max 16384 --fixed 1024 --repeats 1 --ng-size 64 --out $(BENCH_OUT)
+	$(BIN)/python benchmarks/bench_scaling.py --particles 64 1024 4096 1048576 \
+	  --run-max 4096 --fixed 1024 --repeats 1 --ng-size 64 --out $(BENCH_OUT)
 	$(BIN)/python benchmarks/plot_scaling.py --results $(BENCH_OUT)
 	$(BIN)/python benchmarks/bench_time_to_target.py --sizes 256 \
 	  --skip numpy_algorithm1 --out $(BENCH_OUT)
 	$(BIN)/python benchmarks/bench_train_overhead.py --sizes 256 --out $(BENCH_OUT)
-	$(BIN)/python benchmarks/bench_mjx.py --sizes 16 64 --out $(BENCH_OUT)
+	$(BIN)/python benchmarks/bench_mjx.py --sizes 64 --out $(BENCH_OUT)
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check .
