@@ -20,8 +20,10 @@ demo: $(STAMP)
 	$(BIN)/onn-jax train --out demo/train
 	@echo "demo outputs: demo/train/ (metrics.json, params.npz, history.csv, fit.png, learning_curve.png)"
 
+# Two workers (pytest-xdist): the suite is mostly single-threaded XLA compiles, and on
+# the 2-core CI machine two at once took it from 19.7 to 16.1 minutes (2026-12-15).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 # The CPU suite at sizes that finish in under 10 minutes on 2 cores, into bench/ (the
 # committed figures in benchmarks/results/ come from the larger runs of benchmarks/README.md).
