@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(BIN)/onn-jax train --out demo/train
 	@echo "demo outputs: demo/train/ (metrics.json, params.npz, history.csv, fit.png, learning_curve.png)"
 
-# Two workers (pytest-xdist): the suite is mostly single-threaded XLA compiles, and on
+# Two workers (pytest-xdist): much of the suite is XLA compiles, which use one core; on
 # the 2-core CI machine two at once took it from 19.7 to 16.1 minutes (2026-12-15).
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
