@@ -99,6 +99,49 @@ def train_run(problem, t, y, size, device_chunks=()):
     }
 
 
+def program_parts(problem, t, y, config, repeats):
+    """The device-loop run of :func:`train_run` in two parts, in ms (medians of
+    ``repeats``): ``prep_ms``, the host's work before the compiled call (validation,
+    the search box from the harmonic fits, the transfer of ``t`` and ``y``), and
+    ``program_ms``, the compiled program alone (``_train_jit`` for seed 1, every
+    argument already on the device). What ``device_loop_ms`` spends beyond the two
+    is the call's dispatch, the transfer of its host arguments and the read back."""
+    spec = problem.spec
+
+    def prep():
+        tt, yy = tr._validate(spec, t, y, config)
+        bands = tr.frequency_bands(spec, config, tt, yy, problem.period)
+        bounds = tr.joint_bounds(spec, yy, bands)
+        moved = jax.device_put((tt.astype(np.float32), yy.astype(np.float32)))
+        return jax.block_until_ready(moved), bounds
+
+    runs = []
+    for _ in range(repeats + 1):  # the first warms the caches, discarded
+        start = time.perf_counter()
+        (t_j, y_j), bounds = prep()
+        runs.append(time.perf_counter() - start)
+    _, static, arrays = tr._loop_args(spec, config)
+    has_edge = (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32)
+    args = jax.device_put(
+        (tr._loop_hyperparams(config), bounds, t_j, y_j, tr._first_mask(spec, config))
+        + (*arrays, has_edge)
+    )
+    simulated = config.fitness in tr._SIMULATED
+    program = time_jitted(
+        lambda key, *a: tr._train_jit(
+            spec, *static, config.num_particles, simulated, key, *a
+        ),
+        jax.random.key(1),
+        *args,
+        repeats=repeats,
+    )
+    return {
+        "prep_ms": float(np.median(runs[1:])) * 1e3,
+        "program_ms": program["run_s_median"] * 1e3,
+        "program_compile_s": program["compile_s"],
+    }
+
+
 def time_chunk(problem, cfg, states, repeats):
     """One compiled chunk of ``cfg.chunk`` iterations from ``states``: timing and
     launch counts (``_timing.time_jitted``)."""
@@ -144,6 +187,7 @@ def main(argv=None) -> None:
     rows = []
     for size in args.sizes:
         config, run = train_run(problem, t, y, size, args.device_chunks)
+        run.update(program_parts(problem, t, y, config, args.repeats))
         length = config.chunk
         cfg = dataclasses.replace(config, stages=(("all", length),))
         init = time_jitted(
@@ -192,7 +236,8 @@ def main(argv=None) -> None:
             row["kernels"]["chunk_time_minor_fitness"] = minor["kernels"]
         rows.append(row)
         print(
-            f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms;"
+            f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms"
+            f" (host prep {run['prep_ms']:.2f}, program {run['program_ms']:.2f});"
             f" host loop to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
             f" init {init_ms:.2f}, chunk {chunk_ms:.2f},"
             f" host {row['host_overhead_ms']:.2f} ms;"
@@ -212,7 +257,9 @@ def main(argv=None) -> None:
             "train.device_loop_ms: train without a callback, its stages one "
             "compiled program, to the end of the run (which stops at the target), "
             "median of 3; train.device_loop_ms_by_chunk: the same by iterations a "
-            "chunk (the stopping tests follow each chunk); "
+            "chunk (the stopping tests follow each chunk); train.prep_ms and "
+            "train.program_ms: the device loop's host work before its compiled call "
+            "and that call alone, arguments on the device; "
             "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
             "(J, S, T) fitness layout instead of the (T, J, S) one",
             "results": rows,
