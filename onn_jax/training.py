@@ -856,6 +856,11 @@ def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
     call (:func:`_train_jit`) and one read back: the final parameters, the per-joint
     RMSE ``(J,)`` as NumPy and ``(iterations, history, history_stage)``."""
     stages, static, arrays = _loop_args(spec, config)
+    # The host's arguments in one transfer: passed as NumPy, each is a transfer of its
+    # own at the call (~0.1 ms apiece on a GPU, a dozen of them here).
+    hp, bounds, first_mask, arrays = jax.device_put(
+        (hp, bounds, _first_mask(spec, config), arrays)
+    )
     out = _train_jit(
         spec,
         *static,
@@ -866,7 +871,7 @@ def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
         bounds,
         t,
         y,
-        _first_mask(spec, config),
+        first_mask,
         *arrays,
         has_edge,
     )
