@@ -110,35 +110,39 @@ def program_parts(problem, t, y, config, repeats):
 
     def prep():
         tt, yy = tr._validate(spec, t, y, config)
-        bands = tr.frequency_bands(spec, config, tt, yy, problem.period)
-        bounds = tr.joint_bounds(spec, yy, bands)
-        moved = jax.device_put((tt.astype(np.float32), yy.astype(np.float32)))
-        return jax.block_until_ready(moved), bounds
+        return jax.block_until_ready(tr._prepare(spec, config, tt, yy, problem.period))
 
     runs = []
     for _ in range(repeats + 1):  # the first warms the caches, discarded
         start = time.perf_counter()
-        (t_j, y_j), bounds = prep()
+        bounds, t_j, y_j, has_edge = prep()
         runs.append(time.perf_counter() - start)
-    _, static, arrays = tr._loop_args(spec, config)
-    has_edge = (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32)
-    args = jax.device_put(
-        (tr._loop_hyperparams(config), bounds, t_j, y_j, tr._first_mask(spec, config))
-        + (*arrays, has_edge)
-    )
+    hp = tr._loop_hyperparams(config)
+    _, static, (hp, bounds, mask, arrays) = tr._program_args(spec, config, hp, bounds)
     simulated = config.fitness in tr._SIMULATED
-    program = time_jitted(
-        lambda key, *a: tr._train_jit(
-            spec, *static, config.num_particles, simulated, key, *a
-        ),
+
+    def program(key, hp, bounds, t, y, mask, arrays, has_edge):
+        return tr._train_jit(
+            spec, *static, config.num_particles, simulated, key, hp, bounds, t, y,
+            mask, *arrays, has_edge,
+        )  # fmt: skip
+
+    timing = time_jitted(
+        program,
         jax.random.key(1),
-        *args,
+        hp,
+        bounds,
+        t_j,
+        y_j,
+        mask,
+        arrays,
+        has_edge,
         repeats=repeats,
     )
     return {
         "prep_ms": float(np.median(runs[1:])) * 1e3,
-        "program_ms": program["run_s_median"] * 1e3,
-        "program_compile_s": program["compile_s"],
+        "program_ms": timing["run_s_median"] * 1e3,
+        "program_compile_s": timing["compile_s"],
     }
 
 

@@ -712,15 +712,7 @@ def train(
     t, y = _validate(spec, t, y_teach, config)
     hp = _loop_hyperparams(config, hp)
     start = time.perf_counter()
-    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
-    # One transfer for the three, not a dispatch each: on a GPU each costs ~0.1 ms.
-    t_j, y_j, has_edge = jax.device_put(
-        (
-            t.astype(np.float32),
-            y.astype(np.float32),
-            (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32),
-        )
-    )
+    bounds, t_j, y_j, has_edge = _prepare(spec, config, t, y, period)
     on_device = callback is None and checkpoint is None
     if on_device and not shard:
         # The whole run, from the swarms' draw to the final network, in one program.
@@ -781,6 +773,23 @@ def train(
         progress.history_stage,
         progress.elapsed + time.perf_counter() - start,
     )
+
+
+def _prepare(spec, config, t, y, period):
+    """:func:`train`'s host work before its loop, from the validated ``t (T,)`` and
+    ``y (T, J)``: the search box (:func:`joint_bounds` of the harmonic fits' bands)
+    and, on the device as float32, ``t``, ``y`` and which joints have an incoming
+    edge ``(J,)``."""
+    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
+    # One transfer for the three, not a dispatch each: on a GPU each costs ~0.1 ms.
+    on_device = jax.device_put(
+        (
+            t.astype(np.float32),
+            y.astype(np.float32),
+            (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32),
+        )
+    )
+    return bounds, *on_device
 
 
 def _result(params, per_joint, iterations, history, history_stage, wall_time):
@@ -851,15 +860,25 @@ def _train_jit(
     return params, per_joint, out.iterations, out.history, out.history_stage
 
 
+def _program_args(spec, config, hp, bounds):
+    """:func:`_loop_args` with the host's arguments of :func:`_train_jit` on the
+    device: ``(stages, static, (hp, bounds, first_mask, arrays))``."""
+    stages, static, arrays = _loop_args(spec, config)
+    # One transfer: passed as NumPy, each would be a transfer of its own at the call
+    # (~0.1 ms apiece on a GPU, a dozen of them here).
+    return (
+        stages,
+        static,
+        jax.device_put((hp, bounds, _first_mask(spec, config), arrays)),
+    )
+
+
 def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
     """A fresh :func:`train` run, without callback or checkpoint, as one compiled
     call (:func:`_train_jit`) and one read back: the final parameters, the per-joint
     RMSE ``(J,)`` as NumPy and ``(iterations, history, history_stage)``."""
-    stages, static, arrays = _loop_args(spec, config)
-    # The host's arguments in one transfer: passed as NumPy, each is a transfer of its
-    # own at the call (~0.1 ms apiece on a GPU, a dozen of them here).
-    hp, bounds, first_mask, arrays = jax.device_put(
-        (hp, bounds, _first_mask(spec, config), arrays)
+    stages, static, (hp, bounds, first_mask, arrays) = _program_args(
+        spec, config, hp, bounds
     )
     out = _train_jit(
         spec,
