@@ -9,7 +9,9 @@ at RMSE < 0.05 rad) is timed three ways, in one run, for ``--sizes`` particles:
   (``chunk_arrivals_ms``), and without one (``device_loop_ms``), its stages one
   compiled program that stops on the device; each after a first, compiling run.
   ``device_loop_ms_by_chunk`` times the device loop with ``--device-chunks``
-  iterations a chunk: its stopping tests follow each chunk;
+  iterations a chunk: its stopping tests follow each chunk. ``prep_ms`` and
+  ``program_ms`` split the device loop into the host's work before its compiled
+  call and that call alone, with its arguments already on the device;
 - ``parts``: the compiled swarm initialisation and one compiled 5-iteration chunk
   alone (median of ``--repeats``). ``host_overhead_ms`` is the time to target less
   the initialisation and the chunks it ran, with the callback: the Python of
