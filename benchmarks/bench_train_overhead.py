@@ -104,42 +104,32 @@ def train_run(problem, t, y, size, device_chunks=()):
 def program_parts(problem, t, y, config, repeats):
     """The device-loop run of :func:`train_run` in two parts, in ms (medians of
     ``repeats``): ``prep_ms``, the host's work before the compiled call (validation,
-    the search box from the harmonic fits, the transfer of ``t`` and ``y``), and
-    ``program_ms``, the compiled program alone (``_train_jit`` for seed 1, every
-    argument already on the device). What ``device_loop_ms`` spends beyond the two
-    is the call's dispatch, the transfer of its host arguments and the read back."""
+    the search box from the harmonic fits, the host arrays packed in two buffers),
+    and ``program_ms``, the compiled program alone (``_train_jit`` for seed 1, its
+    buffers already on the device). What ``device_loop_ms`` spends beyond the two is
+    the call's dispatch, the transfer of the two buffers and the read back."""
     spec = problem.spec
+    hp = tr._loop_hyperparams(config)
 
     def prep():
         tt, yy = tr._validate(spec, t, y, config)
-        return jax.block_until_ready(tr._prepare(spec, config, tt, yy, problem.period))
+        host = tr._prepare(spec, config, tt, yy, problem.period)
+        return tr._program_args(spec, config, hp, host)
 
     runs = []
     for _ in range(repeats + 1):  # the first warms the caches, discarded
         start = time.perf_counter()
-        bounds, t_j, y_j, has_edge = prep()
+        _, static, layout, buffers = prep()
         runs.append(time.perf_counter() - start)
-    hp = tr._loop_hyperparams(config)
-    _, static, (hp, bounds, mask, arrays) = tr._program_args(spec, config, hp, bounds)
     simulated = config.fitness in tr._SIMULATED
 
-    def program(key, hp, bounds, t, y, mask, arrays, has_edge):
+    def program(key, buffers):
         return tr._train_jit(
-            spec, *static, config.num_particles, simulated, key, hp, bounds, t, y,
-            mask, *arrays, has_edge,
-        )  # fmt: skip
+            spec, *static, config.num_particles, simulated, layout, key, buffers
+        )
 
     timing = time_jitted(
-        program,
-        jax.random.key(1),
-        hp,
-        bounds,
-        t_j,
-        y_j,
-        mask,
-        arrays,
-        has_edge,
-        repeats=repeats,
+        program, jax.random.key(1), jax.device_put(buffers), repeats=repeats
     )
     return {
         "prep_ms": float(np.median(runs[1:])) * 1e3,

@@ -180,9 +180,8 @@ def _stage_mask(spec: NetworkSpec, name: str) -> np.ndarray:
     return mask
 
 
-def joint_bounds(spec: NetworkSpec, y_teach: np.ndarray, bands) -> Bounds:
-    """Per-joint boxes ``(J, 3 N + 2)``: |w| up to the signal's range, neuron k's v1 in
-    ``bands[k]``, v2 and d periodic on [-pi, pi), bias within the signal's extent."""
+def _box(spec: NetworkSpec, y_teach: np.ndarray, bands) -> Bounds:
+    """:func:`joint_bounds` as NumPy arrays, on the host."""
     y = np.asarray(y_teach, np.float64)
     n = spec.neurons_per_joint
     lower, upper, mode = [], [], []
@@ -196,12 +195,17 @@ def joint_bounds(spec: NetworkSpec, y_teach: np.ndarray, bands) -> Bounds:
         lower.append(lo)
         upper.append(hi)
         mode.append(md)
-    arrays = (
+    return Bounds(
         np.asarray(lower, np.float32),
         np.asarray(upper, np.float32),
         np.asarray(mode, np.int32),
     )
-    return Bounds(*jax.device_put(arrays))  # one transfer: ~0.1 ms a dispatch on GPU
+
+
+def joint_bounds(spec: NetworkSpec, y_teach: np.ndarray, bands) -> Bounds:
+    """Per-joint boxes ``(J, 3 N + 2)``: |w| up to the signal's range, neuron k's v1 in
+    ``bands[k]``, v2 and d periodic on [-pi, pi), bias within the signal's extent."""
+    return Bounds(*jax.device_put(tuple(_box(spec, y_teach, bands))))
 
 
 def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
@@ -712,14 +716,14 @@ def train(
     t, y = _validate(spec, t, y_teach, config)
     hp = _loop_hyperparams(config, hp)
     start = time.perf_counter()
-    bounds, t_j, y_j, has_edge = _prepare(spec, config, t, y, period)
+    host = _prepare(spec, config, t, y, period)
     on_device = callback is None and checkpoint is None
     if on_device and not shard:
         # The whole run, from the swarms' draw to the final network, in one program.
-        params, per_joint, run = _train_program(
-            spec, config, hp, key, bounds, t_j, y_j, has_edge
-        )
+        params, per_joint, run = _train_program(spec, config, hp, key, host)
         return _result(params, per_joint, *run, time.perf_counter() - start)
+    # One transfer for the four, not a dispatch each.
+    bounds, t_j, y_j, has_edge = jax.device_put(host)
     fingerprint = None
     if checkpoint is not None:
         fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
@@ -777,19 +781,42 @@ def train(
 
 def _prepare(spec, config, t, y, period):
     """:func:`train`'s host work before its loop, from the validated ``t (T,)`` and
-    ``y (T, J)``: the search box (:func:`joint_bounds` of the harmonic fits' bands)
-    and, on the device as float32, ``t``, ``y`` and which joints have an incoming
+    ``y (T, J)``, all NumPy: the search box (:func:`joint_bounds` of the harmonic
+    fits' bands) and, as float32, ``t``, ``y`` and which joints have an incoming
     edge ``(J,)``."""
-    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
-    # One transfer for the three, not a dispatch each: on a GPU each costs ~0.1 ms.
-    on_device = jax.device_put(
-        (
-            t.astype(np.float32),
-            y.astype(np.float32),
-            (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32),
-        )
+    bounds = _box(spec, y, frequency_bands(spec, config, t, y, period))
+    has_edge = (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32)
+    return bounds, t.astype(np.float32), y.astype(np.float32), has_edge
+
+
+def _pack(tree):
+    """A pytree of host arrays and scalars as two flat NumPy buffers, float32 and
+    int32: ``(layout, (floats, ints))``, undone by :func:`_unpack` inside a jitted
+    function (``layout`` static). A jitted call then transfers two arrays, not one a
+    leaf; each ``jax.device_put`` leaf costs ~50 us of Python (2-core CPU)."""
+    leaves, treedef = jax.tree.flatten(tree)
+    leaves = [np.asarray(x) for x in leaves]
+    is_int = tuple(bool(np.issubdtype(x.dtype, np.integer)) for x in leaves)
+    buffers = tuple(
+        np.concatenate(
+            [x.ravel() for x, i in zip(leaves, is_int, strict=True) if i == want]
+            + [np.zeros(0, dtype)]
+        ).astype(dtype)
+        for want, dtype in ((False, np.float32), (True, np.int32))
     )
-    return bounds, *on_device
+    return (treedef, tuple(x.shape for x in leaves), is_int), buffers
+
+
+def _unpack(layout, buffers):
+    """The pytree of :func:`_pack` from its ``buffers`` (float32, int32)."""
+    treedef, shapes, is_int = layout
+    offset = [0, 0]
+    leaves = []
+    for shape, i in zip(shapes, is_int, strict=True):
+        size = math.prod(shape)
+        leaves.append(buffers[i][offset[i] : offset[i] + size].reshape(shape))
+        offset[i] += size
+    return jax.tree.unflatten(treedef, leaves)
 
 
 def _result(params, per_joint, iterations, history, history_stage, wall_time):
@@ -842,60 +869,62 @@ def _loop_history(stages, iterations, history, rows):
     return iterations, np.asarray(history)[:iterations], names
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5))
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5, 6))
 def _train_jit(
-    spec, config, chunk, capacity, num_particles, simulated, key, hp, bounds, t, y,
-    first_mask, masks, budgets, rules, has_edge,
-):  # fmt: skip
-    """The swarms' draw, :func:`_run_stages` and :func:`_final_fit`, compiled whole."""
+    spec, config, chunk, capacity, num_particles, simulated, layout, key, buffers
+):
+    """The swarms' draw, :func:`_run_stages` and :func:`_final_fit`, compiled whole,
+    from :func:`_program_args`' ``buffers``. Returns the final parameters and one
+    float32 buffer: the per-joint RMSE ``(J,)``, the history ``(capacity, J)``, and
+    the iterations ``(1,)`` and history's stages ``(capacity,)`` as int32 bits
+    (:func:`_program_out`: one read back, not four)."""
+    hp, bounds, t, y, first_mask, arrays, has_edge = _unpack(layout, buffers)
     key, k_init = jax.random.split(key)
     states = _init_swarms(
         spec, config, num_particles, k_init, bounds, t, y, first_mask, has_edge
     )
     out = _run_stages(
-        spec, config, chunk, capacity, key, states, hp, bounds, t, y, masks, budgets,
-        rules, has_edge,
+        spec, config, chunk, capacity, key, states, hp, bounds, t, y, *arrays,
+        has_edge,
     )  # fmt: skip
     params, per_joint = _final_fit(spec, simulated, out.states.gbest, t, y)
-    return params, per_joint, out.iterations, out.history, out.history_stage
-
-
-def _program_args(spec, config, hp, bounds):
-    """:func:`_loop_args` with the host's arguments of :func:`_train_jit` on the
-    device: ``(stages, static, (hp, bounds, first_mask, arrays))``."""
-    stages, static, arrays = _loop_args(spec, config)
-    # One transfer: passed as NumPy, each would be a transfer of its own at the call
-    # (~0.1 ms apiece on a GPU, a dozen of them here).
-    return (
-        stages,
-        static,
-        jax.device_put((hp, bounds, _first_mask(spec, config), arrays)),
+    bits = jax.lax.bitcast_convert_type(
+        jnp.concatenate([out.iterations[None], out.history_stage]), jnp.float32
     )
+    return params, jnp.concatenate([per_joint, out.history.ravel(), bits])
 
 
-def _train_program(spec, config, hp, key, bounds, t, y, has_edge):
+def _program_out(num_joints, capacity, flat: np.ndarray):
+    """``(per_joint (J,), iterations, history (capacity, J), history_stage
+    (capacity,))`` from :func:`_train_jit`'s read-back buffer."""
+    per_joint, history, bits = np.split(flat, [num_joints, num_joints * (capacity + 1)])
+    ints = bits.view(np.int32)
+    return per_joint, ints[0], history.reshape(capacity, num_joints), ints[1:]
+
+
+def _program_args(spec, config, hp, host):
+    """What :func:`_train_jit` takes beyond the key, from ``hp`` and
+    :func:`_prepare`'s ``host`` arrays: ``(stages, static, layout, buffers)``, the
+    host arrays packed in two buffers (:func:`_pack`)."""
+    stages, static, arrays = _loop_args(spec, config)
+    bounds, t, y, has_edge = host
+    layout, buffers = _pack(
+        (hp, bounds, t, y, _first_mask(spec, config), arrays, has_edge)
+    )
+    return stages, static, layout, buffers
+
+
+def _train_program(spec, config, hp, key, host):
     """A fresh :func:`train` run, without callback or checkpoint, as one compiled
     call (:func:`_train_jit`) and one read back: the final parameters, the per-joint
     RMSE ``(J,)`` as NumPy and ``(iterations, history, history_stage)``."""
-    stages, static, (hp, bounds, first_mask, arrays) = _program_args(
-        spec, config, hp, bounds
+    stages, static, layout, buffers = _program_args(spec, config, hp, host)
+    simulated = config.fitness in _SIMULATED
+    params, flat = _train_jit(
+        spec, *static, config.num_particles, simulated, layout, key, buffers
     )
-    out = _train_jit(
-        spec,
-        *static,
-        config.num_particles,
-        config.fitness in _SIMULATED,
-        key,
-        hp,
-        bounds,
-        t,
-        y,
-        first_mask,
-        *arrays,
-        has_edge,
-    )
-    per_joint, *ran = jax.device_get(out[1:])  # iterations, history, its stages
-    return out[0], per_joint, _loop_history(stages, *ran)
+    per_joint, *ran = _program_out(spec.num_joints, static[2], np.asarray(flat))
+    return params, per_joint, _loop_history(stages, *ran)
 
 
 def _device_loop(spec, config, hp, bounds, t, y, has_edge, progress) -> _Progress:

@@ -226,6 +226,28 @@ def test_changing_the_stopping_rules_does_not_recompile(walk):
     assert module._train_jit._cache_size() == before
 
 
+def test_packed_program_arguments_round_trip_through_jit():
+    from onn_jax import training as module
+    from onn_jax.pso import PSOHyperparams
+
+    tree = (
+        PSOHyperparams.constriction(c3=0.25),  # Python floats
+        np.arange(6, dtype=np.int64).reshape(2, 3),
+        {"a": np.float32(2.5), "empty": np.zeros((0, 4)), "n": np.int32(-7)},
+        np.linspace(0.0, 1.0, 5),
+    )
+    layout, (floats, ints) = module._pack(tree)
+    assert (floats.dtype, floats.shape) == (np.float32, (5 + 1 + 0 + 5,))
+    assert (ints.dtype, ints.shape) == (np.int32, (6 + 1,))
+    got = jax.jit(module._unpack, static_argnums=0)(layout, (floats, ints))
+    assert jax.tree.structure(got) == jax.tree.structure(tree)
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(tree), strict=True):
+        w = np.asarray(w)
+        kind = np.int32 if np.issubdtype(w.dtype, np.integer) else np.float32
+        assert g.dtype == kind and g.shape == w.shape
+        np.testing.assert_array_equal(g, w.astype(kind))
+
+
 def test_cli_train_writes_every_output(tmp_path):
     out = tmp_path / "run"
     argv = [
