@@ -47,7 +47,12 @@ def environment() -> dict:
 
 
 def time_jitted(
-    fn, *args, repeats: int = 3, after_compile=None, count_kernels: bool = False
+    fn,
+    *args,
+    repeats: int = 3,
+    after_compile=None,
+    count_kernels: bool = False,
+    hlo_path: str | None = None,
 ) -> dict:
     """Compile ``jax.jit(fn)`` for ``args`` (timed apart), then time ``repeats`` runs.
 
@@ -55,7 +60,8 @@ def time_jitted(
     (a barrier, so that processes that compile at different speeds start together).
     Returns compile seconds, every run's seconds, their median and minimum, and
     the compiled buffer sizes (:func:`memory_bytes`); with ``count_kernels``, also
-    ``kernels``, :func:`kernel_counts` of the compiled program.
+    ``kernels``, :func:`kernel_counts` of the compiled program. ``hlo_path``, if
+    given, receives the compiled program's HLO text (to see what each kernel does).
     """
     jitted = jax.jit(fn)
     start = time.perf_counter()
@@ -64,6 +70,10 @@ def time_jitted(
     facts = memory_bytes(compiled)
     if count_kernels:
         facts["kernels"] = kernel_counts(compiled.as_text())
+    if hlo_path is not None:
+        os.makedirs(os.path.dirname(hlo_path) or ".", exist_ok=True)
+        with open(hlo_path, "w") as f:
+            f.write(compiled.as_text())
     if after_compile is not None:
         after_compile()
     jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations

@@ -138,15 +138,16 @@ def program_parts(problem, t, y, config, repeats):
     }
 
 
-def time_chunk(problem, cfg, states, repeats):
+def time_chunk(problem, cfg, states, repeats, hlo_path=None):
     """One compiled chunk of ``cfg.chunk`` iterations from ``states``: timing and
-    launch counts (``_timing.time_jitted``)."""
+    launch counts (``_timing.time_jitted``), its HLO text to ``hlo_path``."""
     return time_jitted(
         lambda k, s: problem.chunk(cfg, cfg.chunk, k, s),
         jax.random.key(1),
         states,
         repeats=repeats,
         count_kernels=True,
+        hlo_path=hlo_path,
     )
 
 
@@ -176,7 +177,18 @@ def main(argv=None) -> None:
         "follow each chunk)",
     )
     parser.add_argument("--out", default=None)
+    parser.add_argument(
+        "--hlo",
+        default=None,
+        help="a folder for the compiled chunks' HLO text, onn_jax's and evosax's "
+        "(chunk_<P>.txt, evosax_chunk_<P>.txt)",
+    )
     args = parser.parse_args(argv)
+
+    def hlo(name, size):
+        return (
+            None if args.hlo is None else os.path.join(args.hlo, f"{name}_{size}.txt")
+        )
 
     problem = gait_problem(2)
     t, y = np.asarray(problem.t, np.float64), np.asarray(problem.y, np.float64)
@@ -192,7 +204,7 @@ def main(argv=None) -> None:
             repeats=args.repeats,
         )
         states = problem.init(cfg, size, jax.random.key(0))
-        chunk = time_chunk(problem, cfg, states, args.repeats)
+        chunk = time_chunk(problem, cfg, states, args.repeats, hlo("chunk", size))
         start, evo_chunk = evosax_pso(
             problem.spec, t, y, flat_box(problem.spec, problem.bounds), size, length
         )
@@ -204,6 +216,7 @@ def main(argv=None) -> None:
             jax.random.key(1),
             repeats=args.repeats,
             count_kernels=True,
+            hlo_path=hlo("evosax_chunk", size),
         )
         init_ms = init["run_s_median"] * 1e3
         chunk_ms = chunk["run_s_median"] * 1e3
