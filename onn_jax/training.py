@@ -305,13 +305,25 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
     return jax.vmap(fn, in_axes=(0, None, None))(params, None, y).T  # (J, S)
 
 
+def _iteration_keys(num_joints: int, keys: Array) -> Array:
+    """The keys of :func:`_iteration` for the iteration keys ``keys (L,)``: ``(L, J,
+    2)``, each joint's PSO and natural-gradient keys. Derived for a whole chunk at
+    once, before its scan: inside, each split was a few small kernels an iteration."""
+
+    def one(k):
+        return jax.vmap(jax.random.split)(jax.random.split(k, num_joints))
+
+    return jax.vmap(one)(keys)
+
+
 def _iteration(spec, config, hp, bounds, t, y, mask, has_edge):
-    """One NG-PSO iteration of every joint's swarm, ``(states, key) -> (states,
-    gbest_fitness (J,))``: move (Eq. 8 and 9), score, tell."""
+    """One NG-PSO iteration of every joint's swarm, ``(states, keys (J, 2)) ->
+    (states, gbest_fitness (J,))``: move (Eq. 8 and 9), score, tell. ``keys`` are
+    one row of :func:`_iteration_keys`."""
     b = 3 * spec.neurons_per_joint + 1
 
     def joint_move(k, state, bnd, y_j, m, has):
-        k_pso, k_ng = jax.random.split(k)
+        k_pso, k_ng = k[0], k[1]
         ng_fn = None
         if config.estimator != "none":
             span = bnd.upper - bnd.lower
@@ -331,8 +343,7 @@ def _iteration(spec, config, hp, bounds, t, y, mask, has_edge):
 
         return swarm_move(k_pso, state, hp, bnd, ng_fn, m)
 
-    def body(states, k):
-        keys = jax.random.split(k, spec.num_joints)
+    def body(states, keys):
         moved = jax.vmap(joint_move)(keys, states, bounds, y.T, mask, has_edge)
         fitness = _swarm_fitness(spec, config, t, y, has_edge, moved[0])
         states = jax.vmap(swarm_tell)(states, *moved, fitness)
@@ -345,7 +356,8 @@ def _iteration(spec, config, hp, bounds, t, y, mask, has_edge):
 def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_edge):
     """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
     body = _iteration(spec, config, hp, bounds, t, y, mask, has_edge)
-    return jax.lax.scan(body, states, jax.random.split(key, length))
+    keys = _iteration_keys(spec.num_joints, jax.random.split(key, length))
+    return jax.lax.scan(body, states, keys)
 
 
 class _Loop(NamedTuple):
@@ -392,7 +404,7 @@ def _run_stages(
         key, k = jax.random.split(c.key)
         # split(k, length) is the first `length` keys of split(k, chunk) (threefry's
         # split counts; tests/test_train.py checks the two loops agree bit for bit).
-        keys = jax.random.split(k, chunk)
+        keys = _iteration_keys(spec.num_joints, jax.random.split(k, chunk))
         body = _iteration(spec, config, hp, bounds, t, y, masks[c.stage], has_edge)
 
         def gated(states, xs):
