@@ -176,6 +176,14 @@ def main(argv=None) -> None:
         help="iterations a chunk to time the device loop with (its stopping tests "
         "follow each chunk)",
     )
+    parser.add_argument(
+        "--layout-sizes",
+        type=int,
+        nargs="*",
+        default=[],
+        help="particle counts at which to time one chunk in each fitness layout, "
+        "time major and time minor, compile apart (off the CPU)",
+    )
     parser.add_argument("--out", default=None)
     parser.add_argument(
         "--hlo",
@@ -184,11 +192,16 @@ def main(argv=None) -> None:
         "(chunk_<P>.txt, evosax_chunk_<P>.txt)",
     )
     args = parser.parse_args(argv)
+    if args.layout_sizes and jax.default_backend() == "cpu":
+        parser.error("--layout-sizes compares the GPU's layouts: the CPU has one")
 
     def hlo(name, size):
         return (
             None if args.hlo is None else os.path.join(args.hlo, f"{name}_{size}.txt")
         )
+
+    def save(rows, layouts):
+        return write(rows, layouts, args.out)
 
     problem = gait_problem(2)
     t, y = np.asarray(problem.t, np.float64), np.asarray(problem.y, np.float64)
@@ -243,6 +256,7 @@ def main(argv=None) -> None:
             minor = time_minor_chunk(problem, cfg, states, args.repeats)
             row["chunk_ms_time_minor_fitness"] = minor["run_s_median"] * 1e3
             row["kernels"]["chunk_time_minor_fitness"] = minor["kernels"]
+            row["compile_s"]["chunk_time_minor_fitness"] = minor["compile_s"]
         rows.append(row)
         print(
             f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms"
@@ -256,7 +270,34 @@ def main(argv=None) -> None:
             f" {evo['kernels']['loop_bodies']}",
             flush=True,
         )
-    path = write_result(
+        save(rows, [])
+    layouts = []
+    for size in args.layout_sizes:
+        layouts.append(layout_row(problem, size, args.repeats))
+        print(f"P={size:7d} chunk by fitness layout: {layouts[-1]}", flush=True)
+        save(rows, layouts)
+    print(f"wrote {save(rows, layouts)}")
+
+
+def layout_row(problem, size, repeats):
+    """One chunk of 5 iterations at ``size`` particles with each fitness layout:
+    compile seconds and run ms (``time_chunk``, ``time_minor_chunk``)."""
+    config = run_to_target_config(size)
+    cfg = dataclasses.replace(config, stages=(("all", config.chunk),))
+    states = problem.init(cfg, size, jax.random.key(0))
+    row = {"particles": size}
+    for name, fn in (("time_major", time_chunk), ("time_minor", time_minor_chunk)):
+        timing = fn(problem, cfg, states, repeats)
+        row[name] = {
+            "chunk_ms": timing["run_s_median"] * 1e3,
+            "compile_s": timing["compile_s"],
+        }
+    return row
+
+
+def write(rows, layouts, out):
+    """The JSON of :func:`main`, rewritten after every size (a cut keeps them)."""
+    return write_result(
         "train_overhead",
         {
             "problem": "biped on 2 steady cycles of nao_walk(), plain PSO, chunks of 5",
@@ -270,12 +311,13 @@ def main(argv=None) -> None:
             "train.program_ms: the device loop's host work before its compiled call "
             "and that call alone, arguments on the device; "
             "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
-            "(J, S, T) fitness layout instead of the (T, J, S) one",
+            "(J, S, T) fitness layout instead of the (T, J, S) one; layouts: "
+            "one chunk of 5 in each layout, compile and run, at --layout-sizes",
             "results": rows,
+            "layouts": layouts,
         },
-        args.out,
+        out,
     )
-    print(f"wrote {path}")
 
 
 if __name__ == "__main__":
