@@ -36,7 +36,7 @@ elif [ "$part" = b ]; then
   step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
     --skip numpy_algorithm1 pyswarms_gbest
   step 110 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536 \
-    --device-chunks 1 2 5
+    --device-chunks 1 2 5 --hlo "$out/hlo"
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
     --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096
