@@ -12,6 +12,9 @@ at RMSE < 0.05 rad) is timed three ways, in one run, for ``--sizes`` particles:
   iterations a chunk: its stopping tests follow each chunk. ``prep_ms`` and
   ``program_ms`` split the device loop into the host's work before its compiled
   call and that call alone, with its arguments already on the device;
+  ``device_put_leaves_ms`` and ``device_put_packed_ms`` time the transfer of the
+  program's host arrays as one pytree, a transfer a leaf, and as the two buffers of
+  ``training._pack``;
 - ``parts``: the compiled swarm initialisation and one compiled 5-iteration chunk
   alone (median of ``--repeats``). ``host_overhead_ms`` is the time to target less
   the initialisation and the chunks it ran, with the callback: the Python of
@@ -135,6 +138,29 @@ def program_parts(problem, t, y, config, repeats):
         "prep_ms": float(np.median(runs[1:])) * 1e3,
         "program_ms": timing["run_s_median"] * 1e3,
         "program_compile_s": timing["compile_s"],
+        **transfer_ms(layout, buffers, repeats),
+    }
+
+
+def transfer_ms(layout, buffers, repeats):
+    """The program's host arrays to the device, in ms (medians of ``repeats`` after
+    one discarded): ``device_put_leaves_ms``, one ``jax.device_put`` of their pytree
+    (a transfer a leaf, as ``train`` did before ``training._pack``), and
+    ``device_put_packed_ms``, the two packed buffers; ``leaves``, how many there are."""
+    tree = jax.tree.map(np.asarray, tr._unpack(layout, buffers))
+
+    def median_ms(fn):
+        runs = []
+        for _ in range(repeats + 1):
+            start = time.perf_counter()
+            jax.block_until_ready(fn())
+            runs.append(time.perf_counter() - start)
+        return float(np.median(runs[1:])) * 1e3
+
+    return {
+        "device_put_leaves_ms": median_ms(lambda: jax.device_put(tree)),
+        "device_put_packed_ms": median_ms(lambda: jax.device_put(buffers)),
+        "leaves": len(jax.tree.leaves(tree)),
     }
 
 

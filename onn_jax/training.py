@@ -805,7 +805,8 @@ def _pack(tree):
     """A pytree of host arrays and scalars as two flat NumPy buffers, float32 and
     int32: ``(layout, (floats, ints))``, undone by :func:`_unpack` inside a jitted
     function (``layout`` static). A jitted call then transfers two arrays, not one a
-    leaf; each ``jax.device_put`` leaf costs ~50 us of Python (2-core CPU)."""
+    leaf: on the 2-core CPU ``jax.device_put`` of train's 17 host arrays took about
+    1 ms as a pytree and 0.25 ms as the two buffers (bench_train_overhead.py)."""
     leaves, treedef = jax.tree.flatten(tree)
     leaves = [np.asarray(x) for x in leaves]
     is_int = tuple(bool(np.issubdtype(x.dtype, np.integer)) for x in leaves)
