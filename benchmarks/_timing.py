@@ -68,12 +68,13 @@ def time_jitted(
     compiled = jitted.lower(*args).compile()
     compile_s = time.perf_counter() - start
     facts = memory_bytes(compiled)
+    hlo = compiled.as_text() if count_kernels or hlo_path is not None else None
     if count_kernels:
-        facts["kernels"] = kernel_counts(compiled.as_text())
+        facts["kernels"] = kernel_counts(hlo)
     if hlo_path is not None:
         os.makedirs(os.path.dirname(hlo_path) or ".", exist_ok=True)
         with open(hlo_path, "w") as f:
-            f.write(compiled.as_text())
+            f.write(hlo)
     if after_compile is not None:
         after_compile()
     jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations

@@ -226,9 +226,6 @@ def main(argv=None) -> None:
             None if args.hlo is None else os.path.join(args.hlo, f"{name}_{size}.txt")
         )
 
-    def save(rows, layouts):
-        return write(rows, layouts, args.out)
-
     problem = gait_problem(2)
     t, y = np.asarray(problem.t, np.float64), np.asarray(problem.y, np.float64)
     rows = []
@@ -296,13 +293,13 @@ def main(argv=None) -> None:
             f" {evo['kernels']['loop_bodies']}",
             flush=True,
         )
-        save(rows, [])
+        path = write(rows, [], args.out)
     layouts = []
     for size in args.layout_sizes:
         layouts.append(layout_row(problem, size, args.repeats))
         print(f"P={size:7d} chunk by fitness layout: {layouts[-1]}", flush=True)
-        save(rows, layouts)
-    print(f"wrote {save(rows, layouts)}")
+        path = write(rows, layouts, args.out)
+    print(f"wrote {path}")
 
 
 def layout_row(problem, size, repeats):

@@ -1103,20 +1103,12 @@ def sweep(
         *(jnp.broadcast_to(jnp.asarray(v, jnp.float32), (num,)) for v in hps)
     )
     hps = _loop_hyperparams(config, hps)
-    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
-    masks = tuple(jnp.asarray(_stage_mask(spec, name)) for name, _ in config.stages)
-    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-    final, hist = _sweep_jit(
-        spec,
-        config,
-        keys,
-        hps,
-        bounds,
-        jnp.asarray(t, jnp.float32),
-        jnp.asarray(y, jnp.float32),
-        masks,
-        has_edge,
+    masks = tuple(_stage_mask(spec, name) for name, _ in config.stages)
+    # One transfer for the box, the data and the masks, as train's host loop does.
+    (bounds, t_j, y_j, has_edge), masks = jax.device_put(
+        (_prepare(spec, config, t, y, period), masks)
     )
+    final, hist = _sweep_jit(spec, config, keys, hps, bounds, t_j, y_j, masks, has_edge)
     per_joint = np.asarray(final)
     overall = np.sqrt(np.mean(np.asarray(hist) ** 2, axis=-1))  # (K, iterations)
     reached = overall <= target_rmse
