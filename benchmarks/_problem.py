@@ -16,7 +16,9 @@ from onn_jax.gaits import nao_walk, steady_cycles
 TARGET = 0.05  # rad: the time-to-target runs stop at this overall RMSE
 
 
-def run_to_target_config(size, estimator="none", max_iters=300, fisher_samples=None):
+def run_to_target_config(
+    size, estimator="none", max_iters=300, fisher_samples=None, ng_kernel="xla"
+):
     """The ``TrainConfig`` of a time-to-target run: ``size`` particles a joint, the
     bias stage (10 iterations) then the neurons (up to ``max_iters``), chunks of 5,
     stopping at :data:`TARGET` and never for a stall."""
@@ -30,6 +32,7 @@ def run_to_target_config(size, estimator="none", max_iters=300, fisher_samples=N
         patience=10**9,
         fisher_samples=fisher_samples,
         chunk=5,
+        ng_kernel=ng_kernel,
     )
 
 

@@ -13,7 +13,10 @@ same positions (the closed form of Eq. 11 and its RMSE, every joint):
 - ``exact``: the exact per-joint Gauss-Newton natural gradient over all T steps;
 - ``exact_K<k>``: the same from ``k`` stratified steps (``TrainConfig.fisher_samples``,
   :func:`onn_jax.natural_gradient.stratified_steps`), sums scaled by ``T / k``;
-- ``enac_M<m>``: sampled eNAC with ``m`` episodes a particle.
+- ``enac_M<m>``: sampled eNAC with ``m`` episodes a particle;
+- with ``--fused``, ``exact_fused`` and ``exact_K<k>_fused``: the exact ones with the
+  fused Pallas kernel (``TrainConfig.ng_kernel``; only on a GPU, elsewhere they would
+  be the XLA path again).
 
 The ratio ``generation / fitness`` is the issue's target (<= 3 at 4096 particles).
 With ``--peers``, an ``evosax_pso`` row times a chunk of evosax's PSO generations on
@@ -39,10 +42,13 @@ from _timing import time_jitted, write_result
 from onn_jax import training as tr
 
 
-def variants(samples, episodes):
+def variants(samples, episodes, fused=False):
     out = {"none": {"estimator": "none"}, "exact": {"estimator": "exact"}}
     for k in samples:
         out[f"exact_K{k}"] = {"estimator": "exact", "fisher_samples": k}
+    if fused:
+        for name in [k for k in out if k.startswith("exact")]:
+            out[f"{name}_fused"] = {**out[name], "ng_kernel": "fused"}
     for m in episodes:
         out[f"enac_M{m}"] = {"estimator": "enac", "num_episodes": m}
     return out
@@ -66,8 +72,13 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--peers", action="store_true", help="also time evosax's PSO generations"
     )
+    parser.add_argument(
+        "--fused", action="store_true", help="also the fused natural-gradient kernel"
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
+    if args.fused and jax.default_backend() != "gpu":
+        parser.error("--fused times the Pallas kernel, which runs only on a GPU")
 
     problem = gait_problem(args.cycles)
     spec, base = problem.spec, tr.TrainConfig()
@@ -85,7 +96,7 @@ def main(argv=None) -> None:
         row = {"kernel": "fitness", "particles": size, **fit, "ratio_to_fitness": 1.0}
         rows.append(row)
         print(row, flush=True)
-        for name, fields in variants(args.samples, args.episodes).items():
+        for name, fields in variants(args.samples, args.episodes, args.fused).items():
             if name in args.skip:
                 continue
             config = dataclasses.replace(base, **fields)

@@ -12,7 +12,9 @@ dimensions.
   :func:`onn_jax.train` (exact natural gradient over all steps, the same from 32
   stratified steps, ``TrainConfig.fisher_samples``, or c3 = 0), its stages one
   compiled program that stops on the device at the target (no callback), compile
-  time measured apart (a first, discarded run).
+  time measured apart (a first, discarded run). On a GPU also
+  ``onn_jax_ngpso_fused`` and ``onn_jax_ngpso_sampled_fused``, the same two with the
+  natural gradient from the fused Pallas kernel (``TrainConfig.ng_kernel``).
 - ``evosax_pso``: evosax's PSO (its defaults w = 0.75, c1 = 1.5, c2 = 2), jitted
   ask/eval/tell in a ``lax.scan`` of 5 generations, the target tested on the host
   after each, as its users would write it; ``evosax_pso_device``: the same
@@ -99,9 +101,12 @@ def seeded(once, seeds):
     )
 
 
-def run_onn(spec, t, y, period, size, estimator, max_iters, seeds, fisher_samples=None):
+def run_onn(
+    spec, t, y, period, size, estimator, max_iters, seeds, fisher_samples=None,
+    ng_kernel="xla",
+):  # fmt: skip
     # hp None: train's default, c3 0.5 for the exact estimator and 0 for none.
-    config = run_to_target_config(size, estimator, max_iters, fisher_samples)
+    config = run_to_target_config(size, estimator, max_iters, fisher_samples, ng_kernel)
 
     def once(seed):
         # No callback: train runs its stages as one compiled program and stops on the
@@ -293,6 +298,36 @@ def main(argv=None):
                 args.max_iters,
                 args.seeds,
                 SAMPLES,
+            ),
+            **(
+                {
+                    "onn_jax_ngpso_fused": lambda size=size: run_onn(
+                        spec,
+                        t,
+                        y,
+                        gait.period,
+                        size,
+                        "exact",
+                        args.max_iters,
+                        args.seeds,
+                        None,
+                        "fused",
+                    ),
+                    "onn_jax_ngpso_sampled_fused": lambda size=size: run_onn(
+                        spec,
+                        t,
+                        y,
+                        gait.period,
+                        size,
+                        "exact",
+                        args.max_iters,
+                        args.seeds,
+                        SAMPLES,
+                        "fused",
+                    ),
+                }
+                if jax.default_backend() == "gpu"
+                else {}
             ),
             "onn_jax_pso": lambda size=size: run_onn(
                 spec, t, y, gait.period, size, "none", args.max_iters, args.seeds

@@ -32,8 +32,9 @@ from jax import Array
 
 from onn_jax import network
 from onn_jax.fitness import check_teaching_signal
+from onn_jax.natural_gradient import psd_solve_entries
 from onn_jax.network import NetworkSpec, ONNParams, check_params
-from onn_jax.neuron import o_function
+from onn_jax.neuron import C1, C2, _half_period, o_function
 
 
 def _kernel(spec: NetworkSpec, num_steps: int, *refs):
@@ -165,3 +166,173 @@ def simulate_fitness_fused(
         spec, int(y_teach.shape[0]), int(block), bool(interpret), flat, y_teach
     )
     return out.reshape(batch + (spec.num_joints,))
+
+
+# -- the exact natural gradient of one joint, fused
+
+
+def _ng_kernel(n, num_steps, m1, gram_scale, grad_scale, damping, *refs):
+    d = 3 * n + 2
+    z = [r[...] for r in refs[:d]]
+    table, act_ref, out_refs = refs[d], refs[d + 1], refs[d + 2 :]
+    act = [act_ref[i] for i in range(d)]
+    w, v1, v2 = z[0 : 3 * n : 3], z[1 : 3 * n : 3], z[2 : 3 * n : 3]
+    bias, shift = z[3 * n], z[3 * n + 1]
+    # r_k = v1_k / v1_0 as network._safe_ratio forms it, and its derivatives: a
+    # clamped denominator (|v1_0| < _MIN_FREQ) is a constant, as jnp.where makes it.
+    tiny = network._MIN_FREQ
+    small = jnp.abs(v1[0]) < tiny
+    den = jnp.where(small, jnp.where(v1[0] < 0, -tiny, tiny), v1[0])
+    inv = 1.0 / den
+    live = jnp.where(small, 0.0, 1.0)
+    ratio = [v1[k] * inv for k in range(n)]
+    theta0 = [v2[k] + ratio[k] * shift for k in range(n)]
+    # d r_k / d v1_0 (for k = 0 the two terms cancel unless the ratio is clamped).
+    dr0 = [(inv if k == 0 else 0.0) - v1[k] * inv * inv * live for k in range(n)]
+
+    def body(k, carry):
+        gram, grad = carry
+        t, y = table[k, 0], table[k, 1]
+        total, o, q = bias, [], []
+        for i in range(n):
+            psi, sign = _half_period(v1[i] * t + theta0[i])
+            ph = psi * psi
+            o.append(sign * (1.0 - ph * (C1 - ph * C2)))  # Eq. 5 with a = 1
+            q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc, Eq. 15-16
+            total = total + w[i] * o[i]
+        gate = jnp.where((total > -m1) & (total < m1), 1.0, 0.0)  # d clip / d total
+        jac = []
+        for i in range(n):
+            # c_i = v1_i t + v2_i + r_i D: v1_i moves t's term and r_i, v1_0 every r.
+            dv1 = q[i] * (t + shift * inv) if i else q[0] * t
+            if i == 0:
+                dv1 = dv1 + shift * sum((q[m] * dr0[m] for m in range(n)), 0.0)
+            jac += [o[i], dv1, q[i]]
+        jac += [jnp.ones_like(total), sum((q[i] * ratio[i] for i in range(n)), 0.0)]
+        jac = [gate * act[i] * jac[i] for i in range(d)]
+        err = y - jnp.clip(total, -m1, m1)
+        gram = tuple(
+            gram[i * (i + 1) // 2 + j] + jac[i] * jac[j]
+            for i in range(d)
+            for j in range(i + 1)
+        )
+        grad = tuple(grad[i] + jac[i] * err for i in range(d))
+        return gram, grad
+
+    zeros = jnp.zeros_like(bias)
+    init = (
+        tuple(zeros for _ in range(d * (d + 1) // 2)),
+        tuple(zeros for _ in range(d)),
+    )
+    gram, grad = jax.lax.fori_loop(0, num_steps, body, init)
+    a = [[None] * d for _ in range(d)]
+    for i in range(d):
+        for j in range(i + 1):
+            a[i][j] = gram_scale * gram[i * (i + 1) // 2 + j]
+        # Inactive coordinates get a unit diagonal, as in joint_natural_gradient.
+        a[i][i] = a[i][i] + damping * act[i] + (1.0 - act[i])
+    step = psd_solve_entries(a, [grad_scale * g for g in grad])
+    for i in range(d):
+        out_refs[i][...] = step[i]
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5))
+def _ng_jit(spec, sigma, damping, weight, block, interpret, z, y_j, t, active):
+    from jax.experimental import pallas as pl
+
+    n = spec.neurons_per_joint
+    d = 3 * n + 2
+    size, num_steps = z.shape[0], t.shape[0]
+    padded = -(-size // block) * block
+    # Pad the swarm with copies of its first particle (finite, discarded after).
+    z = jnp.concatenate([z, jnp.repeat(z[:1], padded - size, axis=0)])
+    rows = _next_pow2(num_steps)
+    table = jnp.zeros((rows, 2), jnp.float32).at[:num_steps].set(jnp.stack([t, y_j], 1))
+    act = jnp.zeros(_next_pow2(d), jnp.float32).at[:d].set(active)
+    vec = pl.BlockSpec((block,), lambda i: (i,))
+    kwargs = {}
+    if not interpret:
+        from jax.experimental.pallas import triton as plt
+
+        kwargs["compiler_params"] = plt.CompilerParams(num_warps=4, num_stages=1)
+    kernel = functools.partial(
+        _ng_kernel, n, num_steps, spec.M1, weight / sigma**2, 2.0 * weight, damping
+    )
+    step = pl.pallas_call(
+        kernel,
+        out_shape=tuple(jax.ShapeDtypeStruct((padded,), jnp.float32) for _ in range(d)),
+        grid=(padded // block,),
+        in_specs=[vec] * d
+        + [
+            pl.BlockSpec((rows, 2), lambda i: (0, 0)),
+            pl.BlockSpec((act.shape[0],), lambda i: (0,)),
+        ],
+        out_specs=tuple(vec for _ in range(d)),
+        interpret=interpret,
+        **kwargs,
+    )(*[z[:, i] for i in range(d)], table, act)
+    return jnp.stack(step, axis=-1)[:size]
+
+
+def joint_natural_gradient_fused(
+    spec: NetworkSpec,
+    z: Array,
+    y_j: Array,
+    t: Array,
+    sigma: float,
+    damping: float,
+    active: Array,
+    weight: float = 1.0,
+    *,
+    block: int = 128,
+    interpret: bool | None = None,
+) -> Array:
+    """:func:`onn_jax.natural_gradient.joint_natural_gradient` for a swarm ``z (S, 3 N
+    + 2)`` of one joint, in one fused Pallas kernel: ``(S, 3 N + 2)``.
+
+    The XLA path forms each particle's Jacobian ``J (T, 3 N + 2)`` with ``jax.jacfwd``
+    and stores it, then ``J^T J``. Here each program of the grid owns ``block``
+    particles and, over the steps with ``lax.fori_loop``, computes the joint's output
+    (Eq. 11) and its derivatives in closed form,
+
+        dg/dw_i = O_i,   dg/dv2_i = w_i O'_i,   dg/dbias = 1,
+        dg/dD = sum_i w_i O'_i r_i,
+        dg/dv1_i = w_i O'_i (t + D / v1_0) (i > 0),
+        dg/dv1_0 = w_0 O'_0 t - D sum_{i>0} w_i O'_i v1_i / v1_0^2,
+
+    with ``O_i = O(1, c_i)``, ``O'_i = dO/dc`` (Eq. 15-16), ``c_i = v1_i t + v2_i + r_i
+    D`` and ``r_i = v1_i / v1_0``, all zero where the output clips at ``+-M1``; it
+    accumulates ``J^T J`` (its lower triangle) and ``J^T (y - g)`` in registers, and
+    solves ``(weight J^T J / sigma^2 + damping I) x = 2 weight J^T (y - g)`` unrolled
+    (:func:`onn_jax.natural_gradient.psd_solve_entries`). Nothing of size T leaves the
+    kernel. ``y_j (T,)``, ``t (T,)``, ``active (3 N + 2,)`` as in
+    ``joint_natural_gradient``; ``sigma``, ``damping`` and ``weight`` are static.
+    ``block`` particles a program (a power of two); ``interpret`` as in
+    :func:`simulate_fitness_fused`. float32 only.
+    """
+    d = 3 * spec.neurons_per_joint + 2
+    z = jnp.asarray(z, jnp.float32)
+    if z.ndim != 2 or z.shape[1] != d:
+        raise ValueError(f"z must have shape (S, {d}) (3 N + 2 = {d}), got {z.shape}")
+    t = jnp.asarray(t, jnp.float32)
+    y_j = jnp.asarray(y_j, jnp.float32)
+    if t.ndim != 1 or y_j.shape != t.shape:
+        raise ValueError(
+            f"t and y_j must both have shape (T,), got {t.shape}, {y_j.shape}"
+        )
+    active = jnp.asarray(active, jnp.float32)
+    if active.shape != (d,):
+        raise ValueError(f"active must have shape ({d},), got {active.shape}")
+    if block < 1 or block & (block - 1):
+        raise ValueError(f"block must be a power of two, got {block}")
+    if not (sigma > 0 and damping >= 0 and weight > 0):
+        raise ValueError(
+            "need sigma > 0, damping >= 0 and weight > 0, got "
+            f"{sigma}, {damping}, {weight}"
+        )
+    if interpret is None:
+        interpret = jax.default_backend() != "gpu"
+    return _ng_jit(
+        spec, float(sigma), float(damping), float(weight), int(block), bool(interpret),
+        z, y_j, t, active,
+    )  # fmt: skip

@@ -150,14 +150,26 @@ def _psd_solve_unrolled(matrix: Array, rhs: Array) -> Array:
     """:func:`psd_solve` unrolled over the entries, for small static ``d``.
 
     The same factorisation, pivot rule and triangular solves as the loops, written
-    entry by entry: under vmap every entry is a vector over the batch, so the solve
-    is elementwise arithmetic that XLA fuses. The loops' batched ``(d, d)`` products
-    and column updates cost about 3 times more for a swarm of 11 x 11 Fisher blocks
-    on the CPU (``benchmarks/bench_generation.py``).
+    entry by entry (:func:`psd_solve_entries`): under vmap every entry is a vector over
+    the batch, so the solve is elementwise arithmetic that XLA fuses. The loops'
+    batched ``(d, d)`` products and column updates cost about 3 times more for a swarm
+    of 11 x 11 Fisher blocks on the CPU (``benchmarks/bench_generation.py``).
     """
     d = matrix.shape[-1]
     a = [[matrix[..., i, j] for j in range(d)] for i in range(d)]
-    eps = jnp.finfo(matrix.dtype).eps
+    return jnp.stack(psd_solve_entries(a, [rhs[..., j] for j in range(d)]), axis=-1)
+
+
+def psd_solve_entries(a: list, rhs: list) -> list:
+    """:func:`psd_solve` on a matrix given entry by entry: ``a[i][j]`` and ``rhs[i]``
+    arrays of one shape (a batch, elementwise), the solution as a list of ``d``.
+
+    Only ``a[i][j]`` with ``i >= j`` is read (the matrix is symmetric). Plain
+    elementwise arithmetic, so it also runs inside a Pallas kernel on ``(block,)``
+    vectors (:mod:`onn_jax.fused`).
+    """
+    d = len(rhs)
+    eps = float(jnp.finfo(jnp.asarray(rhs[0]).dtype).eps)
     tol = eps * functools.reduce(jnp.maximum, [jnp.abs(a[i][i]) for i in range(d)])
     low = [[None] * d for _ in range(d)]  # low[i][j], i >= j
     keep, diag = [], []
@@ -174,13 +186,13 @@ def _psd_solve_unrolled(matrix: Array, rhs: Array) -> Array:
         diag.append(jnp.where(ok, low[j][j], 1.0))
     y = []
     for j in range(d):
-        v = rhs[..., j] - sum((low[j][k] * y[k] for k in range(j)), 0.0)
+        v = rhs[j] - sum((low[j][k] * y[k] for k in range(j)), 0.0)
         y.append(jnp.where(keep[j], v / diag[j], 0.0))
     x = [None] * d
     for j in reversed(range(d)):
         v = y[j] - sum((low[i][j] * x[i] for i in range(j + 1, d)), 0.0)
         x[j] = jnp.where(keep[j], v / diag[j], 0.0)
-    return jnp.stack(x, axis=-1)
+    return x
 
 
 def _jacobian(mean_fn, theta):

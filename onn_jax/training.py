@@ -48,7 +48,7 @@ from jax import Array
 from onn_jax import natural_gradient as ng
 from onn_jax import network
 from onn_jax.fitness import closed_form_fitness
-from onn_jax.fused import simulate_fitness_fused
+from onn_jax.fused import joint_natural_gradient_fused, simulate_fitness_fused
 from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import (
     CLIP,
@@ -99,6 +99,11 @@ class TrainConfig:
         gradient are formed (sums scaled by T / K); None: all T steps. The cost of
         the natural gradient falls by about T / K, the fitness still uses every
         step (:func:`onn_jax.natural_gradient.stratified_steps`).
+      ng_kernel: for the exact estimator, ``"xla"`` (``jax.jacfwd`` and the Fisher
+        solve, vmapped) or ``"fused"``: one Pallas kernel a joint that accumulates
+        ``J^T J`` and ``J^T r`` over the steps without storing ``J`` and solves in
+        registers (:func:`onn_jax.fused.joint_natural_gradient_fused`), on a GPU; on
+        other backends, where Pallas would only interpret it, the XLA path.
     """
 
     num_particles: int = 64
@@ -116,6 +121,7 @@ class TrainConfig:
     trust_region: float | None = 0.05
     fitness: str = "closed_form"
     fisher_samples: int | None = None
+    ng_kernel: str = "xla"
 
     def __post_init__(self):
         if self.num_particles < 1:
@@ -133,6 +139,14 @@ class TrainConfig:
             raise ValueError(
                 "fitness must be 'closed_form', 'simulate' or 'fused', got "
                 f"{self.fitness!r}"
+            )
+        if self.ng_kernel not in ("xla", "fused"):
+            raise ValueError(
+                f"ng_kernel must be 'xla' or 'fused', got {self.ng_kernel!r}"
+            )
+        if self.ng_kernel == "fused" and self.estimator != "exact":
+            raise ValueError(
+                f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
             )
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma must be positive, got {self.sigma}")
@@ -256,6 +270,10 @@ def _ng_term(spec, config, t, y_j, active, key, positions):
             steps = ng.stratified_steps(key, t.shape[0], config.fisher_samples)
             weight = t.shape[0] / config.fisher_samples
             t, y_j = t[steps], y_j[steps]
+        if config.ng_kernel == "fused" and jax.default_backend() == "gpu":
+            return joint_natural_gradient_fused(
+                spec, positions, y_j, t, config.sigma, config.damping, active, weight
+            )
 
         def one(z):
             return ng.joint_natural_gradient(

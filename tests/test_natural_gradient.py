@@ -439,3 +439,98 @@ def test_sampled_time_natural_gradient_weights_and_limit():
     err = {k: np.mean([sampled_error(k, s) for s in range(8)]) for k in (16, 100)}
     assert err[100] < 0.5 * err[16], err
     assert err[100] < 0.1, err
+
+
+def _fused_case(spec, size, steps, seed):
+    """A joint's swarm ``(size, 3 N + 2)``, its data and mask, with particle 0's v1_0
+    below the frequency floor (the clamped ratio; its other frequencies and its D
+    small too, else the phases reach 1e4 rad and float32 keeps no digits of them)."""
+    n = spec.neurons_per_joint
+    rng = np.random.default_rng(seed)
+    z = np.zeros((size, 3 * n + 2), np.float32)
+    z[:, 0 : 3 * n : 3] = rng.uniform(-0.6, 0.6, (size, n))
+    z[:, 1 : 3 * n : 3] = rng.uniform(2.0, 14.0, (size, n))
+    z[:, 2 : 3 * n : 3] = rng.uniform(-3.0, 3.0, (size, n))
+    z[:, 3 * n] = rng.uniform(-0.3, 0.3, size)
+    z[:, 3 * n + 1] = rng.uniform(-1.0, 1.0, size)
+    z[0, 1 : 3 * n : 3] = np.linspace(2e-4, 8e-4, n)
+    z[0, 3 * n + 1] = 1e-3
+    t = np.arange(steps, dtype=np.float32) * 0.013
+    y = (0.35 * np.sin(6.0 * t + seed)).astype(np.float32)
+    active = np.ones(3 * n + 2, np.float32)
+    active[2] = 0.0  # a frozen coordinate: its column dropped, its entry 0
+    return z, y, t, active
+
+
+@pytest.mark.parametrize("damping", [0.3, 1e-3])
+def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
+    """The Pallas kernel (interpreted) against the jacfwd path in float64: the
+    closed-form Jacobian, the clip gate, the clamped ratio, the mask, the weight and
+    the padding of the swarm to whole blocks."""
+    from onn_jax.fused import joint_natural_gradient_fused
+
+    spec = oj.NetworkSpec.single_joint(3, M1=0.7)
+    z, y, t, active = _fused_case(spec, 11, 24, 0)
+    got = joint_natural_gradient_fused(
+        spec, z, y, t, 0.2, damping, active, 2.5, block=8, interpret=True
+    )
+
+    def xla(z, y, t, active):
+        def one(zz):
+            return ng.joint_natural_gradient(spec, zz, y, t, 0.2, damping, active, 2.5)
+
+        return np.asarray(jax.vmap(one)(jnp.asarray(z)))
+
+    with jax.enable_x64(True):
+        want = xla(*(x.astype(np.float64) for x in (z, y, t, active)))
+    assert got.dtype == jnp.float32 and got.shape == z.shape
+    clipped = np.abs(ng._joint_output(spec, z.T[:10], z[:, 10], t)) >= spec.M1
+    assert clipped.any() and not clipped.all()  # the gate is exercised
+    np.testing.assert_array_equal(got[:, 2], 0.0)
+
+    def error(x):
+        return np.linalg.norm(x - want, axis=1) / np.linalg.norm(want, axis=1)
+
+    # Against float64 the float32 rounding of the solve shows, more as the damping
+    # falls (about 5% at 1e-3 here): the kernel must do as well as the XLA path.
+    err, err_xla = error(got), error(xla(z, y, t, active))
+    assert err.max() < 2 * err_xla.max() + 1e-4, (err, err_xla)
+    if damping > 0.1:
+        assert err.max() < 2e-3, err
+
+
+def test_fused_joint_natural_gradient_batches_over_joints_and_checks_input():
+    """Under vmap (training vmaps a joint's move over the joints) the kernel gives
+    each joint its own result; bad shapes, block and scalars raise."""
+    from onn_jax.fused import joint_natural_gradient_fused
+
+    spec = oj.NetworkSpec.single_joint(3)
+    cases = [_fused_case(spec, 8, 16, seed) for seed in (1, 2)]
+    z, y, t, active = (np.stack(c) for c in zip(*cases, strict=True))
+    active[1, 5] = 0.0
+
+    def one(z, y, t, active):
+        return joint_natural_gradient_fused(
+            spec, z, y, t, 0.1, 0.1, active, block=8, interpret=True
+        )
+
+    got = jax.vmap(one)(z, y, t, active)
+    for j in range(2):
+        want = jax.vmap(
+            lambda zz, j=j: ng.joint_natural_gradient(
+                spec, zz, y[j], t[j], 0.1, 0.1, active[j]
+            )
+        )(z[j])
+        err = np.linalg.norm(got[j] - want, axis=1) / np.linalg.norm(want, axis=1)
+        assert err.max() < 5e-3, (j, err)
+    args = (spec, z[0], y[0], t[0], 0.1, 0.1, active[0])
+    with pytest.raises(ValueError, match="z must have shape"):
+        joint_natural_gradient_fused(spec, z[0, :, :5], *args[2:])
+    with pytest.raises(ValueError, match="t and y_j"):
+        joint_natural_gradient_fused(*args[:2], y[0, :3], *args[3:])
+    with pytest.raises(ValueError, match="active"):
+        joint_natural_gradient_fused(*args[:6], active[0, :4])
+    with pytest.raises(ValueError, match="power of two"):
+        joint_natural_gradient_fused(*args, block=12)
+    with pytest.raises(ValueError, match="sigma > 0"):
+        joint_natural_gradient_fused(*args[:4], 0.0, *args[5:])

@@ -208,6 +208,49 @@ def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
 
 
+def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
+    """``ng_kernel="fused"``: the XLA path itself on the CPU, the Pallas kernel
+    (interpreted here) on a GPU, for the sampled-time estimator with its weight."""
+    from onn_jax import fused
+    from onn_jax import training as module
+
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(ng_kernel="fused", fisher_samples=24)
+    bounds = module.joint_bounds(
+        spec, y, module.frequency_bands(spec, config, t, y, period)
+    )
+    mask = module._stage_mask(spec, "neurons")[1]
+    box = jax.tree.map(lambda x: x[1], bounds)  # joint 1: an edge into it
+    positions = module.swarm_draw(jax.random.key(0), 6, box, mask)[0]
+    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y[:, 1], jnp.float32)
+
+    def term(name):
+        cfg = dataclasses.replace(config, ng_kernel=name)
+        return module._ng_term(
+            spec, cfg, t32, y32, jnp.asarray(mask), jax.random.key(3), positions
+        )
+
+    want = term("xla")
+    np.testing.assert_array_equal(term("fused"), want)  # CPU: the XLA path itself
+    calls = []
+
+    def kernel(*args, **kwargs):  # the kernel, interpreted, as a GPU would run it
+        calls.append(1)
+        return fused.joint_natural_gradient_fused(*args, interpret=True, **kwargs)
+
+    monkeypatch.setattr(module.jax, "default_backend", lambda: "gpu")
+    monkeypatch.setattr(module, "joint_natural_gradient_fused", kernel)
+    got = term("fused")
+    assert calls and got.shape == want.shape
+    err = np.linalg.norm(got - want, axis=1) / np.linalg.norm(want, axis=1)
+    assert err.max() < 5e-2, err  # float32 solves at damping 1e-3 (both paths)
+    with pytest.raises(ValueError, match="ng_kernel='fused' needs"):
+        TrainConfig(ng_kernel="fused", estimator="enac")
+    with pytest.raises(ValueError, match="ng_kernel must be"):
+        TrainConfig(ng_kernel="pallas")
+
+
 def test_changing_the_stopping_rules_does_not_recompile(walk):
     from onn_jax import training as module
 

@@ -1,0 +1,114 @@
+"""The exact per-joint natural gradient: the fused Pallas kernel against the XLA path.
+
+One joint's swarm (the left hip roll, which has an incoming edge, so all 11
+coordinates move) of ``P`` particles drawn in training's box, on ``--cycles`` steady
+cycles of the built-in gait (100 steps a cycle). The XLA path is
+:func:`onn_jax.natural_gradient.joint_natural_gradient` vmapped over the particles
+(``jax.jacfwd``, ``J^T J``, the unrolled solve); the kernel is
+:func:`onn_jax.fused.joint_natural_gradient_fused`. Both float32, training's sigma and
+damping. Each row has the compile and run times apart, the kernel's speed-up and its
+agreement with the XLA path: the largest and the median over particles of ``|x_fused
+- x_xla| / |x_xla|`` (Euclidean norms of the 11-vector steps). Results go to
+``benchmarks/results/ng_kernel_<backend>_<device>.json``. On a CPU the kernel only
+runs interpreted, which checks it and says nothing of its speed: use ``--interpret``
+and small sizes there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import jax
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _problem import gait_problem
+from _timing import time_jitted, write_result
+
+from onn_jax import natural_gradient as ng
+from onn_jax import training as tr
+from onn_jax.fused import joint_natural_gradient_fused
+
+JOINT = 1  # an edge into it: the d coordinate is live
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[4096, 65536])
+    parser.add_argument("--cycles", type=int, nargs="+", default=[2, 10])
+    parser.add_argument("--block", type=int, default=128)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--interpret", action="store_true")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args(argv)
+    if not args.interpret and jax.default_backend() != "gpu":
+        parser.error("the kernel runs only on a GPU; pass --interpret elsewhere")
+
+    config = tr.TrainConfig()
+    sigma, damping = config.sigma, config.damping
+    rows = []
+    for cycles in args.cycles:
+        problem = gait_problem(cycles)
+        spec, t = problem.spec, problem.t
+        data = (problem.y[:, JOINT], t, problem.mask[JOINT])
+
+        def xla(z, y_j, t, active, spec=spec):
+            def one(zz):
+                return ng.joint_natural_gradient(
+                    spec, zz, y_j, t, sigma, damping, active
+                )
+
+            return jax.vmap(one)(z)
+
+        def fused(z, y_j, t, active, spec=spec):
+            return joint_natural_gradient_fused(
+                spec, z, y_j, t, sigma, damping, active,
+                block=args.block, interpret=args.interpret,
+            )  # fmt: skip
+
+        for size in args.sizes:
+            z = problem.init(config, size, jax.random.key(0)).position[JOINT]
+            ref = time_jitted(xla, z, *data, repeats=args.repeats)
+            res = time_jitted(fused, z, *data, repeats=args.repeats)
+            want = np.asarray(jax.jit(xla)(z, *data))
+            got = np.asarray(jax.jit(fused)(z, *data))
+            scale = np.linalg.norm(want, axis=1)
+            rel = np.linalg.norm(got - want, axis=1) / np.maximum(scale, 1e-30)
+            row = {
+                "particles": size,
+                "steps": int(t.shape[0]),
+                "block": args.block,
+                "interpret": args.interpret,
+                "xla": ref,
+                "fused": res,
+                "speedup": ref["run_s_median"] / res["run_s_median"],
+                "rel_diff_max": float(rel.max()),
+                "rel_diff_median": float(np.median(rel)),
+                "finite": bool(np.isfinite(got).all()),
+                "step_norm_median": float(np.median(scale)),
+            }
+            rows.append(row)
+            print({k: v for k, v in row.items() if k not in ("xla", "fused")})
+            print(
+                f"  xla {ref['run_s_median'] * 1e3:.3f} ms, fused "
+                f"{res['run_s_median'] * 1e3:.3f} ms",
+                flush=True,
+            )
+    path = write_result(
+        "ng_kernel",
+        {
+            "network": "biped, one joint's swarm, 3 N + 2 = 11 coordinates",
+            "sigma": sigma,
+            "damping": damping,
+            "note": "rel_diff: |x_fused - x_xla| / |x_xla| a particle, both float32",
+            "results": rows,
+        },
+        args.out,
+    )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
