@@ -27,7 +27,7 @@ if [ "$part" = a ]; then
   # The scaling sweep saves after every size, so a cut keeps what it measured.
   step 200 simulate benchmarks/bench_simulate.py --sizes 65536 262144
   step 180 generation benchmarks/bench_generation.py --sizes 4096 262144 --samples 16 32 \
-    --skip exact
+    --skip exact --fused
   step 180 scaling benchmarks/bench_scaling.py --particles 64 1024 16384 262144 1048576 \
     --run-max 1048576 --fixed 65536 --steps 250 1000 4000 --neurons 1 3 8 --ng-size 4096
 elif [ "$part" = b ]; then
@@ -37,6 +37,7 @@ elif [ "$part" = b ]; then
     --skip numpy_algorithm1 pyswarms_gbest
   step 110 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536 \
     --device-chunks 1 2 5 --hlo "$out/hlo"
+  step 90 ng_kernel benchmarks/bench_ng_kernel.py --sizes 4096 65536 262144 --cycles 2 10
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
     --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096

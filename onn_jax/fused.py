@@ -1,4 +1,5 @@
-"""A fused Pallas kernel for the simulated swarm fitness (Eq. 1-3, 5, 7 and the RMSE).
+"""Fused Pallas kernels: the simulated swarm fitness (Eq. 1-3, 5, 7 and the RMSE) and
+the exact per-joint natural gradient (Eq. 11, 15-16 and the Gauss-Newton solve).
 
 ``lax.scan`` over the network's Euler steps reads and writes the whole swarm state in
 memory at every step; on a GPU that caps it near the memory-bound plateau of the naive
@@ -20,6 +21,14 @@ reference and the fallback: the kernel is compared with it in the tests, run the
 Pallas's interpret mode on the CPU (which checks the kernel's logic, not its speed).
 The GPU lowering is Triton's; every value in the kernel is a 1-D vector over the block,
 and the teaching signal is read one scalar a joint and step.
+
+The second kernel, :func:`joint_natural_gradient_fused`, does for training's exact
+natural gradient what the first does for the fitness: per particle of one joint's
+swarm, ``g_NG = (w J^T J / sigma^2 + lambda I)^-1 2 w J^T (y - g)`` with ``J`` the
+closed-form Jacobian of Eq. 11 (Eq. 15-16 for ``dO/dc``), summed step by step in
+registers instead of stored as ``(S, T, 3 N + 2)`` and multiplied, then solved
+unrolled. Its reference is :func:`onn_jax.natural_gradient.joint_natural_gradient`
+(``jax.jacfwd``), which the tests compare it with in float64.
 """
 
 from __future__ import annotations
