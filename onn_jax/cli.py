@@ -114,12 +114,15 @@ def _train(args: argparse.Namespace) -> int:
         sigma=args.sigma,
         fitness="closed_form" if args.fitness in ("rmse", "mjx") else args.fitness,
         fisher_samples=args.fisher_samples,
+        ng_kernel=args.ng_kernel,
     )
     c3 = DEFAULT_C3[args.estimator] if args.c3 is None else args.c3
     hp = PSOHyperparams.paper(c3=c3) if args.pso == "paper" else None
     hp = hp or PSOHyperparams.constriction(c3=c3)
     if args.ablation == "pso":  # plain PSO: no natural-gradient term
-        config = dataclasses.replace(config, estimator="none", fisher_samples=None)
+        config = dataclasses.replace(
+            config, estimator="none", fisher_samples=None, ng_kernel="xla"
+        )
         hp = hp._replace(c3=0.0)
     elif args.ablation == "ng-only":  # one particle, natural-gradient steps only
         if args.estimator == "none":
@@ -195,6 +198,7 @@ def _train(args: argparse.Namespace) -> int:
             "target_rmse": args.target,
             "estimator": args.estimator,
             "fisher_samples": args.fisher_samples,
+            "ng_kernel": args.ng_kernel,
             "sigma": args.sigma,
             "pso": args.pso,
             "ablation": args.ablation,
@@ -389,6 +393,7 @@ def _sweep(args: argparse.Namespace) -> int:
         estimator=args.estimator,
         sigma=args.sigma,
         fisher_samples=args.fisher_samples,
+        ng_kernel=args.ng_kernel,
     )
     grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
     rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
@@ -535,6 +540,12 @@ def _add_training_arguments(parser, *, out: str, particles: int, stages: str) ->
         metavar="K",
         help="exact estimator from K stratified time steps a generation (about T / K "
         "times cheaper; default: every step)",
+    )
+    parser.add_argument(
+        "--ng-kernel",
+        choices=("xla", "fused"),
+        default="xla",
+        help="exact estimator through XLA or, on a GPU, the fused Pallas kernel",
     )
     parser.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
 

@@ -334,6 +334,9 @@ def test_cli_train_bad_input_exits_nonzero_without_traceback(tmp_path, capsys):
     out = str(tmp_path)
     assert cli.main(["train", "--fisher-samples", "5", "--out", out]) == 2
     assert "fisher_samples = 5 needs" in capsys.readouterr().err
+    args = ["train", "--estimator", "enac", "--ng-kernel", "fused", "--out", out]
+    assert cli.main(args) == 2
+    assert "ng_kernel='fused' needs estimator='exact'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main(["train", "--estimator", "sgd"])
 
