@@ -119,6 +119,8 @@ def time_to_target_rows():
         "onn_jax_pso": "onn_jax PSO",
         "onn_jax_ngpso": "onn_jax NG-PSO (exact)",
         "onn_jax_ngpso_sampled": "onn_jax NG-PSO (32 sampled steps)",
+        "onn_jax_ngpso_fused": "onn_jax NG-PSO (exact, fused kernel)",
+        "onn_jax_ngpso_sampled_fused": "onn_jax NG-PSO (32 sampled, fused)",
         "evosax_pso": "evosax PSO",
         "evosax_pso_device": "evosax PSO, one device while_loop",
         "pyswarms_gbest": "PySwarms GlobalBestPSO",
