@@ -1,6 +1,6 @@
 """The exact per-joint natural gradient: the fused Pallas kernel against the XLA path.
 
-One joint's swarm (the left hip roll, which has an incoming edge, so all 11
+One joint's swarm (the right hip pitch, which has an incoming edge, so all 11
 coordinates move) of ``P`` particles drawn in training's box, on ``--cycles`` steady
 cycles of the built-in gait (100 steps a cycle). The XLA path is
 :func:`onn_jax.natural_gradient.joint_natural_gradient` vmapped over the particles
@@ -31,7 +31,7 @@ from onn_jax import natural_gradient as ng
 from onn_jax import training as tr
 from onn_jax.fused import joint_natural_gradient_fused
 
-JOINT = 1  # an edge into it: the d coordinate is live
+JOINT = 3  # right hip pitch: an edge into it, so the d coordinate is live
 
 
 def main(argv=None) -> None:

@@ -220,10 +220,11 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     bounds = module.joint_bounds(
         spec, y, module.frequency_bands(spec, config, t, y, period)
     )
-    mask = module._stage_mask(spec, "neurons")[1]
-    box = jax.tree.map(lambda x: x[1], bounds)  # joint 1: an edge into it
+    joint = 3  # the right hip pitch: an edge into it, so its d moves too
+    mask = module._stage_mask(spec, "all")[joint]
+    box = jax.tree.map(lambda x: x[joint], bounds)
     positions = module.swarm_draw(jax.random.key(0), 6, box, mask)[0]
-    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y[:, 1], jnp.float32)
+    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y[:, joint], jnp.float32)
 
     def term(name):
         cfg = dataclasses.replace(config, ng_kernel=name)
@@ -243,8 +244,25 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     monkeypatch.setattr(module, "joint_natural_gradient_fused", kernel)
     got = term("fused")
     assert calls and got.shape == want.shape
-    err = np.linalg.norm(got - want, axis=1) / np.linalg.norm(want, axis=1)
-    assert err.max() < 5e-2, err  # float32 solves at damping 1e-3 (both paths)
+    # Both against float64 on the same 24 steps: with 24 rows for 11 coordinates and
+    # damping 1e-3 the float32 solves differ by several percent, so the kernel must be
+    # no worse than the XLA path.
+    num = len(t)
+    steps = np.asarray(oj.natural_gradient.stratified_steps(jax.random.key(3), num, 24))
+    with jax.enable_x64(True):
+        args = (np.float64(t[steps]), np.float64(y[steps, joint]), config.sigma)
+
+        def exact(z):
+            return oj.natural_gradient.joint_natural_gradient(
+                spec, z, args[1], args[0], args[2], config.damping, mask, num / 24
+            )
+
+        ref = np.asarray(jax.vmap(exact)(np.float64(positions)))
+
+    def error(x):
+        return np.linalg.norm(x - ref, axis=1) / np.linalg.norm(ref, axis=1)
+
+    assert error(got).max() < 2 * error(want).max() + 1e-3, (error(got), error(want))
     with pytest.raises(ValueError, match="ng_kernel='fused' needs"):
         TrainConfig(ng_kernel="fused", estimator="enac")
     with pytest.raises(ValueError, match="ng_kernel must be"):
