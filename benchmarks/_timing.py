@@ -53,6 +53,7 @@ def time_jitted(
     after_compile=None,
     count_kernels: bool = False,
     hlo_path: str | None = None,
+    outputs: list | None = None,
 ) -> dict:
     """Compile ``jax.jit(fn)`` for ``args`` (timed apart), then time ``repeats`` runs.
 
@@ -62,6 +63,8 @@ def time_jitted(
     the compiled buffer sizes (:func:`memory_bytes`); with ``count_kernels``, also
     ``kernels``, :func:`kernel_counts` of the compiled program. ``hlo_path``, if
     given, receives the compiled program's HLO text (to see what each kernel does).
+    ``outputs``, if given, receives the warm-up run's result (to check it without a
+    second compile).
     """
     jitted = jax.jit(fn)
     start = time.perf_counter()
@@ -77,7 +80,9 @@ def time_jitted(
             f.write(hlo)
     if after_compile is not None:
         after_compile()
-    jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations
+    first = jax.block_until_ready(compiled(*args))  # warm-up: first-touch allocations
+    if outputs is not None:
+        outputs.append(first)
     runs = []
     for _ in range(repeats):
         start = time.perf_counter()

@@ -70,10 +70,10 @@ def main(argv=None) -> None:
 
         for size in args.sizes:
             z = problem.init(config, size, jax.random.key(0)).position[JOINT]
-            ref = time_jitted(xla, z, *data, repeats=args.repeats)
-            res = time_jitted(fused, z, *data, repeats=args.repeats)
-            want = np.asarray(jax.jit(xla)(z, *data))
-            got = np.asarray(jax.jit(fused)(z, *data))
+            out = []
+            ref = time_jitted(xla, z, *data, repeats=args.repeats, outputs=out)
+            res = time_jitted(fused, z, *data, repeats=args.repeats, outputs=out)
+            want, got = (np.asarray(x) for x in out)
             scale = np.linalg.norm(want, axis=1)
             rel = np.linalg.norm(got - want, axis=1) / np.maximum(scale, 1e-30)
             row = {

@@ -33,6 +33,7 @@ method's ratio to ``onn_jax_ngpso`` in the same run.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import time
@@ -283,55 +284,23 @@ def main(argv=None):
             args.out,
         )
 
+    # onn_jax's methods: (estimator, fisher_samples, ng_kernel). The fused kernel
+    # runs only on a GPU; elsewhere it would be the XLA path again.
+    onn_methods = {
+        "onn_jax_ngpso": ("exact", None, "xla"),
+        "onn_jax_ngpso_sampled": ("exact", SAMPLES, "xla"),
+    }
+    if jax.default_backend() == "gpu":
+        onn_methods["onn_jax_ngpso_fused"] = ("exact", None, "fused")
+        onn_methods["onn_jax_ngpso_sampled_fused"] = ("exact", SAMPLES, "fused")
+    onn_methods["onn_jax_pso"] = ("none", None, "xla")
+    problem, budget = (spec, t, y, gait.period), (args.max_iters, args.seeds)
     for size in args.sizes:
         methods = {
-            "onn_jax_ngpso": lambda size=size: run_onn(
-                spec, t, y, gait.period, size, "exact", args.max_iters, args.seeds
-            ),
-            "onn_jax_ngpso_sampled": lambda size=size: run_onn(
-                spec,
-                t,
-                y,
-                gait.period,
-                size,
-                "exact",
-                args.max_iters,
-                args.seeds,
-                SAMPLES,
-            ),
-            **(
-                {
-                    "onn_jax_ngpso_fused": lambda size=size: run_onn(
-                        spec,
-                        t,
-                        y,
-                        gait.period,
-                        size,
-                        "exact",
-                        args.max_iters,
-                        args.seeds,
-                        None,
-                        "fused",
-                    ),
-                    "onn_jax_ngpso_sampled_fused": lambda size=size: run_onn(
-                        spec,
-                        t,
-                        y,
-                        gait.period,
-                        size,
-                        "exact",
-                        args.max_iters,
-                        args.seeds,
-                        SAMPLES,
-                        "fused",
-                    ),
-                }
-                if jax.default_backend() == "gpu"
-                else {}
-            ),
-            "onn_jax_pso": lambda size=size: run_onn(
-                spec, t, y, gait.period, size, "none", args.max_iters, args.seeds
-            ),
+            name: functools.partial(run_onn, *problem, size, est, *budget, k, kernel)
+            for name, (est, k, kernel) in onn_methods.items()
+        }
+        methods |= {
             "evosax_pso": lambda size=size: run_evosax(
                 spec, t, y, box, size, args.max_iters, args.seeds
             ),

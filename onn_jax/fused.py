@@ -99,6 +99,24 @@ def _next_pow2(x: int) -> int:
     return 1 << max(0, int(x - 1).bit_length())
 
 
+def _pad_swarm(tree, padded: int):
+    """Every leaf's leading (particle) axis padded to ``padded`` with copies of the
+    first particle: finite values, discarded after the kernel."""
+    return jax.tree.map(
+        lambda x: jnp.concatenate([x, jnp.repeat(x[:1], padded - x.shape[0], axis=0)]),
+        tree,
+    )
+
+
+def _triton_kwargs(interpret: bool) -> dict:
+    """``pallas_call``'s compiler parameters: Triton's, unless interpreted."""
+    if interpret:
+        return {}
+    from jax.experimental.pallas import triton as plt
+
+    return {"compiler_params": plt.CompilerParams(num_warps=4, num_stages=1)}
+
+
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
 def _fused_jit(spec, num_steps, block, interpret, params, y_teach):
     from jax.experimental import pallas as pl
@@ -107,10 +125,7 @@ def _fused_jit(spec, num_steps, block, interpret, params, y_teach):
     m = jn * n
     size = params.w.shape[0]
     padded = -(-size // block) * block
-    # Pad the swarm with copies of its first particle (finite, discarded after).
-    params = jax.tree.map(
-        lambda x: jnp.concatenate([x, jnp.repeat(x[:1], padded - size, axis=0)]), params
-    )
+    params = _pad_swarm(params, padded)
     theta0 = jax.vmap(functools.partial(network.phase_offsets, spec))(params)
     leader, _ = spec.coupling_tables()
     v1 = params.v1.reshape(padded, m)
@@ -126,11 +141,6 @@ def _fused_jit(spec, num_steps, block, interpret, params, y_teach):
     rows, cols = _next_pow2(num_steps), _next_pow2(jn)
     table = jnp.zeros((rows, cols), jnp.float32).at[:num_steps, :jn].set(y_teach)
     vec = pl.BlockSpec((block,), lambda i: (i,))
-    kwargs = {}
-    if not interpret:
-        from jax.experimental.pallas import triton as plt
-
-        kwargs["compiler_params"] = plt.CompilerParams(num_warps=4, num_stages=1)
     sse = pl.pallas_call(
         functools.partial(_kernel, spec, num_steps),
         out_shape=tuple(
@@ -140,7 +150,7 @@ def _fused_jit(spec, num_steps, block, interpret, params, y_teach):
         in_specs=[vec] * len(columns) + [pl.BlockSpec((rows, cols), lambda i: (0, 0))],
         out_specs=tuple(vec for _ in range(jn)),
         interpret=interpret,
-        **kwargs,
+        **_triton_kwargs(interpret),
     )(*columns, table)
     return jnp.sqrt(jnp.stack(sse, axis=-1)[:size] / num_steps)
 
@@ -204,10 +214,12 @@ def _ng_kernel(n, num_steps, m1, gram_scale, grad_scale, damping, *refs):
         t, y = table[k, 0], table[k, 1]
         total, o, q = bias, [], []
         for i in range(n):
+            # neuron.o_function and o_function_dc (Eq. 5, 15-16, a = 1) from one
+            # half period, not two: the kernel's inner loop, written once here.
             psi, sign = _half_period(v1[i] * t + theta0[i])
             ph = psi * psi
-            o.append(sign * (1.0 - ph * (C1 - ph * C2)))  # Eq. 5 with a = 1
-            q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc, Eq. 15-16
+            o.append(sign * (1.0 - ph * (C1 - ph * C2)))
+            q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc
             total = total + w[i] * o[i]
         gate = jnp.where((total > -m1) & (total < m1), 1.0, 0.0)  # d clip / d total
         jac = []
@@ -253,17 +265,11 @@ def _ng_jit(spec, sigma, damping, weight, block, interpret, z, y_j, t, active):
     d = 3 * n + 2
     size, num_steps = z.shape[0], t.shape[0]
     padded = -(-size // block) * block
-    # Pad the swarm with copies of its first particle (finite, discarded after).
-    z = jnp.concatenate([z, jnp.repeat(z[:1], padded - size, axis=0)])
+    z = _pad_swarm(z, padded)
     rows = _next_pow2(num_steps)
     table = jnp.zeros((rows, 2), jnp.float32).at[:num_steps].set(jnp.stack([t, y_j], 1))
     act = jnp.zeros(_next_pow2(d), jnp.float32).at[:d].set(active)
     vec = pl.BlockSpec((block,), lambda i: (i,))
-    kwargs = {}
-    if not interpret:
-        from jax.experimental.pallas import triton as plt
-
-        kwargs["compiler_params"] = plt.CompilerParams(num_warps=4, num_stages=1)
     kernel = functools.partial(
         _ng_kernel, n, num_steps, spec.M1, weight / sigma**2, 2.0 * weight, damping
     )
@@ -278,7 +284,7 @@ def _ng_jit(spec, sigma, damping, weight, block, interpret, z, y_j, t, active):
         ],
         out_specs=tuple(vec for _ in range(d)),
         interpret=interpret,
-        **kwargs,
+        **_triton_kwargs(interpret),
     )(*[z[:, i] for i in range(d)], table, act)
     return jnp.stack(step, axis=-1)[:size]
 

@@ -169,10 +169,27 @@ def test_simulated_fitness_equals_the_closed_form_and_trains(walk):
     assert b.history[-1].max() < 0.5 * b.history[0].max()
 
 
+def _interpreted_on_a_gpu(monkeypatch, name):
+    """Make training see a GPU and run the Pallas kernel ``onn_jax.fused.<name>``
+    interpreted, as a GPU would run it compiled; returns the list its calls append
+    to."""
+    from onn_jax import fused
+    from onn_jax import training as module
+
+    kernel, calls = getattr(fused, name), []
+
+    def interpreted(*args, **kwargs):
+        calls.append(1)
+        return kernel(*args, interpret=True, **kwargs)
+
+    monkeypatch.setattr(module.jax, "default_backend", lambda: "gpu")
+    monkeypatch.setattr(module, name, interpreted)
+    return calls
+
+
 def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
     walk, monkeypatch
 ):
-    from onn_jax import fused
     from onn_jax import training as module
 
     t, y, period = walk
@@ -195,14 +212,7 @@ def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
 
     want = fitness("simulate")  # (J, S), the scan
     np.testing.assert_array_equal(fitness("fused"), want)  # CPU: the scan itself
-    calls = []
-
-    def kernel(*args, **kwargs):  # the kernel, interpreted, as a GPU would run it
-        calls.append(1)
-        return fused.simulate_fitness_fused(*args, interpret=True, **kwargs)
-
-    monkeypatch.setattr(module.jax, "default_backend", lambda: "gpu")
-    monkeypatch.setattr(module, "simulate_fitness_fused", kernel)
+    calls = _interpreted_on_a_gpu(monkeypatch, "simulate_fitness_fused")
     got = fitness("fused")
     assert calls and got.shape == want.shape
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
@@ -211,7 +221,6 @@ def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
 def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
     """``ng_kernel="fused"``: the XLA path itself on the CPU, the Pallas kernel
     (interpreted here) on a GPU, for the sampled-time estimator with its weight."""
-    from onn_jax import fused
     from onn_jax import training as module
 
     t, y, period = walk
@@ -234,14 +243,7 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
 
     want = term("xla")
     np.testing.assert_array_equal(term("fused"), want)  # CPU: the XLA path itself
-    calls = []
-
-    def kernel(*args, **kwargs):  # the kernel, interpreted, as a GPU would run it
-        calls.append(1)
-        return fused.joint_natural_gradient_fused(*args, interpret=True, **kwargs)
-
-    monkeypatch.setattr(module.jax, "default_backend", lambda: "gpu")
-    monkeypatch.setattr(module, "joint_natural_gradient_fused", kernel)
+    calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
     got = term("fused")
     assert calls and got.shape == want.shape
     # Both against float64 on the same 24 steps: with 24 rows for 11 coordinates and
