@@ -110,7 +110,10 @@ def program_parts(problem, t, y, config, repeats):
     the search box from the harmonic fits, the host arrays packed in two buffers),
     and ``program_ms``, the compiled program alone (``_train_jit`` for seed 1, its
     buffers already on the device). What ``device_loop_ms`` spends beyond the two is
-    the call's dispatch, the transfer of the two buffers and the read back."""
+    the call's dispatch, the transfer of the two buffers and the read back:
+    ``call_ms`` is that call as train makes it (the jitted function, NumPy buffers
+    in, the flat result read back) and ``key_ms`` the seed's key made on the
+    device."""
     spec = problem.spec
     hp = tr._loop_hyperparams(config)
 
@@ -134,12 +137,36 @@ def program_parts(problem, t, y, config, repeats):
     timing = time_jitted(
         program, jax.random.key(1), jax.device_put(buffers), repeats=repeats
     )
+
+    def call():  # as train makes it: NumPy buffers in, the flat result read back
+        _, flat = tr._train_jit(
+            spec, *static, config.num_particles, simulated, layout,
+            jax.random.key(1), buffers,
+        )  # fmt: skip
+        return np.asarray(flat)
+
+    def key():
+        return jax.block_until_ready(jax.random.key(1))
+
     return {
         "prep_ms": float(np.median(runs[1:])) * 1e3,
         "program_ms": timing["run_s_median"] * 1e3,
         "program_compile_s": timing["compile_s"],
+        "call_ms": _median_ms(call, repeats),
+        "key_ms": _median_ms(key, repeats),
         **transfer_ms(layout, buffers, repeats),
     }
+
+
+def _median_ms(fn, repeats):
+    """Median ms of ``repeats`` calls of ``fn`` after a first, discarded one."""
+    fn()
+    runs = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        runs.append(time.perf_counter() - start)
+    return float(np.median(runs)) * 1e3
 
 
 def transfer_ms(layout, buffers, repeats):
@@ -283,7 +310,8 @@ def main(argv=None) -> None:
         rows.append(row)
         print(
             f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms"
-            f" (host prep {run['prep_ms']:.2f}, program {run['program_ms']:.2f});"
+            f" (host prep {run['prep_ms']:.2f}, program {run['program_ms']:.2f},"
+            f" call {run['call_ms']:.2f}, key {run['key_ms']:.2f});"
             f" host loop to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
             f" init {init_ms:.2f}, chunk {chunk_ms:.2f},"
             f" host {row['host_overhead_ms']:.2f} ms;"
@@ -332,7 +360,9 @@ def write(rows, layouts, out):
             "median of 3; train.device_loop_ms_by_chunk: the same by iterations a "
             "chunk (the stopping tests follow each chunk); train.prep_ms and "
             "train.program_ms: the device loop's host work before its compiled call "
-            "and that call alone, arguments on the device; "
+            "and that call alone, arguments on the device; train.call_ms: the "
+            "jitted call as train makes it, NumPy buffers in and the result read "
+            "back; train.key_ms: jax.random.key(seed) to the device; "
             "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
             "(J, S, T) fitness layout instead of the (T, J, S) one; layouts: "
             "one chunk of 5 in each layout, compile and run, at --layout-sizes",

@@ -13,6 +13,8 @@ sines, Eq. 5).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,6 +28,7 @@ from onn_jax.network import (
     _closed_form_jt,
     check_params,
 )
+from onn_jax.neuron import o_function
 
 
 def joint_rmse(outputs: Array, y_teach: Array) -> Array:
@@ -43,28 +46,51 @@ def closed_form_fitness(
 ) -> Array:
     """Per-joint RMSE of Eq. 11 against ``y_teach (T, J)``, ``batch + (J,)``.
 
-    On the CPU the outputs are laid out ``(J, T)``, time minor, which XLA vectorises
-    (3.5 to 5 times ``joint_rmse(closed_form(...))``). On other backends they are
-    ``(T, J)``, as :func:`onn_jax.closed_form`: XLA's GPU backend took 15 s to compile
-    the time-minor reduction at 4096 particles and minutes at 262144 (H100), against
-    under a second for this layout, which runs as fast there.
+    On the CPU the outputs are laid out ``(J, T)`` a particle, time minor, which XLA
+    vectorises (3.5 to 5 times ``joint_rmse(closed_form(...))``). On other backends
+    the particles are the minor axis, ``(T, J, P)``, as training's fitness lays them
+    out: on an H100, XLA's GPU backend took 15 s to compile the time-minor reduction
+    at 4096 particles, and 16 s at 16384 and more than two minutes at 262144 for the
+    particle-major ``(P, T, J)`` one ("very slow compile" of its reduce fusion).
     """
     batch = check_params(spec, params)
 
-    if jax.default_backend() == "cpu":
-        y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
+    if jax.default_backend() != "cpu":
+        flat = jax.tree.map(
+            lambda x: jnp.reshape(x, (-1,) + jnp.shape(x)[len(batch) :]), params
+        )
+        return _particle_minor_rmse(spec, flat, t, y_teach).reshape(
+            batch + (spec.num_joints,)
+        )
+    y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
 
-        def one(p):
-            out = _closed_form_jt(spec, p, t)
-            return jnp.sqrt(jnp.mean((out - y_t) ** 2, axis=-1))
-    else:
-
-        def one(p):
-            return joint_rmse(network._closed_form_single(spec, p, t), y_teach)
+    def one(p):
+        out = _closed_form_jt(spec, p, t)
+        return jnp.sqrt(jnp.mean((out - y_t) ** 2, axis=-1))
 
     for _ in batch:
         one = jax.vmap(one)
     return one(params)
+
+
+def _particle_minor_rmse(spec, params, t, y_teach):
+    """:func:`closed_form_fitness` of a flat swarm ``params`` (leading axis P) with the
+    particles the minor axis: outputs ``(T, J, P)``, RMSE ``(P, J)``."""
+    theta0 = jax.vmap(functools.partial(network.phase_offsets, spec))(params)
+
+    def minor(x):  # (P, ...) -> (..., P)
+        return jnp.moveaxis(x, 0, -1)
+
+    t = jnp.asarray(t)
+    phase = minor(params.v1)[None] * t[:, None, None, None] + minor(theta0)[None]
+    o = o_function(1.0, phase)  # (T, J, N, P)
+    w = minor(params.w)
+    total = minor(params.bias)[None]
+    for k in range(spec.neurons_per_joint):  # Eq. 7, as network._synapse sums it
+        total = total + w[None, :, k] * o[:, :, k]
+    out = jnp.clip(total, -spec.M1, spec.M1)
+    err = out - jnp.asarray(y_teach)[:, :, None]
+    return jnp.sqrt(jnp.mean(err**2, axis=0)).T
 
 
 def check_teaching_signal(spec: NetworkSpec, y_teach) -> Array:

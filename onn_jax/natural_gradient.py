@@ -41,6 +41,13 @@ Cholesky ``O(d^3)``. The biped's open-loop outputs of joint j depend only on joi
 :func:`network_natural_gradient` solves one small block per joint instead. The
 matrix-free ``solver="cg"`` needs only Fisher-vector products (a jvp and a vjp each),
 for large d. eNAC adds ``O(M T J)`` sampling and ``O(M d^2)`` for the regression.
+
+Every product of these sums and solves is asked for in full float32
+(``precision=HIGHEST``). JAX's default lets a recent NVIDIA GPU run float32 dot
+products on TF32 tensor cores, with 10 bits of mantissa, and the Gauss-Newton matrix
+of a joint is nearly singular. (On an H100, before this, the XLA path's natural
+gradient and the fused kernel's, which sums in float32, differed by about 100% a
+particle: ``benchmarks/results/logs/gpu_h100_2026-12-15_first_call``.)
 """
 
 from __future__ import annotations
@@ -73,6 +80,12 @@ class ENACResult(NamedTuple):
 # -- solves
 
 
+# Every product of a Fisher matrix, a gradient or a solve in full float32 (module
+# docstring): a near-singular Gauss-Newton matrix does not survive TF32. On the CPU
+# this is the default anyway.
+_mm = functools.partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST)
+
+
 def _cholesky(matrix: Array) -> tuple[Array, Array]:
     """Lower Cholesky factor of a PSD ``(d, d)`` matrix, dropping dependent columns.
 
@@ -91,7 +104,7 @@ def _cholesky(matrix: Array) -> tuple[Array, Array]:
 
     def column(j, carry):
         low, keep = carry
-        v = matrix[:, j] - low @ low[j]
+        v = matrix[:, j] - _mm(low, low[j])
         pivot = v[j]
         ok = pivot > tol
         col = jnp.where((rows >= j) & ok, v / jnp.sqrt(jnp.where(ok, pivot, 1.0)), 0)
@@ -107,11 +120,11 @@ def _solve_triangular_pair(low: Array, keep: Array, rhs: Array) -> Array:
     diag = jnp.where(keep, jnp.diagonal(low), 1.0)
 
     def forward(j, y):
-        return y.at[j].set(jnp.where(keep[j], (rhs[j] - low[j] @ y) / diag[j], 0))
+        return y.at[j].set(jnp.where(keep[j], (rhs[j] - _mm(low[j], y)) / diag[j], 0))
 
     def backward(i, x):
         j = d - 1 - i
-        return x.at[j].set(jnp.where(keep[j], (y[j] - low[:, j] @ x) / diag[j], 0))
+        return x.at[j].set(jnp.where(keep[j], (y[j] - _mm(low[:, j], x)) / diag[j], 0))
 
     y = jax.lax.fori_loop(0, d, forward, jnp.zeros_like(rhs))
     return jax.lax.fori_loop(0, d, backward, jnp.zeros_like(rhs))
@@ -203,9 +216,9 @@ def _jacobian(mean_fn, theta):
 
 def _exact_single(mean_fn, theta, y_teach, sigma, damping):
     g, jac = _jacobian(mean_fn, theta)
-    grad = 2.0 * jac.T @ (y_teach - g).reshape(-1)
+    grad = 2.0 * _mm(jac.T, (y_teach - g).reshape(-1))
     eye = jnp.eye(theta.shape[-1], dtype=jac.dtype)
-    fisher = jac.T @ jac / sigma**2 + damping * eye
+    fisher = _mm(jac.T, jac) / sigma**2 + damping * eye
     return psd_solve(fisher, grad)
 
 
@@ -221,13 +234,13 @@ def enac_closed_form(psi: ArrayLike, returns: ArrayLike) -> ENACResult:
     """Algorithm 2 with the corrected Q (module docstring); equals the regression."""
     psi, returns = jnp.asarray(psi), jnp.asarray(returns)
     m = psi.shape[0]
-    fisher = psi.T @ psi
-    grad = psi.T @ returns
+    fisher = _mm(psi.T, psi)
+    grad = _mm(psi.T, returns)
     phi = jnp.sum(psi, axis=0)
     rbar = jnp.sum(returns)
     centred = m * fisher - jnp.outer(phi, phi)
-    q = (1.0 + phi @ psd_solve(centred, phi)) / m
-    baseline = q * (rbar - phi @ psd_solve(fisher, grad))
+    q = (1.0 + _mm(phi, psd_solve(centred, phi))) / m
+    baseline = q * (rbar - _mm(phi, psd_solve(fisher, grad)))
     return ENACResult(psd_solve(fisher, grad - phi * baseline), baseline)
 
 
@@ -236,7 +249,7 @@ def _enac_single(mean_fn, num_episodes, key, theta, y_teach, sigma):
     eps = jax.random.normal(key, (num_episodes,) + g.shape, g.dtype)
     u = g + sigma * eps
     # sum_k (u_k - g_k) / sigma^2 grad g_k = J^T eps / sigma, for every episode at once.
-    psi = eps.reshape(num_episodes, -1) @ jac / sigma
+    psi = _mm(eps.reshape(num_episodes, -1), jac) / sigma
     returns = jax.vmap(episode_return, in_axes=(0, None))(u, y_teach)
     return enac_regression(psi, returns)
 
@@ -482,10 +495,10 @@ def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active, weight=1.0):
 
     g = f(z)
     jac = jax.jacfwd(f)(z) * active
-    gram = weight * (jac.T @ jac) / sigma**2
+    gram = weight * _mm(jac.T, jac) / sigma**2
     # Inactive coordinates get a unit diagonal so that the block stays solvable.
     fisher = gram + jnp.diag(damping * active + (1.0 - active))
-    return psd_solve(fisher, 2.0 * weight * (jac.T @ (y_j - g)))
+    return psd_solve(fisher, 2.0 * weight * _mm(jac.T, y_j - g))
 
 
 def stratified_steps(key: Array, num_steps: int, num_samples: int) -> Array:
@@ -651,7 +664,7 @@ def natural_gradient_preconditioner(
         flat_updates, unravel_updates = ravel_pytree(updates)
         _, jac = _jacobian(lambda th: mean_fn(unravel_params(th)), flat_params)
         eye = jnp.eye(flat_params.shape[0], dtype=jac.dtype)
-        fisher = jac.T @ jac / sigma**2 + damping * eye
+        fisher = _mm(jac.T, jac) / sigma**2 + damping * eye
         return unravel_updates(psd_solve(fisher, flat_updates)), state
 
     return optax.GradientTransformation(init_fn, update_fn)

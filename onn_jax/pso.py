@@ -114,11 +114,18 @@ def _apply_bounds(bounds: Bounds, position, velocity):
     folded = jnp.mod(position - lo, 2 * span)
     reflected = lo + jnp.where(folded > span, 2 * span - folded, folded)
     periodic = lo + jnp.mod(position - lo, span)
+    outside = (position < lo) | (position > hi)
+    # Inside the box a coordinate stays exactly where it is: the folds' arithmetic
+    # would round it, and a frozen coordinate (velocity 0) would drift by an ulp or
+    # so an iteration.
     out = jnp.where(
-        mode == CLIP, clipped, jnp.where(mode == REFLECT, reflected, periodic)
+        outside,
+        jnp.where(
+            mode == CLIP, clipped, jnp.where(mode == REFLECT, reflected, periodic)
+        ),
+        position,
     )
     # A clipped or reflected coordinate loses (or turns) its velocity at the wall.
-    outside = (position < lo) | (position > hi)
     velocity = jnp.where(outside & (mode == CLIP), 0.0, velocity)
     velocity = jnp.where(outside & (mode == REFLECT), -velocity, velocity)
     return out, velocity
@@ -171,11 +178,33 @@ def pso_coefficients(key: Array, shape, dtype=jnp.float32) -> tuple[Array, Array
     result is cast to ``dtype``; float16 and bfloat16 round a few values up to 1."""
     # Threefry was most of a PSO move on the CPU (two float draws a coordinate); one
     # draw halves it, and a 2^-16 grid is far finer than anything Eq. 8 resolves.
-    bits = jax.random.bits(key, shape, jnp.uint32)
+    return coefficients_from_bits(jax.random.bits(key, shape, jnp.uint32), dtype)
+
+
+def coefficients_from_bits(bits: Array, dtype=jnp.float32) -> tuple[Array, Array]:
+    """:func:`pso_coefficients` from the 32-bit draw ``bits`` (uint32, any shape)."""
     # In float32 first: 65535 overflows float16. A narrower dtype may round up to 1.
     low = ((bits & 0xFFFF).astype(jnp.float32) * 2.0**-16).astype(dtype)
     high = ((bits >> 16).astype(jnp.float32) * 2.0**-16).astype(dtype)
     return low, high
+
+
+def velocity_update(
+    hp: PSOHyperparams, r1, r2, position, velocity, pbest, gbest, ng, span
+):
+    """Eq. 8 and the velocity clamp, elementwise with broadcasting: ``w v + c1 r1
+    (pbest - p) + c2 r2 (gbest - p) + c3 NG`` clipped to ``+-v_max span``, ``span``
+    the box's width. ``ng`` is None for plain PSO. Shared by :func:`swarm_move` and
+    the fused swarm kernel of :mod:`onn_jax.fused`, which calls it on one
+    coordinate's vector of particles."""
+    v = (
+        hp.inertia * velocity
+        + hp.c1 * r1 * (pbest - position)
+        + hp.c2 * r2 * (gbest - position)
+    )
+    if ng is not None:
+        v = v + hp.c3 * ng
+    return jnp.clip(v, -hp.v_max * span, hp.v_max * span)
 
 
 def swarm_move(
@@ -194,15 +223,11 @@ def swarm_move(
     """
     r1, r2 = pso_coefficients(key, state.position.shape, state.position.dtype)
     p = state.position
-    v = (
-        hp.inertia * state.velocity
-        + hp.c1 * r1 * (state.pbest - p)
-        + hp.c2 * r2 * (state.gbest - p)
-    )
-    if ng_fn is not None:
-        v = v + hp.c3 * ng_fn(p)
+    ng = None if ng_fn is None else ng_fn(p)
     span = bounds.upper - bounds.lower
-    v = jnp.clip(v, -hp.v_max * span, hp.v_max * span)
+    v = velocity_update(
+        hp, r1, r2, p, state.velocity, state.pbest, state.gbest, ng, span
+    )
     if mask is not None:
         v = v * mask
     return _apply_bounds(bounds, p + v, v)

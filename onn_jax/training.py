@@ -38,6 +38,7 @@ import hashlib
 import math
 import os
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -48,7 +49,12 @@ from jax import Array
 from onn_jax import natural_gradient as ng
 from onn_jax import network
 from onn_jax.fitness import closed_form_fitness
-from onn_jax.fused import joint_natural_gradient_fused, simulate_fitness_fused
+from onn_jax.fused import (
+    _next_pow2,
+    joint_natural_gradient_fused,
+    simulate_fitness_fused,
+    swarm_iteration_fused,
+)
 from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import (
     CLIP,
@@ -104,6 +110,13 @@ class TrainConfig:
         ``J^T J`` and ``J^T r`` over the steps without storing ``J`` and solves in
         registers (:func:`onn_jax.fused.joint_natural_gradient_fused`), on a GPU; on
         other backends, where Pallas would only interpret it, the XLA path.
+      swarm_kernel: ``"xla"`` or ``"fused"``: on a GPU, each iteration's moves,
+        bounds, closed-form fitness and personal bests of every joint's swarm in one
+        Pallas kernel (:func:`onn_jax.fused.swarm_iteration_fused`) instead of some
+        fifteen XLA kernels, each a launch, which is most of an iteration's time at
+        a few thousand particles; elsewhere the XLA path. Needs ``fitness =
+        "closed_form"``; the natural-gradient term, if any, is formed as before and
+        added in the kernel.
     """
 
     num_particles: int = 64
@@ -122,6 +135,7 @@ class TrainConfig:
     fitness: str = "closed_form"
     fisher_samples: int | None = None
     ng_kernel: str = "xla"
+    swarm_kernel: str = "xla"
 
     def __post_init__(self):
         if self.num_particles < 1:
@@ -147,6 +161,15 @@ class TrainConfig:
         if self.ng_kernel == "fused" and self.estimator != "exact":
             raise ValueError(
                 f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
+            )
+        if self.swarm_kernel not in ("xla", "fused"):
+            raise ValueError(
+                f"swarm_kernel must be 'xla' or 'fused', got {self.swarm_kernel!r}"
+            )
+        if self.swarm_kernel == "fused" and self.fitness != "closed_form":
+            raise ValueError(
+                "swarm_kernel='fused' computes the closed-form fitness: it needs "
+                f"fitness='closed_form', got {self.fitness!r}"
             )
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma must be positive, got {self.sigma}")
@@ -334,40 +357,147 @@ def _iteration_keys(num_joints: int, keys: Array) -> Array:
     return jax.vmap(one)(keys)
 
 
-def _iteration(spec, config, hp, bounds, t, y, mask, has_edge):
-    """One NG-PSO iteration of every joint's swarm, ``(states, keys (J, 2)) ->
-    (states, gbest_fitness (J,))``: move (Eq. 8 and 9), score, tell. ``keys`` are
-    one row of :func:`_iteration_keys`."""
+class _Body(NamedTuple):
+    """One NG-PSO iteration of every joint's swarm in a layout of the loop's own:
+    ``step(inner, keys (J, 2), live=None) -> (inner, gbest_fitness (J,))``, where a
+    false ``live`` leaves the swarms as they were, and ``enter`` and ``leave``
+    between :class:`onn_jax.pso.SwarmState` ``(J, S, 3 N + 2)`` and that layout (on
+    entry to a chunk's scan and after it)."""
+
+    step: Callable
+    enter: Callable
+    leave: Callable
+
+
+def _ng_step(spec, config, t, y_j, m, has, span, key, p):
+    """The natural-gradient term of Eq. 8 for one joint's swarm ``p (S, 3 N + 2)``
+    (:func:`_ng_term`), each particle's step shrunk to the trust region."""
     b = 3 * spec.neurons_per_joint + 1
+    # A root joint's d coordinate is inert in the fitness: zero it here too.
+    p = p.at[:, b].multiply(has)
+    step = _ng_term(spec, config, t, y_j, m, key, p)
+    if config.trust_region is None:
+        return step
+    # A Gauss-Newton step far from a minimum can be enormous: shrink each particle's
+    # step so that no coordinate moves more than trust_region of its box (a trust
+    # region on 2 sigma^2 times the step).
+    gn = jnp.abs(step) / (2 * config.sigma**2) / span
+    scale = jnp.minimum(1.0, config.trust_region / (gn.max(-1) + 1e-30))
+    return step * scale[:, None]
+
+
+def _iteration(spec, config, hp, bounds, t, y, mask, has_edge) -> _Body:
+    """One NG-PSO iteration of every joint's swarm (:class:`_Body`): move (Eq. 8 and
+    9), score, tell. ``keys`` are one row of :func:`_iteration_keys`. The swarms stay
+    :class:`onn_jax.pso.SwarmState`, unless ``config.swarm_kernel`` is ``"fused"`` on
+    a GPU (:func:`_fused_iteration`)."""
+    if config.swarm_kernel == "fused" and jax.default_backend() == "gpu":
+        return _fused_iteration(spec, config, hp, bounds, t, y, mask, has_edge)
 
     def joint_move(k, state, bnd, y_j, m, has):
-        k_pso, k_ng = k[0], k[1]
         ng_fn = None
         if config.estimator != "none":
             span = bnd.upper - bnd.lower
+            ng_fn = functools.partial(
+                _ng_step, spec, config, t, y_j, m, has, span, k[1]
+            )
+        return swarm_move(k[0], state, hp, bnd, ng_fn, m)
 
-            def ng_fn(p):
-                # A root joint's d coordinate is inert in the fitness: zero it here too.
-                p = p.at[:, b].multiply(has)
-                step = _ng_term(spec, config, t, y_j, m, k_ng, p)
-                if config.trust_region is None:
-                    return step
-                # A Gauss-Newton step far from a minimum can be enormous: shrink each
-                # particle's step so that no coordinate moves more than trust_region
-                # of its box (a trust region on 2 sigma^2 times the step).
-                gn = jnp.abs(step) / (2 * config.sigma**2) / span
-                scale = jnp.minimum(1.0, config.trust_region / (gn.max(-1) + 1e-30))
-                return step * scale[:, None]
-
-        return swarm_move(k_pso, state, hp, bnd, ng_fn, m)
-
-    def body(states, keys):
+    def step(states, keys, live=None):
         moved = jax.vmap(joint_move)(keys, states, bounds, y.T, mask, has_edge)
         fitness = _swarm_fitness(spec, config, t, y, has_edge, moved[0])
-        states = jax.vmap(swarm_tell)(states, *moved, fitness)
-        return states, states.gbest_fitness
+        new = jax.vmap(swarm_tell)(states, *moved, fitness)
+        if live is not None:
+            new = jax.tree.map(functools.partial(jnp.where, live), new, states)
+        return new, new.gbest_fitness
 
-    return body
+    return _Body(step, _same, _same)
+
+
+def _same(states):
+    return states
+
+
+def _fused_iteration(spec, config, hp, bounds, t, y, mask, has_edge) -> _Body:
+    """:func:`_iteration` through :func:`onn_jax.fused.swarm_iteration_fused`: one
+    kernel for the moves, the closed-form fitness and the personal bests, XLA for
+    the draws, the natural gradient and the global bests (an argmin across the
+    kernel's programs).
+
+    Inside a chunk the swarms are coordinate-major, :class:`onn_jax.pso.SwarmState`
+    with ``position``, ``velocity`` and ``pbest`` ``(J, 3 N + 2, S')`` and
+    ``pbest_fitness (J, S')``, ``S'`` the particles padded to whole blocks of the
+    kernel with copies of the first (never a global best). An iteration takes the
+    same draws (the same ``(S, 3 N + 2)`` bits of each joint's key) as the XLA path,
+    so the two agree to float32 rounding.
+    """
+    size, d = config.num_particles, 3 * spec.neurons_per_joint + 2
+    block = min(128, _next_pow2(size))
+    extra = -size % block
+
+    def pad(x):  # the particle axis is the last
+        if not extra:
+            return x
+        return jnp.concatenate([x, jnp.repeat(x[..., :1], extra, axis=-1)], axis=-1)
+
+    def columns(x):  # (J, S, d) -> (J, d, S')
+        return pad(jnp.swapaxes(x, 1, 2))
+
+    def rows(x):  # (J, d, S') -> (J, S, d)
+        return jnp.swapaxes(x[..., :size], 1, 2)
+
+    def enter(states):
+        return states._replace(
+            position=columns(states.position),
+            velocity=columns(states.velocity),
+            pbest=columns(states.pbest),
+            pbest_fitness=pad(states.pbest_fitness),
+        )
+
+    def leave(cols):
+        return cols._replace(
+            position=rows(cols.position),
+            velocity=rows(cols.velocity),
+            pbest=rows(cols.pbest),
+            pbest_fitness=cols.pbest_fitness[:, :size],
+        )
+
+    def step(cols, keys, live=None):
+        bits = jax.vmap(lambda k: jax.random.bits(k, (size, d), jnp.uint32))(keys[:, 0])
+        ng_move = None
+        if config.estimator != "none":
+            span = bounds.upper - bounds.lower
+            ng_move = jax.vmap(functools.partial(_ng_step, spec, config, t))(
+                y.T, mask, has_edge, span, keys[:, 1], rows(cols.position)
+            )
+            ng_move = columns(ng_move)
+        position, velocity, pbest, pbest_fitness = swarm_iteration_fused(
+            spec, cols.position, cols.velocity, cols.pbest, cols.pbest_fitness,
+            cols.gbest, columns(bits), bounds, mask, has_edge, hp, t, y, ng_move,
+            live, block=block,
+        )  # fmt: skip
+        # pso.swarm_tell's global best, over the real particles only.
+        best = jnp.argmin(pbest_fitness[:, :size], axis=1)
+        best_fitness = jnp.take_along_axis(pbest_fitness, best[:, None], 1)[:, 0]
+        improved = best_fitness < cols.gbest_fitness
+        ran = 1
+        if live is not None:
+            improved = improved & live
+            ran = live.astype(cols.iteration.dtype)
+        leader = jnp.take_along_axis(pbest, best[:, None, None], 2)[..., 0]
+        gbest_fitness = jnp.where(improved, best_fitness, cols.gbest_fitness)
+        new = SwarmState(
+            position,
+            velocity,
+            pbest,
+            pbest_fitness,
+            jnp.where(improved[:, None], leader, cols.gbest),
+            gbest_fitness,
+            cols.iteration + ran,
+        )
+        return new, gbest_fitness
+
+    return _Body(step, enter, leave)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
@@ -375,7 +505,10 @@ def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_ed
     """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
     body = _iteration(spec, config, hp, bounds, t, y, mask, has_edge)
     keys = _iteration_keys(spec.num_joints, jax.random.split(key, length))
-    return jax.lax.scan(body, states, keys)
+    inner, history = jax.lax.scan(
+        lambda s, k: body.step(s, k), body.enter(states), keys
+    )
+    return body.leave(inner), history
 
 
 class _Loop(NamedTuple):
@@ -427,13 +560,12 @@ def _run_stages(
 
         def gated(states, xs):
             i, k_i = xs
-            moved, _ = body(states, k_i)
-            states = jax.tree.map(
-                functools.partial(jnp.where, i < length), moved, states
-            )
-            return states, states.gbest_fitness
+            return body.step(states, k_i, i < length)
 
-        states, hist = jax.lax.scan(gated, c.states, (jnp.arange(chunk), keys))
+        inner, hist = jax.lax.scan(
+            gated, body.enter(c.states), (jnp.arange(chunk), keys)
+        )
+        states = body.leave(inner)
         best = states.gbest_fitness
         improved = jnp.any(best < c.best_seen - stall_tol)
         best_seen = jnp.where(improved, jnp.minimum(best, c.best_seen), c.best_seen)

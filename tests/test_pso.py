@@ -142,11 +142,15 @@ def test_bounds_are_respected(mode):
         np.testing.assert_allclose(state.gbest, 1.0)
 
 
-def test_mask_freezes_dimensions():
+@pytest.mark.parametrize("mode", [CLIP, REFLECT, PERIODIC])
+def test_mask_freezes_dimensions(mode):
+    # Frozen coordinates stay exactly put under every handling: the folds of reflect
+    # and periodic would round an in-box coordinate every iteration.
+    box = Bounds.box(np.full(5, -5.12), np.full(5, 5.12), mode)
     mask = jnp.array([1.0, 0.0, 1.0, 0.0, 1.0])
     k_init, _ = jax.random.split(jax.random.key(3))  # as run() splits it
-    state0 = swarm_init(k_init, 16, BOX5, sphere, mask)
-    state, _ = run(sphere, BOX5, PSOHyperparams(), 50, key=3, particles=16, mask=mask)
+    state0 = swarm_init(k_init, 16, box, sphere, mask)
+    state, _ = run(sphere, box, PSOHyperparams(), 50, key=3, particles=16, mask=mask)
     frozen = np.array([1, 3])
     np.testing.assert_array_equal(state.position[:, frozen], state0.position[:, frozen])
     np.testing.assert_array_equal(state.velocity[:, frozen], 0.0)
