@@ -6,7 +6,10 @@
 # multi-device scaling run (all the host's GPUs; on a multi-GPU kind run it alone, with
 # --mode distributed as a second call). Each step is time-boxed, so that one slow step
 # cannot take the others' results with it; the JSON lands in OUT_DIR (commit it to
-# benchmarks/results/). MuJoCo needs no GL.
+# benchmarks/results/). At most eight files come back from one call, gpu.txt and
+# suite.log included: a part writes no more than six JSON files, and an HLO dump
+# (bench_train_overhead.py --hlo, four files) needs a call of its own. MuJoCo needs no
+# GL.
 set -u
 out=${1:?usage: gpu_suite.sh OUT_DIR a|b|c}
 part=${2:?usage: gpu_suite.sh OUT_DIR a|b|c}
@@ -36,8 +39,8 @@ elif [ "$part" = b ]; then
   step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
     --skip numpy_algorithm1 pyswarms_gbest
   step 110 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536 \
-    --device-chunks 1 2 5 --hlo "$out/hlo"
-  step 90 ng_kernel benchmarks/bench_ng_kernel.py --sizes 4096 65536 262144 --cycles 2 10
+    --device-chunks 1 2 5
+  step 90 ng_kernel benchmarks/bench_ng_kernel.py --sizes 4096 65536 --cycles 2 10
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \
     --max-size exact_dense=65536 enac_M64=16384 enac_M630=4096

@@ -1,5 +1,6 @@
-"""Fused Pallas kernels: the simulated swarm fitness (Eq. 1-3, 5, 7 and the RMSE) and
-the exact per-joint natural gradient (Eq. 11, 15-16 and the Gauss-Newton solve).
+"""Fused Pallas kernels: the simulated swarm fitness (Eq. 1-3, 5, 7 and the RMSE), the
+exact per-joint natural gradient (Eq. 11, 15-16 and the Gauss-Newton solve) and one
+PSO iteration of every joint's swarm (Eq. 8-9, 11 and Algorithm 1's personal bests).
 
 ``lax.scan`` over the network's Euler steps reads and writes the whole swarm state in
 memory at every step; on a GPU that caps it near the memory-bound plateau of the naive
@@ -29,6 +30,13 @@ closed-form Jacobian of Eq. 11 (Eq. 15-16 for ``dO/dc``), summed step by step in
 registers instead of stored as ``(S, T, 3 N + 2)`` and multiplied, then solved
 unrolled. Its reference is :func:`onn_jax.natural_gradient.joint_natural_gradient`
 (``jax.jacfwd``), which the tests compare it with in float64.
+
+The third, :func:`swarm_iteration_fused`, moves each particle (Eq. 8 with the clamp,
+the stage's mask, Eq. 9 and the bounds, through :func:`onn_jax.pso.velocity_update`
+and the bounds of :mod:`onn_jax.pso` themselves), scores it with the closed form of
+Eq. 11 summed step by step, and keeps its personal best, in one launch; the global
+best, an argmin across programs, is left to XLA. Its reference is the XLA iteration of
+:mod:`onn_jax.training`.
 """
 
 from __future__ import annotations
@@ -507,9 +515,9 @@ def swarm_iteration_fused(
     do: Eq. 8 with ``r1, r2`` from ``bits`` (:func:`onn_jax.pso.coefficients_from_bits`)
     and the natural-gradient term ``ng``, the velocity clamp, the stage's mask, Eq. 9
     and the bounds; then the joint's output (Eq. 11, clipped at ``+-M1``) over the
-    steps in registers, its RMSE against ``y``, and the personal bests. On a GPU the
-    XLA path is about fifteen kernels an iteration, each a launch; this is one, and the
-    global best (an argmin across programs) is left to the caller.
+    steps in registers, its RMSE against ``y``, and the personal bests. On a GPU this
+    one launch stands for six of the XLA iteration's thirteen; the global best (an
+    argmin across programs) is left to the caller.
 
     The swarm is laid out coordinate-major: ``position``, ``velocity``, ``pbest`` and
     ``bits`` (uint32) are ``(J, 3 N + 2, S)``, ``pbest_fitness`` is ``(J, S)``, with

@@ -112,11 +112,11 @@ class TrainConfig:
         other backends, where Pallas would only interpret it, the XLA path.
       swarm_kernel: ``"xla"`` or ``"fused"``: on a GPU, each iteration's moves,
         bounds, closed-form fitness and personal bests of every joint's swarm in one
-        Pallas kernel (:func:`onn_jax.fused.swarm_iteration_fused`) instead of some
-        fifteen XLA kernels, each a launch, which is most of an iteration's time at
-        a few thousand particles; elsewhere the XLA path. Needs ``fitness =
-        "closed_form"``; the natural-gradient term, if any, is formed as before and
-        added in the kernel.
+        Pallas kernel (:func:`onn_jax.fused.swarm_iteration_fused`) instead of six of
+        the iteration's thirteen XLA launches; elsewhere the XLA path. Needs
+        ``fitness = "closed_form"``; the natural-gradient term, if any, is formed as
+        before and added in the kernel. On an H100 it reached the target no faster
+        than the XLA path at 4096 and 65536 particles (benchmarks/README.md).
     """
 
     num_particles: int = 64

@@ -307,15 +307,12 @@ def test_fused_swarm_iteration_equals_pso_moves_fitness_and_tells(walk):
     ng = 0.01 * jax.random.normal(jax.random.key(3), states.position.shape)
     hp_ng = hp._replace(c3=0.7)
 
+    @jax.jit
     def reference(ng_term, h):
-        fns = [None] * 6 if ng_term is None else [lambda p, g=g: g for g in ng_term]
-        moved = [
-            pso.swarm_move(keys[j], jax.tree.map(lambda x, j=j: x[j], states), h,
-                           jax.tree.map(lambda x, j=j: x[j], bounds), fns[j], mask[j])
-            for j in range(6)
-        ]  # fmt: skip
-        position = jnp.stack([m[0] for m in moved])
-        velocity = jnp.stack([m[1] for m in moved])
+        def move(k, state, box, m, g):
+            return pso.swarm_move(k, state, h, box, lambda p: g, m)
+
+        position, velocity = jax.vmap(move)(keys, states, bounds, mask, ng_term)
         fitness = module._swarm_fitness(spec, config, t, y, has, position)
         return jax.vmap(pso.swarm_tell)(states, position, velocity, fitness)
 
@@ -324,7 +321,8 @@ def test_fused_swarm_iteration_equals_pso_moves_fitness_and_tells(walk):
 
     bits = jax.vmap(lambda k: jax.random.bits(k, (128, d), jnp.uint32))(keys)
     for ng_term, h in ((None, hp), (ng, hp_ng)):
-        want = reference(ng_term, h)
+        # c3 = 0 makes the term vanish from the reference: plain PSO.
+        want = reference(jnp.zeros_like(ng) if ng_term is None else ng_term, h)
         got = swarm_iteration_fused(
             spec, columns(states.position), columns(states.velocity),
             columns(states.pbest), states.pbest_fitness, states.gbest, columns(bits),
@@ -360,16 +358,15 @@ def test_fused_swarm_iteration_equals_pso_moves_fitness_and_tells(walk):
         )  # fmt: skip
 
 
-@pytest.mark.parametrize("estimator", ["none", "exact"])
-def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch, estimator):
+def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
     """``swarm_kernel="fused"``: the XLA iteration itself on the CPU; on a GPU
     (interpreted here) the kernel, in training's padded coordinate-major layout,
     agrees with it to rounding, gated iterations and the natural-gradient term
-    included."""
+    included (plain PSO is the kernel test's above)."""
     from onn_jax import training as module
 
     config = TrainConfig(
-        num_particles=200, estimator=estimator, swarm_kernel="fused", fisher_samples=8
+        num_particles=200, estimator="exact", swarm_kernel="fused", fisher_samples=8
     )
     spec, args, states = _swarm_setup(walk, config, 200, stage="neurons")
     hp = module._loop_hyperparams(config)
