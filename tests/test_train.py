@@ -404,6 +404,26 @@ def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
         TrainConfig(swarm_kernel="pallas")
 
 
+def test_fused_swarm_kernel_in_a_sweep_batches_over_runs(walk, monkeypatch):
+    """``sweep`` vmaps the fused kernel over runs with batched hyperparameters
+    (interpreted here, as on a GPU): the same histories as the XLA sweep."""
+    from onn_jax import pso
+
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(num_particles=16, stages=(("neurons", 3),), estimator="none")
+    keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
+    hps = pso.PSOHyperparams(jnp.array([0.7, 0.5]), 1.5, 1.5, 0.0, 0.2)
+    want = oj.sweep(keys, spec, t, y, hps, config, period=period)
+    calls = _interpreted_on_a_gpu(monkeypatch, "swarm_iteration_fused")
+    fused = dataclasses.replace(config, swarm_kernel="fused")
+    got = oj.sweep(keys, spec, t, y, hps, fused, period=period)
+    assert calls
+    assert not np.array_equal(want.history[0], want.history[1])  # the runs differ
+    np.testing.assert_allclose(got.history, want.history, rtol=1e-5)
+    np.testing.assert_allclose(got.rmse_per_joint, want.rmse_per_joint, rtol=1e-5)
+
+
 def test_changing_the_stopping_rules_does_not_recompile(walk):
     from onn_jax import training as module
 
