@@ -122,11 +122,8 @@ def program_parts(problem, t, y, config, repeats):
         host = tr._prepare(spec, config, tt, yy, problem.period)
         return tr._program_args(spec, config, hp, host)
 
-    runs = []
-    for _ in range(repeats + 1):  # the first warms the caches, discarded
-        start = time.perf_counter()
-        _, static, layout, buffers = prep()
-        runs.append(time.perf_counter() - start)
+    prep_ms = _median_ms(prep, repeats)
+    _, static, layout, buffers = prep()
     simulated = config.fitness in tr._SIMULATED
 
     def program(key, buffers):
@@ -146,10 +143,10 @@ def program_parts(problem, t, y, config, repeats):
         return np.asarray(flat)
 
     def key():
-        return jax.block_until_ready(jax.random.key(1))
+        return jax.random.key(1)
 
     return {
-        "prep_ms": float(np.median(runs[1:])) * 1e3,
+        "prep_ms": prep_ms,
         "program_ms": timing["run_s_median"] * 1e3,
         "program_compile_s": timing["compile_s"],
         "call_ms": _median_ms(call, repeats),
@@ -159,12 +156,13 @@ def program_parts(problem, t, y, config, repeats):
 
 
 def _median_ms(fn, repeats):
-    """Median ms of ``repeats`` calls of ``fn`` after a first, discarded one."""
-    fn()
+    """Median ms of ``repeats`` calls of ``fn``, each to its result on the host or
+    ready on the device, after a first, discarded one (it warms the caches)."""
+    jax.block_until_ready(fn())
     runs = []
     for _ in range(repeats):
         start = time.perf_counter()
-        fn()
+        jax.block_until_ready(fn())
         runs.append(time.perf_counter() - start)
     return float(np.median(runs)) * 1e3
 
@@ -175,18 +173,9 @@ def transfer_ms(layout, buffers, repeats):
     (a transfer a leaf, as ``train`` did before ``training._pack``), and
     ``device_put_packed_ms``, the two packed buffers; ``leaves``, how many there are."""
     tree = jax.tree.map(np.asarray, tr._unpack(layout, buffers))
-
-    def median_ms(fn):
-        runs = []
-        for _ in range(repeats + 1):
-            start = time.perf_counter()
-            jax.block_until_ready(fn())
-            runs.append(time.perf_counter() - start)
-        return float(np.median(runs[1:])) * 1e3
-
     return {
-        "device_put_leaves_ms": median_ms(lambda: jax.device_put(tree)),
-        "device_put_packed_ms": median_ms(lambda: jax.device_put(buffers)),
+        "device_put_leaves_ms": _median_ms(lambda: jax.device_put(tree), repeats),
+        "device_put_packed_ms": _median_ms(lambda: jax.device_put(buffers), repeats),
         "leaves": len(jax.tree.leaves(tree)),
     }
 

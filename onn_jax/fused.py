@@ -115,13 +115,19 @@ def _next_pow2(x: int) -> int:
     return 1 << max(0, int(x - 1).bit_length())
 
 
-def _pad_swarm(tree, padded: int):
-    """Every leaf's leading (particle) axis padded to ``padded`` with copies of the
-    first particle: finite values, discarded after the kernel."""
-    return jax.tree.map(
-        lambda x: jnp.concatenate([x, jnp.repeat(x[:1], padded - x.shape[0], axis=0)]),
-        tree,
-    )
+def _pad_swarm(tree, padded: int, axis: int = 0):
+    """Every leaf's particle axis (``axis``, the leading one by default) padded to
+    ``padded`` with copies of the first particle: finite values, discarded after the
+    kernel. A leaf already that long comes back as it is."""
+
+    def pad(x):
+        extra = padded - x.shape[axis]
+        if not extra:
+            return x
+        first = jax.lax.slice_in_dim(x, 0, 1, axis=axis)
+        return jnp.concatenate([x, jnp.repeat(first, extra, axis=axis)], axis=axis)
+
+    return jax.tree.map(pad, tree)
 
 
 def _triton_kwargs(interpret: bool) -> dict:

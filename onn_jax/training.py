@@ -51,6 +51,7 @@ from onn_jax import network
 from onn_jax.fitness import closed_form_fitness
 from onn_jax.fused import (
     _next_pow2,
+    _pad_swarm,
     joint_natural_gradient_fused,
     simulate_fitness_fused,
     swarm_iteration_fused,
@@ -433,12 +434,10 @@ def _fused_iteration(spec, config, hp, bounds, t, y, mask, has_edge) -> _Body:
     """
     size, d = config.num_particles, 3 * spec.neurons_per_joint + 2
     block = min(128, _next_pow2(size))
-    extra = -size % block
+    padded = -(-size // block) * block
 
     def pad(x):  # the particle axis is the last
-        if not extra:
-            return x
-        return jnp.concatenate([x, jnp.repeat(x[..., :1], extra, axis=-1)], axis=-1)
+        return _pad_swarm(x, padded, axis=-1)
 
     def columns(x):  # (J, S, d) -> (J, d, S')
         return pad(jnp.swapaxes(x, 1, 2))
