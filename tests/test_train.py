@@ -359,7 +359,7 @@ def test_fused_swarm_iteration_equals_pso_moves_fitness_and_tells(walk):
 
 
 def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
-    """``swarm_kernel="fused"``: the XLA iteration itself on the CPU; on a GPU
+    """``swarm_kernel="fused"``: the XLA iteration's program on the CPU; on a GPU
     (interpreted here) the kernel, in training's padded coordinate-major layout,
     agrees with it to rounding, gated iterations and the natural-gradient term
     included (plain PSO is the kernel test's above)."""
@@ -381,10 +381,15 @@ def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
             best.append(b)
         return body.leave(inner), jnp.stack(best)
 
+    def traced(cfg):  # the iteration's program, traced, not compiled
+        body = module._iteration(spec, cfg, hp, *args)
+        step = jax.make_jaxpr(body.step)
+        return str(step(body.enter(states), keys[0], jnp.asarray(True)))
+
     xla = dataclasses.replace(config, swarm_kernel="xla")
+    # On the CPU the fused setting traces the XLA iteration itself.
+    assert traced(config) == traced(xla)
     want, want_best = run(xla)
-    got, got_best = run(config)
-    jax.tree.map(np.testing.assert_array_equal, got, want)  # CPU: the XLA path
     calls = _interpreted_on_a_gpu(monkeypatch, "swarm_iteration_fused")
     got, got_best = run(config)
     assert calls  # traced once, run three times
