@@ -112,8 +112,10 @@ def program_parts(problem, t, y, config, repeats):
     buffers already on the device). What ``device_loop_ms`` spends beyond the two is
     the call's dispatch, the transfer of the two buffers and the read back:
     ``call_ms`` is that call as train makes it (the jitted function, NumPy buffers
-    in, the flat result read back) and ``key_ms`` the seed's key made on the
-    device."""
+    in, the flat result read back), ``jit_ms`` the jitted function with the key and
+    buffers already on the device (its dispatch, static arguments hashed, against
+    the compiled executable's ``program_ms``) and ``key_ms`` the seed's key made on
+    the device."""
     spec = problem.spec
     hp = tr._loop_hyperparams(config)
 
@@ -142,6 +144,13 @@ def program_parts(problem, t, y, config, repeats):
         )  # fmt: skip
         return np.asarray(flat)
 
+    on_device = (jax.random.key(1), jax.device_put(buffers))
+
+    def jit():  # the dispatch of the jitted function, arguments on the device
+        return tr._train_jit(
+            spec, *static, config.num_particles, simulated, layout, *on_device
+        )
+
     def key():
         return jax.random.key(1)
 
@@ -150,6 +159,7 @@ def program_parts(problem, t, y, config, repeats):
         "program_ms": timing["run_s_median"] * 1e3,
         "program_compile_s": timing["compile_s"],
         "call_ms": _median_ms(call, repeats),
+        "jit_ms": _median_ms(jit, repeats),
         "key_ms": _median_ms(key, repeats),
         **transfer_ms(layout, buffers, repeats),
     }
@@ -300,7 +310,8 @@ def main(argv=None) -> None:
         print(
             f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms"
             f" (host prep {run['prep_ms']:.2f}, program {run['program_ms']:.2f},"
-            f" call {run['call_ms']:.2f}, key {run['key_ms']:.2f});"
+            f" call {run['call_ms']:.2f}, jit {run['jit_ms']:.2f},"
+            f" key {run['key_ms']:.2f});"
             f" host loop to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
             f" init {init_ms:.2f}, chunk {chunk_ms:.2f},"
             f" host {row['host_overhead_ms']:.2f} ms;"
@@ -351,7 +362,8 @@ def write(rows, layouts, out):
             "train.program_ms: the device loop's host work before its compiled call "
             "and that call alone, arguments on the device; train.call_ms: the "
             "jitted call as train makes it, NumPy buffers in and the result read "
-            "back; train.key_ms: jax.random.key(seed) to the device; "
+            "back; train.jit_ms: the jitted call with its arguments on the device, "
+            "no read back; train.key_ms: jax.random.key(seed) to the device; "
             "chunk_ms_time_minor_fitness (off the CPU): the chunk with the CPU's "
             "(J, S, T) fitness layout instead of the (T, J, S) one; layouts: "
             "one chunk of 5 in each layout, compile and run, at --layout-sizes",
