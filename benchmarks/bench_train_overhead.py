@@ -115,7 +115,9 @@ def program_parts(problem, t, y, config, repeats):
     in, the flat result read back), ``jit_ms`` the jitted function with the key and
     buffers already on the device (its dispatch, static arguments hashed, against
     the compiled executable's ``program_ms``) and ``key_ms`` the seed's key made on
-    the device."""
+    the device. ``prep_kept_ms`` is the host's work before the call when train has
+    kept the prepared inputs of an earlier call with equal values
+    (``training._program_inputs``), as in ``device_loop_ms``' repeated runs."""
     spec = problem.spec
     hp = tr._loop_hyperparams(config)
 
@@ -125,6 +127,11 @@ def program_parts(problem, t, y, config, repeats):
         return tr._program_args(spec, config, hp, host)
 
     prep_ms = _median_ms(prep, repeats)
+
+    def kept():  # what train does instead on a second call with equal inputs
+        tt, yy = tr._validate(spec, t, y, config)
+        return tr._program_inputs(spec, config, hp, tt, yy, problem.period)
+
     _, static, layout, buffers = prep()
     simulated = config.fitness in tr._SIMULATED
 
@@ -156,6 +163,7 @@ def program_parts(problem, t, y, config, repeats):
 
     return {
         "prep_ms": prep_ms,
+        "prep_kept_ms": _median_ms(kept, repeats),
         "program_ms": timing["run_s_median"] * 1e3,
         "program_compile_s": timing["compile_s"],
         "call_ms": _median_ms(call, repeats),
@@ -309,7 +317,8 @@ def main(argv=None) -> None:
         rows.append(row)
         print(
             f"P={size:7d} device loop {run['device_loop_ms']:8.2f} ms"
-            f" (host prep {run['prep_ms']:.2f}, program {run['program_ms']:.2f},"
+            f" (host prep {run['prep_ms']:.2f}, kept {run['prep_kept_ms']:.2f},"
+            f" program {run['program_ms']:.2f},"
             f" call {run['call_ms']:.2f}, jit {run['jit_ms']:.2f},"
             f" key {run['key_ms']:.2f});"
             f" host loop to target {run['to_target_ms']:8.2f} ms in {chunks} chunks:"
@@ -360,7 +369,9 @@ def write(rows, layouts, out):
             "median of 3; train.device_loop_ms_by_chunk: the same by iterations a "
             "chunk (the stopping tests follow each chunk); train.prep_ms and "
             "train.program_ms: the device loop's host work before its compiled call "
-            "and that call alone, arguments on the device; train.call_ms: the "
+            "and that call alone, arguments on the device; train.prep_kept_ms: "
+            "the host's work when train keeps the prepared inputs of an earlier "
+            "call with equal values (as in device_loop_ms); train.call_ms: the "
             "jitted call as train makes it, NumPy buffers in and the result read "
             "back; train.jit_ms: the jitted call with its arguments on the device, "
             "no read back; train.key_ms: jax.random.key(seed) to the device; "

@@ -546,9 +546,10 @@ def _add_training_arguments(parser, *, out: str, particles: int, stages: str) ->
     )
     parser.add_argument(
         "--ng-kernel",
-        choices=("xla", "fused"),
-        default="xla",
-        help="exact estimator through XLA or, on a GPU, the fused Pallas kernel",
+        choices=("auto", "xla", "fused"),
+        default="auto",
+        help="exact estimator through XLA or, on a GPU, the fused Pallas kernel "
+        "(auto: the kernel on a GPU)",
     )
     parser.add_argument(
         "--swarm-kernel",

@@ -32,6 +32,7 @@ none (plain PSO).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import hashlib
@@ -111,6 +112,10 @@ class TrainConfig:
         ``J^T J`` and ``J^T r`` over the steps without storing ``J`` and solves in
         registers (:func:`onn_jax.fused.joint_natural_gradient_fused`), on a GPU; on
         other backends, where Pallas would only interpret it, the XLA path.
+        ``"auto"`` (the default) is ``"fused"`` for the exact estimator and
+        ``"xla"`` otherwise: on an H200 both paths were as close to float64 (a
+        median of 6e-6 a particle in the neuron stage) and the kernel was 3 to 10
+        times faster (benchmarks/README.md).
       swarm_kernel: ``"xla"`` or ``"fused"``: on a GPU, each iteration's moves,
         bounds, closed-form fitness and personal bests of every joint's swarm in one
         Pallas kernel (:func:`onn_jax.fused.swarm_iteration_fused`) instead of six of
@@ -135,7 +140,7 @@ class TrainConfig:
     trust_region: float | None = 0.05
     fitness: str = "closed_form"
     fisher_samples: int | None = None
-    ng_kernel: str = "xla"
+    ng_kernel: str = "auto"
     swarm_kernel: str = "xla"
 
     def __post_init__(self):
@@ -155,9 +160,9 @@ class TrainConfig:
                 "fitness must be 'closed_form', 'simulate' or 'fused', got "
                 f"{self.fitness!r}"
             )
-        if self.ng_kernel not in ("xla", "fused"):
+        if self.ng_kernel not in ("auto", "xla", "fused"):
             raise ValueError(
-                f"ng_kernel must be 'xla' or 'fused', got {self.ng_kernel!r}"
+                f"ng_kernel must be 'auto', 'xla' or 'fused', got {self.ng_kernel!r}"
             )
         if self.ng_kernel == "fused" and self.estimator != "exact":
             raise ValueError(
@@ -294,7 +299,7 @@ def _ng_term(spec, config, t, y_j, active, key, positions):
             steps = ng.stratified_steps(key, t.shape[0], config.fisher_samples)
             weight = t.shape[0] / config.fisher_samples
             t, y_j = t[steps], y_j[steps]
-        if config.ng_kernel == "fused" and jax.default_backend() == "gpu":
+        if config.ng_kernel != "xla" and jax.default_backend() == "gpu":
             return joint_natural_gradient_fused(
                 spec, positions, y_j, t, config.sigma, config.damping, active, weight
             )
@@ -877,14 +882,14 @@ def train(
     t, y = _validate(spec, t, y_teach, config)
     hp = _loop_hyperparams(config, hp)
     start = time.perf_counter()
-    host = _prepare(spec, config, t, y, period)
     on_device = callback is None and checkpoint is None
     if on_device and not shard:
         # The whole run, from the swarms' draw to the final network, in one program.
-        params, per_joint, run = _train_program(spec, config, hp, key, host)
+        inputs = _program_inputs(spec, config, hp, t, y, period)
+        params, per_joint, run = _train_program(spec, config, key, *inputs)
         return _result(params, per_joint, *run, time.perf_counter() - start)
     # One transfer for the four, not a dispatch each.
-    bounds, t_j, y_j, has_edge = jax.device_put(host)
+    bounds, t_j, y_j, has_edge = jax.device_put(_prepare(spec, config, t, y, period))
     fingerprint = None
     if checkpoint is not None:
         fingerprint = _fingerprint(spec, config, hp, t, y, bounds)
@@ -1076,11 +1081,44 @@ def _program_args(spec, config, hp, host):
     return stages, static, layout, buffers
 
 
-def _train_program(spec, config, hp, key, host):
+# _program_inputs' last few results, least recently used first.
+_PROGRAM_INPUTS: collections.OrderedDict = collections.OrderedDict()
+_PROGRAM_INPUTS_KEPT = 8
+
+
+def _program_inputs(spec, config, hp, t, y, period):
+    """:func:`_program_args` for the validated ``t (T,)`` and ``y (T, J)`` with its
+    buffers on the device: ``(stages, static, layout, buffers)``.
+
+    The last :data:`_PROGRAM_INPUTS_KEPT` are kept, keyed by the inputs' values, so
+    that a sweep over seeds pays the harmonic fits, the packing and the copy to the
+    device once. On an H200 these were 0.4 and 0.5 ms of a 2.8 ms run to the target
+    at 4096 particles (bench_train_overhead.py: ``prep_ms``,
+    ``device_put_packed_ms``). The buffers are uncommitted, so they follow the
+    default device as NumPy arguments would."""
+    tag = (spec, config, period, _value_tag(hp), _value_tag((t, y)))
+    kept = _PROGRAM_INPUTS.pop(tag, None)
+    if kept is None:
+        host = _prepare(spec, config, t, y, period)
+        stages, static, layout, buffers = _program_args(spec, config, hp, host)
+        kept = (stages, static, layout, jax.device_put(buffers))
+    _PROGRAM_INPUTS[tag] = kept  # now the most recently used
+    while len(_PROGRAM_INPUTS) > _PROGRAM_INPUTS_KEPT:
+        _PROGRAM_INPUTS.popitem(last=False)
+    return kept
+
+
+def _value_tag(tree) -> tuple:
+    """A hashable tag of a pytree's leaves' values: dtype, shape and bytes each."""
+    leaves = (np.asarray(x) for x in jax.tree.leaves(tree))
+    return tuple((x.dtype.str, x.shape, x.tobytes()) for x in leaves)
+
+
+def _train_program(spec, config, key, stages, static, layout, buffers):
     """A fresh :func:`train` run, without callback or checkpoint, as one compiled
-    call (:func:`_train_jit`) and one read back: the final parameters, the per-joint
-    RMSE ``(J,)`` as NumPy and ``(iterations, history, history_stage)``."""
-    stages, static, layout, buffers = _program_args(spec, config, hp, host)
+    call (:func:`_train_jit`) and one read back, from :func:`_program_inputs`: the
+    final parameters, the per-joint RMSE ``(J,)`` as NumPy and ``(iterations,
+    history, history_stage)``."""
     simulated = config.fitness in _SIMULATED
     params, flat = _train_jit(
         spec, *static, config.num_particles, simulated, layout, key, buffers

@@ -219,8 +219,9 @@ def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
 
 
 def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
-    """``ng_kernel="fused"``: the XLA path itself on the CPU, the Pallas kernel
-    (interpreted here) on a GPU, for the sampled-time estimator with its weight."""
+    """``ng_kernel="fused"`` and the default ``"auto"``: the XLA path itself on the
+    CPU, the Pallas kernel (interpreted here) on a GPU, for the sampled-time
+    estimator with its weight."""
     from onn_jax import training as module
 
     t, y, period = walk
@@ -242,10 +243,12 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
         )
 
     want = term("xla")
-    np.testing.assert_array_equal(term("fused"), want)  # CPU: the XLA path itself
+    for name in ("fused", "auto"):  # CPU: the XLA path itself
+        np.testing.assert_array_equal(term(name), want)
     calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
     got = term("fused")
     assert calls and got.shape == want.shape
+    np.testing.assert_array_equal(term("auto"), got)  # the default: the kernel
     # Both against float64 on the same 24 steps: with 24 rows for 11 coordinates and
     # damping 1e-3 the float32 solves differ by several percent, so the kernel must be
     # no worse than the XLA path.
@@ -269,6 +272,7 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
         TrainConfig(ng_kernel="fused", estimator="enac")
     with pytest.raises(ValueError, match="ng_kernel must be"):
         TrainConfig(ng_kernel="pallas")
+    assert TrainConfig(estimator="enac").ng_kernel == "auto"  # no error: XLA
 
 
 def _swarm_setup(walk, config, size, stage="all"):
@@ -409,21 +413,25 @@ def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
         TrainConfig(swarm_kernel="pallas")
 
 
-def test_fused_swarm_kernel_in_a_sweep_batches_over_runs(walk, monkeypatch):
-    """``sweep`` vmaps the fused kernel over runs with batched hyperparameters
-    (interpreted here, as on a GPU): the same histories as the XLA sweep."""
+def test_fused_kernels_in_a_sweep_batch_over_runs(walk, monkeypatch):
+    """``sweep`` vmaps both fused kernels, the swarm's and the natural gradient's
+    (``ng_kernel="auto"``), over runs with batched hyperparameters (interpreted here,
+    as on a GPU): the same histories as the XLA sweep."""
     from onn_jax import pso
 
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
-    config = TrainConfig(num_particles=16, stages=(("neurons", 3),), estimator="none")
+    config = TrainConfig(
+        num_particles=16, stages=(("neurons", 3),), fisher_samples=12, ng_kernel="xla"
+    )
     keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
-    hps = pso.PSOHyperparams(jnp.array([0.7, 0.5]), 1.5, 1.5, 0.0, 0.2)
+    hps = pso.PSOHyperparams(jnp.array([0.7, 0.5]), 1.5, 1.5, jnp.array([0.5, 1.0]))
     want = oj.sweep(keys, spec, t, y, hps, config, period=period)
     calls = _interpreted_on_a_gpu(monkeypatch, "swarm_iteration_fused")
-    fused = dataclasses.replace(config, swarm_kernel="fused")
+    ng_calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
+    fused = dataclasses.replace(config, swarm_kernel="fused", ng_kernel="auto")
     got = oj.sweep(keys, spec, t, y, hps, fused, period=period)
-    assert calls
+    assert calls and ng_calls
     assert not np.array_equal(want.history[0], want.history[1])  # the runs differ
     np.testing.assert_allclose(got.history, want.history, rtol=1e-5)
     np.testing.assert_allclose(got.rmse_per_joint, want.rmse_per_joint, rtol=1e-5)
@@ -445,6 +453,38 @@ def test_changing_the_stopping_rules_does_not_recompile(walk):
     other = dataclasses.replace(small, target_rmse=0.3, patience=7, stall_tol=1e-3)
     train(jax.random.key(0), spec, t, y, other, period=period)
     assert module._train_jit._cache_size() == before
+
+
+def test_train_keeps_its_prepared_inputs_by_value(walk):
+    """The device loop's prepared, packed and copied inputs are kept for equal
+    values only: a copy of the data reuses them, other data or hyperparameters
+    prepare afresh, exactly as an empty cache would, and at most eight are kept."""
+    from onn_jax import training as module
+    from onn_jax.pso import PSOHyperparams
+
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    # The configuration of the reproducibility test above: its loop is compiled.
+    small = TrainConfig(
+        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
+    )
+
+    def run(y, hp=None):
+        return train(jax.random.key(0), spec, t, y, small, hp, period=period)
+
+    module._PROGRAM_INPUTS.clear()
+    first = run(y)
+    again = run(y.copy())  # equal values, another array
+    assert len(module._PROGRAM_INPUTS) == 1
+    np.testing.assert_array_equal(again.history, first.history)
+    scaled = run(0.8 * y)
+    assert len(module._PROGRAM_INPUTS) == 2
+    assert not np.array_equal(scaled.history, first.history)
+    module._PROGRAM_INPUTS.clear()
+    np.testing.assert_array_equal(run(0.8 * y).history, scaled.history)
+    for c3 in np.linspace(0.1, 0.9, 9):
+        run(y, PSOHyperparams.constriction(c3=float(c3)))
+    assert len(module._PROGRAM_INPUTS) == module._PROGRAM_INPUTS_KEPT == 8
 
 
 def test_packed_program_arguments_round_trip_through_jit():
