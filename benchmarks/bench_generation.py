@@ -43,9 +43,11 @@ from onn_jax import training as tr
 
 
 def variants(samples, episodes, fused=False):
-    out = {"none": {"estimator": "none"}, "exact": {"estimator": "exact"}}
+    # The exact variants through XLA, the "_fused" ones through the Pallas kernel.
+    xla = {"estimator": "exact", "ng_kernel": "xla"}
+    out = {"none": {"estimator": "none"}, "exact": xla}
     for k in samples:
-        out[f"exact_K{k}"] = {"estimator": "exact", "fisher_samples": k}
+        out[f"exact_K{k}"] = {**xla, "fisher_samples": k}
     if fused:
         for name in [k for k in out if k.startswith("exact")]:
             out[f"{name}_fused"] = {**out[name], "ng_kernel": "fused"}

@@ -116,8 +116,9 @@ class Workloads:
 
         self.args = args
         self.problem = gait_problem(args.cycles)
+        # The XLA natural gradient: the fused kernel has no sharding rule.
         self.config = tr.TrainConfig(
-            estimator="exact", fisher_samples=args.fisher_samples
+            estimator="exact", fisher_samples=args.fisher_samples, ng_kernel="xla"
         )
         self._walker = None  # (biped, params, gains), loaded on first use
         self._barriers = 0

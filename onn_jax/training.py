@@ -113,9 +113,10 @@ class TrainConfig:
         registers (:func:`onn_jax.fused.joint_natural_gradient_fused`), on a GPU; on
         other backends, where Pallas would only interpret it, the XLA path.
         ``"auto"`` (the default) is ``"fused"`` for the exact estimator and
-        ``"xla"`` otherwise: on an H200 both paths were as close to float64 (a
-        median of 6e-6 a particle in the neuron stage) and the kernel was 3 to 10
-        times faster (benchmarks/README.md).
+        ``"xla"`` otherwise, and ``"xla"`` in a sharded run (``train(...,
+        shard=True)``): the kernel has no sharding rule. On an H200 both paths were
+        as close to float64 (a median of 6e-6 a particle in the neuron stage) and
+        the kernel was 3 to 10 times faster (benchmarks/README.md).
       swarm_kernel: ``"xla"`` or ``"fused"``: on a GPU, each iteration's moves,
         bounds, closed-form fitness and personal bests of every joint's swarm in one
         Pallas kernel (:func:`onn_jax.fused.swarm_iteration_fused`) instead of six of
@@ -881,6 +882,10 @@ def train(
     """
     t, y = _validate(spec, t, y_teach, config)
     hp = _loop_hyperparams(config, hp)
+    if shard and config.ng_kernel == "auto":
+        # The Pallas kernel has no sharding rule; the XLA path's partitioning is the
+        # one tests/test_sharding.py checks.
+        config = dataclasses.replace(config, ng_kernel="xla")
     start = time.perf_counter()
     on_device = callback is None and checkpoint is None
     if on_device and not shard:

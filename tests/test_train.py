@@ -369,8 +369,13 @@ def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
     included (plain PSO is the kernel test's above)."""
     from onn_jax import training as module
 
+    # The natural-gradient term through XLA on both sides: its kernel is tested above.
     config = TrainConfig(
-        num_particles=200, estimator="exact", swarm_kernel="fused", fisher_samples=8
+        num_particles=200,
+        estimator="exact",
+        swarm_kernel="fused",
+        fisher_samples=8,
+        ng_kernel="xla",
     )
     spec, args, states = _swarm_setup(walk, config, 200, stage="neurons")
     hp = module._loop_hyperparams(config)
