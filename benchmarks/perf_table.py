@@ -118,8 +118,8 @@ def time_to_target_rows():
     names = {
         "onn_jax_pso": "onn_jax PSO",
         "onn_jax_pso_fused": "onn_jax PSO (fused swarm kernel)",
-        "onn_jax_ngpso": "onn_jax NG-PSO (exact)",
-        "onn_jax_ngpso_sampled": "onn_jax NG-PSO (32 sampled steps)",
+        "onn_jax_ngpso": "onn_jax NG-PSO (exact, XLA path)",
+        "onn_jax_ngpso_sampled": "onn_jax NG-PSO (32 sampled steps, XLA path)",
         "onn_jax_ngpso_fused": "onn_jax NG-PSO (exact, fused kernel)",
         "onn_jax_ngpso_sampled_fused": "onn_jax NG-PSO (32 sampled, fused)",
         "evosax_pso": "evosax PSO",
