@@ -17,9 +17,8 @@ TARGET = 0.05  # rad: the time-to-target runs stop at this overall RMSE
 
 
 def run_to_target_config(
-    size, estimator="none", max_iters=300, fisher_samples=None, ng_kernel="xla",
-    swarm_kernel="xla",
-):  # fmt: skip
+    size, estimator="none", max_iters=300, fisher_samples=None, ng_kernel="xla"
+):
     """The ``TrainConfig`` of a time-to-target run: ``size`` particles a joint, the
     bias stage (10 iterations) then the neurons (up to ``max_iters``), chunks of 5,
     stopping at :data:`TARGET` and never for a stall."""
@@ -34,7 +33,6 @@ def run_to_target_config(
         fisher_samples=fisher_samples,
         chunk=5,
         ng_kernel=ng_kernel,
-        swarm_kernel=swarm_kernel,
     )
 
 

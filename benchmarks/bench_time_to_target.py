@@ -104,12 +104,10 @@ def seeded(once, seeds):
 
 def run_onn(
     spec, t, y, period, size, estimator, max_iters, seeds, fisher_samples=None,
-    ng_kernel="xla", swarm_kernel="xla",
+    ng_kernel="xla",
 ):  # fmt: skip
     # hp None: train's default, c3 0.5 for the exact estimator and 0 for none.
-    config = run_to_target_config(
-        size, estimator, max_iters, fisher_samples, ng_kernel, swarm_kernel
-    )
+    config = run_to_target_config(size, estimator, max_iters, fisher_samples, ng_kernel)
 
     def once(seed):
         # No callback: train runs its stages as one compiled program and stops on the
@@ -286,18 +284,16 @@ def main(argv=None):
             args.out,
         )
 
-    # onn_jax's methods: (estimator, fisher_samples, ng_kernel, swarm_kernel). The
-    # fused kernels run only on a GPU; elsewhere they would be the XLA path again.
+    # onn_jax's methods: (estimator, fisher_samples, ng_kernel). The fused kernel runs
+    # only on a GPU; elsewhere it would be the XLA path again.
     onn_methods = {
-        "onn_jax_ngpso": ("exact", None, "xla", "xla"),
-        "onn_jax_ngpso_sampled": ("exact", SAMPLES, "xla", "xla"),
+        "onn_jax_ngpso": ("exact", None, "xla"),
+        "onn_jax_ngpso_sampled": ("exact", SAMPLES, "xla"),
     }
     if jax.default_backend() == "gpu":
-        onn_methods["onn_jax_ngpso_fused"] = ("exact", None, "fused", "xla")
-        onn_methods["onn_jax_ngpso_sampled_fused"] = ("exact", SAMPLES, "fused", "xla")
-    onn_methods["onn_jax_pso"] = ("none", None, "xla", "xla")
-    if jax.default_backend() == "gpu":
-        onn_methods["onn_jax_pso_fused"] = ("none", None, "xla", "fused")
+        onn_methods["onn_jax_ngpso_fused"] = ("exact", None, "fused")
+        onn_methods["onn_jax_ngpso_sampled_fused"] = ("exact", SAMPLES, "fused")
+    onn_methods["onn_jax_pso"] = ("none", None, "xla")
     problem, budget = (spec, t, y, gait.period), (args.max_iters, args.seeds)
     for size in args.sizes:
         methods = {

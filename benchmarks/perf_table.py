@@ -117,7 +117,6 @@ def time_to_target_rows():
     out = []
     names = {
         "onn_jax_pso": "onn_jax PSO",
-        "onn_jax_pso_fused": "onn_jax PSO (fused swarm kernel)",
         "onn_jax_ngpso": "onn_jax NG-PSO (exact, XLA path)",
         "onn_jax_ngpso_sampled": "onn_jax NG-PSO (32 sampled steps, XLA path)",
         "onn_jax_ngpso_fused": "onn_jax NG-PSO (exact, fused kernel)",

@@ -115,7 +115,6 @@ def _train(args: argparse.Namespace) -> int:
         fitness="closed_form" if args.fitness in ("rmse", "mjx") else args.fitness,
         fisher_samples=args.fisher_samples,
         ng_kernel=args.ng_kernel,
-        swarm_kernel=args.swarm_kernel,
     )
     c3 = DEFAULT_C3[args.estimator] if args.c3 is None else args.c3
     hp = PSOHyperparams.paper(c3=c3) if args.pso == "paper" else None
@@ -200,7 +199,6 @@ def _train(args: argparse.Namespace) -> int:
             "estimator": args.estimator,
             "fisher_samples": args.fisher_samples,
             "ng_kernel": args.ng_kernel,
-            "swarm_kernel": args.swarm_kernel,
             "sigma": args.sigma,
             "pso": args.pso,
             "ablation": args.ablation,
@@ -396,7 +394,6 @@ def _sweep(args: argparse.Namespace) -> int:
         sigma=args.sigma,
         fisher_samples=args.fisher_samples,
         ng_kernel=args.ng_kernel,
-        swarm_kernel=args.swarm_kernel,
     )
     grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
     rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
@@ -550,13 +547,6 @@ def _add_training_arguments(parser, *, out: str, particles: int, stages: str) ->
         default="auto",
         help="exact estimator through XLA or, on a GPU, the fused Pallas kernel "
         "(auto: the kernel on a GPU)",
-    )
-    parser.add_argument(
-        "--swarm-kernel",
-        choices=("xla", "fused"),
-        default="xla",
-        help="each iteration's moves, closed-form fitness and personal bests through "
-        "XLA or, on a GPU, one fused Pallas kernel",
     )
     parser.add_argument("--cycles", type=int, default=2, help="gait cycles to train on")
 

@@ -1,6 +1,5 @@
-"""Fused Pallas kernels: the simulated swarm fitness (Eq. 1-3, 5, 7 and the RMSE), the
-exact per-joint natural gradient (Eq. 11, 15-16 and the Gauss-Newton solve) and one
-PSO iteration of every joint's swarm (Eq. 8-9, 11 and Algorithm 1's personal bests).
+"""Fused Pallas kernels: the simulated swarm fitness (Eq. 1-3, 5, 7 and the RMSE) and
+the exact per-joint natural gradient (Eq. 11, 15-16 and the Gauss-Newton solve).
 
 ``lax.scan`` over the network's Euler steps reads and writes the whole swarm state in
 memory at every step; on a GPU that caps it near the memory-bound plateau of the naive
@@ -30,13 +29,6 @@ closed-form Jacobian of Eq. 11 (Eq. 15-16 for ``dO/dc``), summed step by step in
 registers instead of stored as ``(S, T, 3 N + 2)`` and multiplied, then solved
 unrolled. Its reference is :func:`onn_jax.natural_gradient.joint_natural_gradient`
 (``jax.jacfwd``), which the tests compare it with in float64.
-
-The third, :func:`swarm_iteration_fused`, moves each particle (Eq. 8 with the clamp,
-the stage's mask, Eq. 9 and the bounds, through :func:`onn_jax.pso.velocity_update`
-and the bounds of :mod:`onn_jax.pso` themselves), scores it with the closed form of
-Eq. 11 summed step by step, and keeps its personal best, in one launch; the global
-best, an argmin across programs, is left to XLA. Its reference is the XLA iteration of
-:mod:`onn_jax.training`.
 """
 
 from __future__ import annotations
@@ -52,14 +44,6 @@ from onn_jax.fitness import check_teaching_signal
 from onn_jax.natural_gradient import psd_solve_entries
 from onn_jax.network import NetworkSpec, ONNParams, check_params
 from onn_jax.neuron import C1, C2, _half_period, o_function
-from onn_jax.pso import (
-    Bounds,
-    PSOHyperparams,
-    _apply_bounds,
-    _finite,
-    coefficients_from_bits,
-    velocity_update,
-)
 
 
 def _kernel(spec: NetworkSpec, num_steps: int, *refs):
@@ -390,190 +374,4 @@ def joint_natural_gradient_fused(
     return _ng_jit(
         spec, float(sigma), float(damping), float(weight), int(block), bool(interpret),
         z, y_j, t, active,
-    )  # fmt: skip
-
-
-# -- one PSO iteration of every joint's swarm, fused
-
-
-def _swarm_kernel(n, num_steps, m1, with_ng, gated, *refs):
-    d = 3 * n + 2
-    pos_ref, vel_ref, pb_ref, pbf_ref, bits_ref, const_ref, gbest_ref, table = refs[:8]
-    rest = list(refs[8:])
-    ng_ref = rest.pop(0) if with_ng else None
-    live_ref = rest.pop(0) if gated else None
-    pos_out, vel_out, pb_out, pbf_out = rest
-    # The joint's constants (swarm_iteration_fused's table): the box, its handling
-    # and the stage's mask, a coordinate each, then has_edge and the hyperparameters.
-    lo, hi, mode, mask = ([const_ref[k * d + i] for i in range(d)] for k in range(4))
-    has_edge, inertia, c1, c2, c3, v_max = (const_ref[4 * d + k] for k in range(6))
-    hp = PSOHyperparams(inertia, c1, c2, c3, v_max)
-    # Eq. 8-9 with the clamp, the mask and the bounds, coordinate by coordinate.
-    old_p = [pos_ref[i, :] for i in range(d)]
-    old_v = [vel_ref[i, :] for i in range(d)]
-    old_pb = [pb_ref[i, :] for i in range(d)]
-    p, v = [], []
-    for i in range(d):
-        r1, r2 = coefficients_from_bits(bits_ref[i, :])
-        ng = ng_ref[i, :] if with_ng else None
-        step = velocity_update(
-            hp, r1, r2, old_p[i], old_v[i], old_pb[i], gbest_ref[i], ng, hi[i] - lo[i]
-        )
-        step = step * mask[i]
-        x, vx = _apply_bounds(Bounds(lo[i], hi[i], mode[i]), old_p[i] + step, step)
-        p.append(x)
-        v.append(vx)
-    # The closed-form fitness of the moved particles (Eq. 11 and the RMSE), step by
-    # step in registers; a root joint's d is inert (has_edge 0).
-    w, v1, v2 = p[0 : 3 * n : 3], p[1 : 3 * n : 3], p[2 : 3 * n : 3]
-    ratio, _, _ = _ratios(v1)
-    shift = p[3 * n + 1] * has_edge
-    theta0 = [v2[k] + ratio[k] * shift for k in range(n)]
-
-    def body(k, sse):
-        total, _, _ = _joint_terms(w, v1, theta0, p[3 * n], table[k, 0], slopes=False)
-        err = jnp.clip(total, -m1, m1) - table[k, 1]
-        return sse + err * err
-
-    sse = jax.lax.fori_loop(0, num_steps, body, jnp.zeros_like(p[0]))
-    fitness = _finite(jnp.sqrt(sse / num_steps))
-    # Algorithm 1's personal bests (pso.swarm_tell); the global best is the caller's.
-    old_pbf = pbf_ref[...]
-    better = fitness < old_pbf
-    pbf = jnp.where(better, fitness, old_pbf)
-    pb = [jnp.where(better, p[i], old_pb[i]) for i in range(d)]
-    if gated:  # a gated-off iteration leaves the swarm as it was
-        live = live_ref[0] > 0
-        p = [jnp.where(live, p[i], old_p[i]) for i in range(d)]
-        v = [jnp.where(live, v[i], old_v[i]) for i in range(d)]
-        pb = [jnp.where(live, pb[i], old_pb[i]) for i in range(d)]
-        pbf = jnp.where(live, pbf, old_pbf)
-    for i in range(d):
-        pos_out[i, :] = p[i]
-        vel_out[i, :] = v[i]
-        pb_out[i, :] = pb[i]
-    pbf_out[...] = pbf
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _swarm_jit(spec, block, interpret, cols, pbf, bits, const, gbest, table, ng, live):
-    from jax.experimental import pallas as pl
-
-    n = spec.neurons_per_joint
-    jn, d, padded = cols[0].shape
-    cube = pl.BlockSpec((None, d, block), lambda j, i: (j, 0, i))
-    row = pl.BlockSpec((None, block), lambda j, i: (j, i))
-    extra = [x for x in (ng, live) if x is not None]
-    kernel = functools.partial(
-        _swarm_kernel, n, table.shape[1], spec.M1, ng is not None, live is not None
-    )
-    rows = _next_pow2(table.shape[1])
-    table = jnp.zeros((jn, rows, 2), jnp.float32).at[:, : table.shape[1]].set(table)
-    cube_out = jax.ShapeDtypeStruct((jn, d, padded), jnp.float32)
-    return pl.pallas_call(
-        kernel,
-        out_shape=(
-            cube_out,
-            cube_out,
-            cube_out,
-            jax.ShapeDtypeStruct((jn, padded), jnp.float32),
-        ),
-        grid=(jn, padded // block),
-        in_specs=[cube, cube, cube, row, cube]
-        + [
-            pl.BlockSpec((None, const.shape[1]), lambda j, i: (j, 0)),
-            pl.BlockSpec((None, d), lambda j, i: (j, 0)),
-            pl.BlockSpec((None, rows, 2), lambda j, i: (j, 0, 0)),
-        ]
-        + ([cube] if ng is not None else [])
-        + ([pl.BlockSpec((1,), lambda j, i: (0,))] if live is not None else []),
-        out_specs=(cube, cube, cube, row),
-        interpret=interpret,
-        **_triton_kwargs(interpret),
-    )(*cols, pbf, bits, const, gbest, table, *extra)
-
-
-def swarm_iteration_fused(
-    spec: NetworkSpec,
-    position: Array,
-    velocity: Array,
-    pbest: Array,
-    pbest_fitness: Array,
-    gbest: Array,
-    bits: Array,
-    bounds: Bounds,
-    mask: Array,
-    has_edge: Array,
-    hp: PSOHyperparams,
-    t: Array,
-    y: Array,
-    ng: Array | None = None,
-    live: Array | None = None,
-    *,
-    block: int = 128,
-    interpret: bool | None = None,
-) -> tuple[Array, Array, Array, Array]:
-    """One NG-PSO iteration of every joint's swarm but its global best, in one fused
-    Pallas kernel: ``(position, velocity, pbest, pbest_fitness)``.
-
-    For each particle it does what :func:`onn_jax.pso.swarm_move`, the closed-form
-    fitness of training and the personal-best half of :func:`onn_jax.pso.swarm_tell`
-    do: Eq. 8 with ``r1, r2`` from ``bits`` (:func:`onn_jax.pso.coefficients_from_bits`)
-    and the natural-gradient term ``ng``, the velocity clamp, the stage's mask, Eq. 9
-    and the bounds; then the joint's output (Eq. 11, clipped at ``+-M1``) over the
-    steps in registers, its RMSE against ``y``, and the personal bests. On a GPU this
-    one launch stands for six of the XLA iteration's thirteen; the global best (an
-    argmin across programs) is left to the caller.
-
-    The swarm is laid out coordinate-major: ``position``, ``velocity``, ``pbest`` and
-    ``bits`` (uint32) are ``(J, 3 N + 2, S)``, ``pbest_fitness`` is ``(J, S)``, with
-    ``S`` a multiple of ``block`` (a power of two); ``gbest``, ``mask`` and the leaves
-    of ``bounds`` are ``(J, 3 N + 2)``, ``has_edge (J,)``, ``t (T,)``, ``y (T, J)``;
-    ``ng`` is ``(J, 3 N + 2, S)`` or None (plain PSO); ``live`` a boolean scalar or
-    None: where false the swarm comes back unchanged. ``hp`` holds scalars (under
-    ``vmap``, batched ones). ``interpret`` as in :func:`simulate_fitness_fused`.
-    float32 only.
-    """
-    jn, d = spec.num_joints, 3 * spec.neurons_per_joint + 2
-    cols = tuple(jnp.asarray(x, jnp.float32) for x in (position, velocity, pbest))
-    size = cols[0].shape[-1]
-    for name, x in zip(("position", "velocity", "pbest"), cols, strict=True):
-        if x.shape != (jn, d, size):
-            raise ValueError(f"{name} must have shape (J, 3 N + 2, S) = "
-                             f"({jn}, {d}, S), got {x.shape}")  # fmt: skip
-    if block < 1 or block & (block - 1) or size % block:
-        raise ValueError(
-            f"block must be a power of two dividing S = {size}, got {block}"
-        )
-    expect = {
-        "pbest_fitness": (pbest_fitness, (jn, size)),
-        "gbest": (gbest, (jn, d)),
-        "bits": (bits, (jn, d, size)),
-        "mask": (mask, (jn, d)),
-        "has_edge": (has_edge, (jn,)),
-        "y": (y, (jnp.shape(t)[0], jn)),
-    }
-    if ng is not None:
-        expect["ng"] = (ng, (jn, d, size))
-    for name, (x, shape) in expect.items():
-        if jnp.shape(x) != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {jnp.shape(x)}")
-    if jnp.ndim(t) != 1 or any(jnp.shape(b) != (jn, d) for b in bounds):
-        raise ValueError("t must be (T,) and the bounds' leaves (J, 3 N + 2)")
-    if interpret is None:
-        interpret = jax.default_backend() != "gpu"
-    f32 = functools.partial(jnp.asarray, dtype=jnp.float32)
-    scalars = [has_edge] + [jnp.broadcast_to(f32(x), (jn,)) for x in hp]
-    const = jnp.concatenate(
-        [f32(x) for x in (*bounds, mask)] + [f32(x)[:, None] for x in scalars], axis=1
-    )
-    table = jnp.stack(
-        [jnp.broadcast_to(f32(t)[None], (jn, jnp.shape(t)[0])), f32(y).T], axis=-1
-    )
-    if live is not None:
-        live = jnp.asarray(live, jnp.float32).reshape(1)
-    ng = None if ng is None else f32(ng)
-    return _swarm_jit(
-        spec, int(block), bool(interpret), cols, f32(pbest_fitness),
-        jnp.asarray(bits, jnp.uint32), const, f32(gbest), table, ng, live,
     )  # fmt: skip

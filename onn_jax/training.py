@@ -39,7 +39,6 @@ import hashlib
 import math
 import os
 import time
-from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -50,13 +49,7 @@ from jax import Array
 from onn_jax import natural_gradient as ng
 from onn_jax import network
 from onn_jax.fitness import closed_form_fitness
-from onn_jax.fused import (
-    _next_pow2,
-    _pad_swarm,
-    joint_natural_gradient_fused,
-    simulate_fitness_fused,
-    swarm_iteration_fused,
-)
+from onn_jax.fused import joint_natural_gradient_fused, simulate_fitness_fused
 from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import (
     CLIP,
@@ -117,13 +110,6 @@ class TrainConfig:
         shard=True)``): the kernel has no sharding rule. On an H200 both paths were
         as close to float64 (a median of 6e-6 a particle in the neuron stage) and
         the kernel was 3 to 10 times faster (benchmarks/README.md).
-      swarm_kernel: ``"xla"`` or ``"fused"``: on a GPU, each iteration's moves,
-        bounds, closed-form fitness and personal bests of every joint's swarm in one
-        Pallas kernel (:func:`onn_jax.fused.swarm_iteration_fused`) instead of six of
-        the iteration's thirteen XLA launches; elsewhere the XLA path. Needs
-        ``fitness = "closed_form"``; the natural-gradient term, if any, is formed as
-        before and added in the kernel. On an H100 it reached the target no faster
-        than the XLA path at 4096 and 65536 particles (benchmarks/README.md).
     """
 
     num_particles: int = 64
@@ -142,7 +128,6 @@ class TrainConfig:
     fitness: str = "closed_form"
     fisher_samples: int | None = None
     ng_kernel: str = "auto"
-    swarm_kernel: str = "xla"
 
     def __post_init__(self):
         if self.num_particles < 1:
@@ -168,15 +153,6 @@ class TrainConfig:
         if self.ng_kernel == "fused" and self.estimator != "exact":
             raise ValueError(
                 f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
-            )
-        if self.swarm_kernel not in ("xla", "fused"):
-            raise ValueError(
-                f"swarm_kernel must be 'xla' or 'fused', got {self.swarm_kernel!r}"
-            )
-        if self.swarm_kernel == "fused" and self.fitness != "closed_form":
-            raise ValueError(
-                "swarm_kernel='fused' computes the closed-form fitness: it needs "
-                f"fitness='closed_form', got {self.fitness!r}"
             )
         if not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma must be positive, got {self.sigma}")
@@ -364,18 +340,6 @@ def _iteration_keys(num_joints: int, keys: Array) -> Array:
     return jax.vmap(one)(keys)
 
 
-class _Body(NamedTuple):
-    """One NG-PSO iteration of every joint's swarm in a layout of the loop's own:
-    ``step(inner, keys (J, 2), live=None) -> (inner, gbest_fitness (J,))``, where a
-    false ``live`` leaves the swarms as they were, and ``enter`` and ``leave``
-    between :class:`onn_jax.pso.SwarmState` ``(J, S, 3 N + 2)`` and that layout (on
-    entry to a chunk's scan and after it)."""
-
-    step: Callable
-    enter: Callable
-    leave: Callable
-
-
 def _ng_step(spec, config, t, y_j, m, has, span, key, p):
     """The natural-gradient term of Eq. 8 for one joint's swarm ``p (S, 3 N + 2)``
     (:func:`_ng_term`), each particle's step shrunk to the trust region."""
@@ -393,13 +357,11 @@ def _ng_step(spec, config, t, y_j, m, has, span, key, p):
     return step * scale[:, None]
 
 
-def _iteration(spec, config, hp, bounds, t, y, mask, has_edge) -> _Body:
-    """One NG-PSO iteration of every joint's swarm (:class:`_Body`): move (Eq. 8 and
-    9), score, tell. ``keys`` are one row of :func:`_iteration_keys`. The swarms stay
-    :class:`onn_jax.pso.SwarmState`, unless ``config.swarm_kernel`` is ``"fused"`` on
-    a GPU (:func:`_fused_iteration`)."""
-    if config.swarm_kernel == "fused" and jax.default_backend() == "gpu":
-        return _fused_iteration(spec, config, hp, bounds, t, y, mask, has_edge)
+def _iteration(spec, config, hp, bounds, t, y, mask, has_edge):
+    """One NG-PSO iteration of every joint's swarm, ``step(states, keys (J, 2),
+    live=None) -> (states, gbest_fitness (J,))``: move (Eq. 8 and 9), score, tell; a
+    false ``live`` leaves the swarms as they were. ``keys`` are one row of
+    :func:`_iteration_keys`."""
 
     def joint_move(k, state, bnd, y_j, m, has):
         ng_fn = None
@@ -418,102 +380,15 @@ def _iteration(spec, config, hp, bounds, t, y, mask, has_edge) -> _Body:
             new = jax.tree.map(functools.partial(jnp.where, live), new, states)
         return new, new.gbest_fitness
 
-    return _Body(step, _same, _same)
-
-
-def _same(states):
-    return states
-
-
-def _fused_iteration(spec, config, hp, bounds, t, y, mask, has_edge) -> _Body:
-    """:func:`_iteration` through :func:`onn_jax.fused.swarm_iteration_fused`: one
-    kernel for the moves, the closed-form fitness and the personal bests, XLA for
-    the draws, the natural gradient and the global bests (an argmin across the
-    kernel's programs).
-
-    Inside a chunk the swarms are coordinate-major, :class:`onn_jax.pso.SwarmState`
-    with ``position``, ``velocity`` and ``pbest`` ``(J, 3 N + 2, S')`` and
-    ``pbest_fitness (J, S')``, ``S'`` the particles padded to whole blocks of the
-    kernel with copies of the first (never a global best). An iteration takes the
-    same draws (the same ``(S, 3 N + 2)`` bits of each joint's key) as the XLA path,
-    so the two agree to float32 rounding.
-    """
-    size, d = config.num_particles, 3 * spec.neurons_per_joint + 2
-    block = min(128, _next_pow2(size))
-    padded = -(-size // block) * block
-
-    def pad(x):  # the particle axis is the last
-        return _pad_swarm(x, padded, axis=-1)
-
-    def columns(x):  # (J, S, d) -> (J, d, S')
-        return pad(jnp.swapaxes(x, 1, 2))
-
-    def rows(x):  # (J, d, S') -> (J, S, d)
-        return jnp.swapaxes(x[..., :size], 1, 2)
-
-    def enter(states):
-        return states._replace(
-            position=columns(states.position),
-            velocity=columns(states.velocity),
-            pbest=columns(states.pbest),
-            pbest_fitness=pad(states.pbest_fitness),
-        )
-
-    def leave(cols):
-        return cols._replace(
-            position=rows(cols.position),
-            velocity=rows(cols.velocity),
-            pbest=rows(cols.pbest),
-            pbest_fitness=cols.pbest_fitness[:, :size],
-        )
-
-    def step(cols, keys, live=None):
-        bits = jax.vmap(lambda k: jax.random.bits(k, (size, d), jnp.uint32))(keys[:, 0])
-        ng_move = None
-        if config.estimator != "none":
-            span = bounds.upper - bounds.lower
-            ng_move = jax.vmap(functools.partial(_ng_step, spec, config, t))(
-                y.T, mask, has_edge, span, keys[:, 1], rows(cols.position)
-            )
-            ng_move = columns(ng_move)
-        position, velocity, pbest, pbest_fitness = swarm_iteration_fused(
-            spec, cols.position, cols.velocity, cols.pbest, cols.pbest_fitness,
-            cols.gbest, columns(bits), bounds, mask, has_edge, hp, t, y, ng_move,
-            live, block=block,
-        )  # fmt: skip
-        # pso.swarm_tell's global best, over the real particles only.
-        best = jnp.argmin(pbest_fitness[:, :size], axis=1)
-        best_fitness = jnp.take_along_axis(pbest_fitness, best[:, None], 1)[:, 0]
-        improved = best_fitness < cols.gbest_fitness
-        ran = 1
-        if live is not None:
-            improved = improved & live
-            ran = live.astype(cols.iteration.dtype)
-        leader = jnp.take_along_axis(pbest, best[:, None, None], 2)[..., 0]
-        gbest_fitness = jnp.where(improved, best_fitness, cols.gbest_fitness)
-        new = SwarmState(
-            position,
-            velocity,
-            pbest,
-            pbest_fitness,
-            jnp.where(improved[:, None], leader, cols.gbest),
-            gbest_fitness,
-            cols.iteration + ran,
-        )
-        return new, gbest_fitness
-
-    return _Body(step, enter, leave)
+    return step
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_edge):
     """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
-    body = _iteration(spec, config, hp, bounds, t, y, mask, has_edge)
+    step = _iteration(spec, config, hp, bounds, t, y, mask, has_edge)
     keys = _iteration_keys(spec.num_joints, jax.random.split(key, length))
-    inner, history = jax.lax.scan(
-        lambda s, k: body.step(s, k), body.enter(states), keys
-    )
-    return body.leave(inner), history
+    return jax.lax.scan(lambda s, k: step(s, k), states, keys)
 
 
 class _Loop(NamedTuple):
@@ -561,16 +436,13 @@ def _run_stages(
         # split(k, length) is the first `length` keys of split(k, chunk) (threefry's
         # split counts; tests/test_train.py checks the two loops agree bit for bit).
         keys = _iteration_keys(spec.num_joints, jax.random.split(k, chunk))
-        body = _iteration(spec, config, hp, bounds, t, y, masks[c.stage], has_edge)
+        step = _iteration(spec, config, hp, bounds, t, y, masks[c.stage], has_edge)
 
         def gated(states, xs):
             i, k_i = xs
-            return body.step(states, k_i, i < length)
+            return step(states, k_i, i < length)
 
-        inner, hist = jax.lax.scan(
-            gated, body.enter(c.states), (jnp.arange(chunk), keys)
-        )
-        states = body.leave(inner)
+        states, hist = jax.lax.scan(gated, c.states, (jnp.arange(chunk), keys))
         best = states.gbest_fitness
         improved = jnp.any(best < c.best_seen - stall_tol)
         best_seen = jnp.where(improved, jnp.minimum(best, c.best_seen), c.best_seen)

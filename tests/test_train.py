@@ -275,153 +275,10 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     assert TrainConfig(estimator="enac").ng_kernel == "auto"  # no error: XLA
 
 
-def _swarm_setup(walk, config, size, stage="all"):
-    """A drawn and scored swarm of ``size`` particles a joint, and the loop's arrays."""
-    from onn_jax import training as module
-
-    t, y, period = walk
-    spec = oj.NetworkSpec.biped()
-    bounds = module.joint_bounds(
-        spec, y, module.frequency_bands(spec, config, t, y, period)
-    )
-    t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
-    has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-    mask = jnp.asarray(module._stage_mask(spec, stage))
-    args = (bounds, t32, y32, mask, has)
-    states = module._init_swarms(spec, config, size, jax.random.key(1), *args)
-    return spec, args, states
-
-
-def test_fused_swarm_iteration_equals_pso_moves_fitness_and_tells(walk):
-    """The kernel against pso.swarm_move, the closed-form fitness and swarm_tell's
-    personal bests, with the same draws, on boxes of every handling (reflect too)."""
-    from onn_jax import pso
-    from onn_jax import training as module
-    from onn_jax.fused import swarm_iteration_fused
-
-    config = TrainConfig(num_particles=128, estimator="none")
-    spec, (bounds, t, y, mask, has), states = _swarm_setup(walk, config, 128)
-    d = 3 * spec.neurons_per_joint + 2
-    # Every handling on every joint, and hyperparameters that throw particles out of
-    # the box: the walls must act.
-    mode = jnp.asarray(np.resize([pso.CLIP, pso.REFLECT, pso.PERIODIC], (6, d)))
-    bounds = bounds._replace(mode=mode)
-    hp = pso.PSOHyperparams(0.9, 2.5, 2.5, 0.0, 0.5)
-    keys = jax.random.split(jax.random.key(2), 6)
-    ng = 0.01 * jax.random.normal(jax.random.key(3), states.position.shape)
-    hp_ng = hp._replace(c3=0.7)
-
-    @jax.jit
-    def reference(ng_term, h):
-        def move(k, state, box, m, g):
-            return pso.swarm_move(k, state, h, box, lambda p: g, m)
-
-        position, velocity = jax.vmap(move)(keys, states, bounds, mask, ng_term)
-        fitness = module._swarm_fitness(spec, config, t, y, has, position)
-        return jax.vmap(pso.swarm_tell)(states, position, velocity, fitness)
-
-    def columns(x):
-        return jnp.swapaxes(x, 1, 2)
-
-    bits = jax.vmap(lambda k: jax.random.bits(k, (128, d), jnp.uint32))(keys)
-    for ng_term, h in ((None, hp), (ng, hp_ng)):
-        # c3 = 0 makes the term vanish from the reference: plain PSO.
-        want = reference(jnp.zeros_like(ng) if ng_term is None else ng_term, h)
-        got = swarm_iteration_fused(
-            spec, columns(states.position), columns(states.velocity),
-            columns(states.pbest), states.pbest_fitness, states.gbest, columns(bits),
-            bounds, mask, has, h, t, y,
-            None if ng_term is None else columns(ng_term), interpret=True,
-        )  # fmt: skip
-        for name, a, b in zip(
-            ("position", "velocity", "pbest"), got[:3], want[:3], strict=True
-        ):
-            np.testing.assert_allclose(columns(a), b, atol=2e-5, err_msg=name)
-        np.testing.assert_allclose(got[3], want.pbest_fitness, rtol=1e-5, atol=1e-7)
-        assert np.any(got[3] < states.pbest_fitness)  # some personal bests moved
-    # The walls acted: some coordinate of each handling left the box and came back.
-    moved = states.position + states.velocity
-    assert np.any((moved < bounds.lower[:, None]) | (moved > bounds.upper[:, None]))
-    # A gated-off iteration returns the swarm unchanged.
-    same = swarm_iteration_fused(
-        spec, columns(states.position), columns(states.velocity),
-        columns(states.pbest), states.pbest_fitness, states.gbest, columns(bits),
-        bounds, mask, has, hp, t, y, live=False, interpret=True,
-    )  # fmt: skip
-    np.testing.assert_array_equal(columns(same[0]), states.position)
-    np.testing.assert_array_equal(same[3], states.pbest_fitness)
-    with pytest.raises(ValueError, match="block must be a power of two dividing"):
-        swarm_iteration_fused(
-            spec, *(columns(x) for x in states[:3]), states.pbest_fitness,
-            states.gbest, columns(bits), bounds, mask, has, hp, t, y, block=96,
-        )  # fmt: skip
-    with pytest.raises(ValueError, match=r"gbest must have shape \(6, 11\)"):
-        swarm_iteration_fused(
-            spec, *(columns(x) for x in states[:3]), states.pbest_fitness,
-            states.gbest[:, :5], columns(bits), bounds, mask, has, hp, t, y,
-        )  # fmt: skip
-
-
-def test_fused_swarm_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
-    """``swarm_kernel="fused"``: the XLA iteration's program on the CPU; on a GPU
-    (interpreted here) the kernel, in training's padded coordinate-major layout,
-    agrees with it to rounding, gated iterations and the natural-gradient term
-    included (plain PSO is the kernel test's above)."""
-    from onn_jax import training as module
-
-    # The natural-gradient term through XLA on both sides: its kernel is tested above.
-    config = TrainConfig(
-        num_particles=200,
-        estimator="exact",
-        swarm_kernel="fused",
-        fisher_samples=8,
-        ng_kernel="xla",
-    )
-    spec, args, states = _swarm_setup(walk, config, 200, stage="neurons")
-    hp = module._loop_hyperparams(config)
-    keys = module._iteration_keys(6, jax.random.split(jax.random.key(4), 3))
-    live = (True, True, False)
-
-    def run(cfg):
-        body = module._iteration(spec, cfg, hp, *args)
-        inner, best = body.enter(states), []
-        for k, on in zip(keys, live, strict=True):
-            inner, b = jax.jit(body.step)(inner, k, jnp.asarray(on))
-            best.append(b)
-        return body.leave(inner), jnp.stack(best)
-
-    def traced(cfg):  # the iteration's program, traced, not compiled
-        body = module._iteration(spec, cfg, hp, *args)
-        step = jax.make_jaxpr(body.step)
-        return str(step(body.enter(states), keys[0], jnp.asarray(True)))
-
-    xla = dataclasses.replace(config, swarm_kernel="xla")
-    # On the CPU the fused setting traces the XLA iteration itself.
-    assert traced(config) == traced(xla)
-    want, want_best = run(xla)
-    calls = _interpreted_on_a_gpu(monkeypatch, "swarm_iteration_fused")
-    got, got_best = run(config)
-    assert calls  # traced once, run three times
-    np.testing.assert_allclose(got_best, want_best, rtol=1e-5)
-    assert np.all(got_best[2] == got_best[1])  # the gated-off iteration
-    for name in ("position", "velocity", "pbest", "pbest_fitness", "gbest"):
-        np.testing.assert_allclose(
-            getattr(got, name), getattr(want, name), atol=2e-5, err_msg=name
-        )
-    np.testing.assert_array_equal(got.iteration, want.iteration)
-    # The neuron stage froze the biases and d: they did not move.
-    b = 3 * spec.neurons_per_joint
-    np.testing.assert_array_equal(got.position[..., b:], states.position[..., b:])
-    with pytest.raises(ValueError, match="swarm_kernel='fused' computes"):
-        TrainConfig(swarm_kernel="fused", fitness="simulate")
-    with pytest.raises(ValueError, match="swarm_kernel must be"):
-        TrainConfig(swarm_kernel="pallas")
-
-
-def test_fused_kernels_in_a_sweep_batch_over_runs(walk, monkeypatch):
-    """``sweep`` vmaps both fused kernels, the swarm's and the natural gradient's
-    (``ng_kernel="auto"``), over runs with batched hyperparameters (interpreted here,
-    as on a GPU): the same histories as the XLA sweep."""
+def test_fused_natural_gradient_kernel_in_a_sweep_batches_over_runs(walk, monkeypatch):
+    """``sweep`` vmaps the fused natural-gradient kernel (``ng_kernel="auto"``, the
+    default) over runs with batched hyperparameters (interpreted here, as on a GPU):
+    the same histories as the XLA sweep."""
     from onn_jax import pso
 
     t, y, period = walk
@@ -432,11 +289,10 @@ def test_fused_kernels_in_a_sweep_batch_over_runs(walk, monkeypatch):
     keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
     hps = pso.PSOHyperparams(jnp.array([0.7, 0.5]), 1.5, 1.5, jnp.array([0.5, 1.0]))
     want = oj.sweep(keys, spec, t, y, hps, config, period=period)
-    calls = _interpreted_on_a_gpu(monkeypatch, "swarm_iteration_fused")
-    ng_calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
-    fused = dataclasses.replace(config, swarm_kernel="fused", ng_kernel="auto")
+    calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
+    fused = dataclasses.replace(config, ng_kernel="auto")
     got = oj.sweep(keys, spec, t, y, hps, fused, period=period)
-    assert calls and ng_calls
+    assert calls
     assert not np.array_equal(want.history[0], want.history[1])  # the runs differ
     np.testing.assert_allclose(got.history, want.history, rtol=1e-5)
     np.testing.assert_allclose(got.rmse_per_joint, want.rmse_per_joint, rtol=1e-5)
