@@ -116,7 +116,7 @@ class Workloads:
 
         self.args = args
         self.problem = gait_problem(args.cycles)
-        # The XLA natural gradient: the fused kernel has no sharding rule.
+        # The XLA natural gradient, as train(shard=True) takes it (ng_kernel='auto').
         self.config = tr.TrainConfig(
             estimator="exact", fisher_samples=args.fisher_samples, ng_kernel="xla"
         )

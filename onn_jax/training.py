@@ -107,7 +107,8 @@ class TrainConfig:
         other backends, where Pallas would only interpret it, the XLA path.
         ``"auto"`` (the default) is ``"fused"`` for the exact estimator and
         ``"xla"`` otherwise, and ``"xla"`` in a sharded run (``train(...,
-        shard=True)``): the kernel has no sharding rule. On an H200 both paths were
+        shard=True)``): the kernel is not written for a swarm split over devices (no
+        ``shard_map``), and no GPU has run it so. On an H200 both paths were
         as close to float64 (a median of 6e-6 a particle in the neuron stage) and
         the kernel was 3 to 10 times faster (benchmarks/README.md).
     """
@@ -755,8 +756,8 @@ def train(
     t, y = _validate(spec, t, y_teach, config)
     hp = _loop_hyperparams(config, hp)
     if shard and config.ng_kernel == "auto":
-        # The Pallas kernel has no sharding rule; the XLA path's partitioning is the
-        # one tests/test_sharding.py checks.
+        # The Pallas kernel is not written for a swarm split over devices; the XLA
+        # path's partitioning is the one tests/test_sharding.py checks.
         config = dataclasses.replace(config, ng_kernel="xla")
     start = time.perf_counter()
     on_device = callback is None and checkpoint is None

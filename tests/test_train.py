@@ -248,7 +248,9 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
     got = term("fused")
     assert calls and got.shape == want.shape
-    np.testing.assert_array_equal(term("auto"), got)  # the default: the kernel
+    before = len(calls)
+    jax.eval_shape(lambda: term("auto"))  # the default: the kernel (traced only)
+    assert len(calls) == before + 1
     # Both against float64 on the same 24 steps: with 24 rows for 11 coordinates and
     # damping 1e-3 the float32 solves differ by several percent, so the kernel must be
     # no worse than the XLA path.
@@ -273,6 +275,11 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     with pytest.raises(ValueError, match="ng_kernel must be"):
         TrainConfig(ng_kernel="pallas")
     assert TrainConfig(estimator="enac").ng_kernel == "auto"  # no error: XLA
+    # A sharded run keeps the XLA path under "auto": the kernel is never called.
+    calls.clear()
+    small = TrainConfig(num_particles=8, stages=(("neurons", 2),), fisher_samples=12)
+    result = train(jax.random.key(0), spec, t, y, small, period=period, shard=True)
+    assert not calls and np.isfinite(result.rmse)
 
 
 def test_fused_natural_gradient_kernel_in_a_sweep_batches_over_runs(walk, monkeypatch):
