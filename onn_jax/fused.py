@@ -99,19 +99,13 @@ def _next_pow2(x: int) -> int:
     return 1 << max(0, int(x - 1).bit_length())
 
 
-def _pad_swarm(tree, padded: int, axis: int = 0):
-    """Every leaf's particle axis (``axis``, the leading one by default) padded to
-    ``padded`` with copies of the first particle: finite values, discarded after the
-    kernel. A leaf already that long comes back as it is."""
-
-    def pad(x):
-        extra = padded - x.shape[axis]
-        if not extra:
-            return x
-        first = jax.lax.slice_in_dim(x, 0, 1, axis=axis)
-        return jnp.concatenate([x, jnp.repeat(first, extra, axis=axis)], axis=axis)
-
-    return jax.tree.map(pad, tree)
+def _pad_swarm(tree, padded: int):
+    """Every leaf's leading (particle) axis padded to ``padded`` with copies of the
+    first particle: finite values, discarded after the kernel."""
+    return jax.tree.map(
+        lambda x: jnp.concatenate([x, jnp.repeat(x[:1], padded - x.shape[0], axis=0)]),
+        tree,
+    )
 
 
 def _triton_kwargs(interpret: bool) -> dict:
@@ -207,19 +201,18 @@ def _ratios(v1):
     return [v * inv for v in v1], inv, jnp.where(small, 0.0, 1.0)
 
 
-def _joint_terms(w, v1, theta0, bias, t, slopes):
+def _joint_terms(w, v1, theta0, bias, t):
     """One step of a joint's output, Eq. 11 before its clip (a = 1), for lists of
     vectors ``w, v1, theta0`` (one a neuron) and ``bias``: ``(total, [O_i], [w_i
-    dO_i/dc])``, the last (Eq. 15-16) only with ``slopes``."""
+    dO_i/dc])``, the last from Eq. 15-16."""
     total, o, q = bias, [], []
     for i in range(len(w)):
         # neuron.o_function and o_function_dc (Eq. 5, 15-16, a = 1) from one half
-        # period, not two: the kernels' inner loop, written once here.
+        # period, not two: the kernel's inner loop.
         psi, sign = _half_period(v1[i] * t + theta0[i])
         ph = psi * psi
         o.append(sign * (1.0 - ph * (C1 - ph * C2)))
-        if slopes:
-            q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc
+        q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc
         total = total + w[i] * o[i]
     return total, o, q
 
@@ -244,7 +237,7 @@ def _ng_kernel(n, num_steps, m1, gram_scale, grad_scale, damping, *refs):
     def body(k, carry):
         gram, grad = carry
         t, y = table[k, 0], table[k, 1]
-        total, o, q = _joint_terms(w, v1, theta0, bias, t, slopes=True)
+        total, o, q = _joint_terms(w, v1, theta0, bias, t)
         gate = jnp.where((total > -m1) & (total < m1), 1.0, 0.0)  # d clip / d total
         jac = []
         for i in range(n):

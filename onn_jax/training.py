@@ -389,7 +389,7 @@ def _run_chunk(spec, config, length, key, states, hp, bounds, t, y, mask, has_ed
     """``length`` NG-PSO iterations of every joint's swarm; history ``(length, J)``."""
     step = _iteration(spec, config, hp, bounds, t, y, mask, has_edge)
     keys = _iteration_keys(spec.num_joints, jax.random.split(key, length))
-    return jax.lax.scan(lambda s, k: step(s, k), states, keys)
+    return jax.lax.scan(step, states, keys)
 
 
 class _Loop(NamedTuple):
