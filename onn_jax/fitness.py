@@ -51,7 +51,9 @@ def closed_form_fitness(
     the particles are the minor axis, ``(T, J, P)``, as training's fitness lays them
     out: on an H100, XLA's GPU backend took 15 s to compile the time-minor reduction
     at 4096 particles, and 16 s at 16384 and more than two minutes at 262144 for the
-    particle-major ``(P, T, J)`` one ("very slow compile" of its reduce fusion).
+    particle-major ``(P, T, J)`` one ("very slow compile" of its reduce fusion). Off
+    the CPU the mean over T is summed :data:`TIME_BLOCK` steps a kernel
+    (:func:`time_blocked_mean_square`).
     """
     batch = check_params(spec, params)
 
@@ -73,6 +75,42 @@ def closed_form_fitness(
     return one(params)
 
 
+# Steps a reduction kernel of the particles-minor fitness sums at most. On an H200,
+# XLA's GPU backend compiled the one-kernel mean over T at 65536 particles in 0.83 s for
+# 250 steps and not within two minutes for 1000 ("very slow compile" of its reduce
+# fusion; benchmarks/results/logs/gpu_h200_2026-12-15b/suite.log): longer sums go
+# through a scan over blocks of this many steps, one kernel a block.
+TIME_BLOCK = 250
+
+
+def time_blocked_mean_square(err, t, y_teach, block: int = TIME_BLOCK):
+    """``mean_k err(t, y_teach)_k^2`` over the leading (time) axis, summed ``block``
+    steps a kernel.
+
+    ``err(t_b (B,), y_b (B, J)) -> (B, ...)`` is the error of the steps ``t_b``; the
+    result has its trailing shape. Up to ``block`` steps this is one reduction; beyond,
+    a ``lax.scan`` over the whole blocks plus one reduction of the remainder, which
+    changes the float32 summation order only (relative differences of order 1e-7).
+    """
+    steps = t.shape[0]
+    if steps <= block:
+        return jnp.mean(err(t, y_teach) ** 2, axis=0)
+    whole, rest = divmod(steps, block)
+    cut = whole * block
+    t_b = t[:cut].reshape(whole, block)
+    y_b = y_teach[:cut].reshape((whole, block) + y_teach.shape[1:])
+
+    def add(total, xs):
+        return total + jnp.sum(err(*xs) ** 2, axis=0), None
+
+    shape = jax.eval_shape(err, t_b[0], y_b[0])
+    zero = jnp.zeros(shape.shape[1:], shape.dtype)
+    total, _ = jax.lax.scan(add, zero, (t_b, y_b))
+    if rest:
+        total = total + jnp.sum(err(t[cut:], y_teach[cut:]) ** 2, axis=0)
+    return total / steps
+
+
 def _particle_minor_rmse(spec, params, t, y_teach):
     """:func:`closed_form_fitness` of a flat swarm ``params`` (leading axis P) with the
     particles the minor axis: outputs ``(T, J, P)``, RMSE ``(P, J)``."""
@@ -81,16 +119,22 @@ def _particle_minor_rmse(spec, params, t, y_teach):
     def minor(x):  # (P, ...) -> (..., P)
         return jnp.moveaxis(x, 0, -1)
 
+    w, v1, bias, theta0 = (
+        minor(params.w),
+        minor(params.v1),
+        minor(params.bias),
+        minor(theta0),
+    )
+
+    def err(t_b, y_b):  # (B, J, P)
+        o = o_function(1.0, v1[None] * t_b[:, None, None, None] + theta0[None])
+        total = bias[None]
+        for k in range(spec.neurons_per_joint):  # Eq. 7, as network._synapse sums it
+            total = total + w[None, :, k] * o[:, :, k]
+        return jnp.clip(total, -spec.M1, spec.M1) - y_b[:, :, None]
+
     t = jnp.asarray(t)
-    phase = minor(params.v1)[None] * t[:, None, None, None] + minor(theta0)[None]
-    o = o_function(1.0, phase)  # (T, J, N, P)
-    w = minor(params.w)
-    total = minor(params.bias)[None]
-    for k in range(spec.neurons_per_joint):  # Eq. 7, as network._synapse sums it
-        total = total + w[None, :, k] * o[:, :, k]
-    out = jnp.clip(total, -spec.M1, spec.M1)
-    err = out - jnp.asarray(y_teach)[:, :, None]
-    return jnp.sqrt(jnp.mean(err**2, axis=0)).T
+    return jnp.sqrt(time_blocked_mean_square(err, t, jnp.asarray(y_teach))).T
 
 
 def check_teaching_signal(spec: NetworkSpec, y_teach) -> Array:

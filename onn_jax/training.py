@@ -48,7 +48,7 @@ from jax import Array
 
 from onn_jax import natural_gradient as ng
 from onn_jax import network
-from onn_jax.fitness import closed_form_fitness
+from onn_jax.fitness import closed_form_fitness, time_blocked_mean_square
 from onn_jax.fused import joint_natural_gradient_fused, simulate_fitness_fused
 from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import (
@@ -319,8 +319,11 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
         b = 3 * spec.neurons_per_joint + 1
         block = jnp.moveaxis(positions[..., :b], -1, 0)  # (3 N + 1, J, S)
         shift = positions[..., b] * has_edge[:, None]
-        out = ng._joint_output(spec, block, shift, t)
-        return jnp.sqrt(jnp.mean((out - y[:, :, None]) ** 2, axis=0))
+
+        def err(t_b, y_b):  # (B, J, S)
+            return ng._joint_output(spec, block, shift, t_b) - y_b[:, :, None]
+
+        return jnp.sqrt(time_blocked_mean_square(err, t, y))
     # Particle i of every joint's swarm make network i; simulate all S networks.
     params = jax.vmap(functools.partial(assemble_params, spec), in_axes=1)(positions)
     if config.fitness == "fused" and jax.default_backend() == "gpu":

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
+from onn_jax import fitness
 from onn_jax import natural_gradient as ng
 from onn_jax.fitness import (
     closed_form_fitness,
@@ -16,13 +17,14 @@ from onn_jax.fitness import (
 )
 
 
-@pytest.mark.parametrize("backend", ["cpu", "gpu"])
-def test_swarm_fitness_equals_the_rmse_of_closed_form(backend, monkeypatch):
+@pytest.mark.parametrize("backend, steps", [("cpu", 250), ("gpu", 250), ("gpu", 601)])
+def test_swarm_fitness_equals_the_rmse_of_closed_form(backend, steps, monkeypatch):
     # Each backend has its layout (time minor on the CPU); both run here on the CPU.
+    # Off the CPU 601 steps are two blocks of TIME_BLOCK and a remainder.
     monkeypatch.setattr(jax, "default_backend", lambda: backend)
     spec = oj.NetworkSpec.biped()
     params = oj.init_params(jax.random.key(0), spec, (5, 3))  # two batch axes
-    t = oj.time_grid(spec, 250)
+    t = oj.time_grid(spec, steps)
     y = oj.closed_form(spec, jax.tree.map(lambda x: x[0, 0], params), t) + 0.05
     fast = closed_form_fitness(spec, params, t, y)
     plain = joint_rmse(oj.closed_form(spec, params, t), y)
@@ -31,6 +33,22 @@ def test_swarm_fitness_equals_the_rmse_of_closed_form(backend, monkeypatch):
     # The copy of the target is exact: the best particle scores 0.05 per joint.
     np.testing.assert_allclose(fast[0, 0], 0.05, rtol=1e-4)
     assert np.isfinite(overall_rmse(fast)).all()
+
+
+@pytest.mark.parametrize("steps", [7, 20, 21, 6])
+def test_time_blocked_mean_square_equals_the_mean_over_all_steps(steps):
+    # Blocks of 7: one reduction, whole blocks and a remainder, whole blocks only, and
+    # fewer steps than a block; the error may be any function of the steps.
+    t = jnp.linspace(0.0, 2.0, steps)
+    y = jnp.stack([jnp.cos(3 * t), t**2], -1)  # (T, 2)
+
+    def err(t_b, y_b):  # (B, 2, 3)
+        return jnp.sin(t_b)[:, None, None] * jnp.arange(1.0, 4.0) - y_b[:, :, None]
+
+    got = fitness.time_blocked_mean_square(err, t, y, block=7)
+    want = jnp.mean(err(t, y) ** 2, axis=0)
+    assert got.shape == (2, 3)
+    np.testing.assert_allclose(got, want, rtol=1e-6)
 
 
 def test_training_joint_output_equals_the_closed_form():
