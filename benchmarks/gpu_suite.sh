@@ -2,7 +2,7 @@
 # The GPU benchmark suite, in three parts that each fit one call of the device machine (under
 # 10 minutes): bash benchmarks/gpu_suite.sh OUT_DIR a, then ... b, then ... c. Part a: swarm
 # throughput, the NG-PSO generation and the scaling sweeps; part b: natural gradients, time to
-# target and MJX throughput; part c: MJX solver settings and the walker's goals, and the
+# target and MJX throughput; part c: the fitness's compile time, MJX solver settings and the walker's goals, and the
 # multi-device scaling run (all the host's GPUs; on a multi-GPU kind run it alone, with
 # --mode distributed as a second call). Each step is time-boxed, so that one slow step
 # cannot take the others' results with it; the JSON lands in OUT_DIR (commit it to
@@ -48,6 +48,9 @@ elif [ "$part" = b ]; then
     --sizes 4096 65536 --samples 32 --skip exact --peers
   step 120 mjx benchmarks/bench_mjx.py --sizes 16384 65536
 else
+  # The swarm fitness's compile, whole against blocked over T: a case a process, each
+  # boxed (the whole form at 65536 x 1000 did not compile in 190 s on an H200).
+  step 150 fitness_compile benchmarks/bench_fitness_compile.py --timeout 35
   step 120 mjx_cg benchmarks/bench_mjx.py --sizes 16384 65536 --solver CG
   step 120 mjx_newton_2_4 benchmarks/bench_mjx.py --sizes 16384 65536 \
     --iterations 2 --ls-iterations 4
