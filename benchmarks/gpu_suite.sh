@@ -2,14 +2,13 @@
 # The GPU benchmark suite, in three parts that each fit one call of the device machine (under
 # 10 minutes): bash benchmarks/gpu_suite.sh OUT_DIR a, then ... b, then ... c. Part a: swarm
 # throughput, the NG-PSO generation and the scaling sweeps; part b: natural gradients, time to
-# target and MJX throughput; part c: the fitness's compile time, MJX solver settings and the walker's goals, and the
-# multi-device scaling run (all the host's GPUs; on a multi-GPU kind run it alone, with
-# --mode distributed as a second call). Each step is time-boxed, so that one slow step
-# cannot take the others' results with it; the JSON lands in OUT_DIR (commit it to
-# benchmarks/results/). At most eight files come back from one call, gpu.txt and
-# suite.log included: a part writes no more than six JSON files, and an HLO dump
-# (bench_train_overhead.py --hlo, four files) needs a call of its own. MuJoCo needs no
-# GL.
+# target and MJX throughput; part c: the fitness's compile time, MJX solver settings and
+# the walker's goals, and the multi-device scaling run (all the host's GPUs; on a multi-GPU
+# kind run it alone, with --mode distributed as a second call). Each step is time-boxed, so
+# that one slow step cannot take the others' results with it; the JSON lands in OUT_DIR
+# (commit it to benchmarks/results/). At most eight files come back from one call, gpu.txt
+# and suite.log included: a part writes no more than six JSON files, and an HLO dump
+# (bench_train_overhead.py --hlo, four files) needs a call of its own. MuJoCo needs no GL.
 set -u
 out=${1:?usage: gpu_suite.sh OUT_DIR a|b|c}
 part=${2:?usage: gpu_suite.sh OUT_DIR a|b|c}
