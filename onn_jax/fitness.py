@@ -76,10 +76,10 @@ def closed_form_fitness(
 
 
 # Steps a reduction kernel of the particles-minor fitness sums at most. On an H200,
-# XLA's GPU backend compiled the one-kernel mean over T at 65536 particles in 0.83 s for
-# 250 steps and not within two minutes for 1000 ("very slow compile" of its reduce
-# fusion; benchmarks/results/logs/gpu_h200_2026-12-15b/suite.log): longer sums go
-# through a scan over blocks of this many steps, one kernel a block.
+# XLA's GPU backend did not compile the one-kernel mean over 1000 steps at 65536 or
+# 262144 particles within a minute ("very slow compile" of its reduce fusion), and the
+# scan over blocks of 250 compiled in 0.3 to 0.5 s from 65536 to 1M particles and 1000
+# to 4000 steps (benchmarks/results/fitness_compile_gpu_nvidia-h200.json).
 TIME_BLOCK = 250
 
 
@@ -90,11 +90,13 @@ def time_blocked_mean_square(err, t, y_teach, block: int = TIME_BLOCK):
     ``err(t_b (B,), y_b (B, J)) -> (B, ...)`` is the error of the steps ``t_b``; the
     result has its trailing shape. Up to ``block`` steps this is one reduction; beyond,
     a ``lax.scan`` over the whole blocks plus one reduction of the remainder, which
-    changes the float32 summation order only (relative differences of order 1e-7).
+    changes the float32 summation order only (relative differences of order 1e-7). An
+    ``optimization_barrier`` keeps the sums out of the kernel of what follows them.
     """
     steps = t.shape[0]
     if steps <= block:
-        return jnp.mean(err(t, y_teach) ** 2, axis=0)
+        total = jnp.sum(err(t, y_teach) ** 2, axis=0)
+        return jax.lax.optimization_barrier(total) / steps
     whole, rest = divmod(steps, block)
     cut = whole * block
     t_b = t[:cut].reshape(whole, block)
@@ -108,7 +110,10 @@ def time_blocked_mean_square(err, t, y_teach, block: int = TIME_BLOCK):
     total, _ = jax.lax.scan(add, zero, (t_b, y_b))
     if rest:
         total = total + jnp.sum(err(t[cut:], y_teach[cut:]) ** 2, axis=0)
-    return total / steps
+    # The division and the callers' square root and transpose in a kernel of their own:
+    # the one-reduction form, fused with them, took 42 s to compile at 65536 particles
+    # and 250 steps on an H200, where each block of the scan (no epilogue) took 0.5 s.
+    return jax.lax.optimization_barrier(total) / steps
 
 
 def _particle_minor_rmse(spec, params, t, y_teach):
