@@ -112,7 +112,8 @@ def time_blocked_mean_square(err, t, y_teach, block: int = TIME_BLOCK):
         total = total + jnp.sum(err(t[cut:], y_teach[cut:]) ** 2, axis=0)
     # The division and the callers' square root and transpose in a kernel of their own:
     # the one-reduction form, fused with them, took 42 s to compile at 65536 particles
-    # and 250 steps on an H200, where each block of the scan (no epilogue) took 0.5 s.
+    # and 250 steps on an H200, and the blocked form (whose scan keeps them apart) 0.5 s
+    # at 1000 steps.
     return jax.lax.optimization_barrier(total) / steps
 
 
