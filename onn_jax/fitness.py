@@ -83,20 +83,23 @@ def closed_form_fitness(
 TIME_BLOCK = 250
 
 
-def time_blocked_mean_square(err, t, y_teach, block: int = TIME_BLOCK):
+def time_blocked_mean_square(
+    err, t, y_teach, block: int = TIME_BLOCK, *, barrier: bool = True
+):
     """``mean_k err(t, y_teach)_k^2`` over the leading (time) axis, summed ``block``
     steps a kernel.
 
     ``err(t_b (B,), y_b (B, J)) -> (B, ...)`` is the error of the steps ``t_b``; the
     result has its trailing shape. Up to ``block`` steps this is one reduction; beyond,
     a ``lax.scan`` over the whole blocks plus one reduction of the remainder, which
-    changes the float32 summation order only (relative differences of order 1e-7). An
-    ``optimization_barrier`` keeps the sums out of the kernel of what follows them.
+    changes the float32 summation order only (relative differences of order 1e-7).
+    With ``barrier`` an ``optimization_barrier`` keeps the sums out of the kernel of
+    what follows them (the division, and the caller's epilogue).
     """
     steps = t.shape[0]
     if steps <= block:
         total = jnp.sum(err(t, y_teach) ** 2, axis=0)
-        return jax.lax.optimization_barrier(total) / steps
+        return (jax.lax.optimization_barrier(total) if barrier else total) / steps
     whole, rest = divmod(steps, block)
     cut = whole * block
     t_b = t[:cut].reshape(whole, block)
@@ -114,7 +117,7 @@ def time_blocked_mean_square(err, t, y_teach, block: int = TIME_BLOCK):
     # the one-reduction form, fused with them, took 42 s to compile at 65536 particles
     # and 250 steps on an H200, and the blocked form (whose scan keeps them apart) 0.5 s
     # at 1000 steps.
-    return jax.lax.optimization_barrier(total) / steps
+    return (jax.lax.optimization_barrier(total) if barrier else total) / steps
 
 
 def _particle_minor_rmse(spec, params, t, y_teach):

@@ -323,7 +323,10 @@ def _swarm_fitness(spec, config, t, y, has_edge, positions):
         def err(t_b, y_b):  # (B, J, S)
             return ng._joint_output(spec, block, shift, t_b) - y_b[:, :, None]
 
-        return jnp.sqrt(time_blocked_mean_square(err, t, y))
+        # No barrier: fused with its square root, this fitness compiled in under 2 s at
+        # 65536 particles and 200 steps on an H200 (time to target), and the barrier
+        # would cost a launch an iteration.
+        return jnp.sqrt(time_blocked_mean_square(err, t, y, barrier=False))
     # Particle i of every joint's swarm make network i; simulate all S networks.
     params = jax.vmap(functools.partial(assemble_params, spec), in_axes=1)(positions)
     if config.fitness == "fused" and jax.default_backend() == "gpu":

@@ -45,10 +45,11 @@ def test_time_blocked_mean_square_equals_the_mean_over_all_steps(steps):
     def err(t_b, y_b):  # (B, 2, 3)
         return jnp.sin(t_b)[:, None, None] * jnp.arange(1.0, 4.0) - y_b[:, :, None]
 
-    got = fitness.time_blocked_mean_square(err, t, y, block=7)
     want = jnp.mean(err(t, y) ** 2, axis=0)
-    assert got.shape == (2, 3)
-    np.testing.assert_allclose(got, want, rtol=1e-6)
+    for barrier in (True, False):
+        got = fitness.time_blocked_mean_square(err, t, y, block=7, barrier=barrier)
+        assert got.shape == (2, 3)
+        np.testing.assert_allclose(got, want, rtol=1e-6)
 
 
 def test_training_joint_output_equals_the_closed_form():
