@@ -10,6 +10,10 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev,notebooks,peers]'
+	@# gaitkit (the recorded walks) compiles a C extension: without a compiler its
+	@# tests and notebook section say so and skip.
+	$(BIN)/python -m pip install -q -e '.[recordings]' \
+	  || echo "gaitkit did not install: the recorded-walk tests will be skipped"
 	@# Offscreen rendering of the biped needs EGL or OSMesa; install OSMesa if neither.
 	@$(BIN)/python -c "import ctypes.util as u, sys; sys.exit(not (u.find_library('EGL') or u.find_library('OSMesa')))" \
 	  || (command -v apt-get >/dev/null && apt-get install -y -q libosmesa6 >/dev/null) \

@@ -21,7 +21,8 @@ def run_to_target_config(
 ):
     """The ``TrainConfig`` of a time-to-target run: ``size`` particles a joint, the
     bias stage (10 iterations) then the neurons (up to ``max_iters``), chunks of 5,
-    stopping at :data:`TARGET` and never for a stall."""
+    stopping at :data:`TARGET` and never for a stall. The swarms start uniform in the
+    box (``init="random"``), as the peers' do."""
     # Joint targets at TARGET are a sufficient condition: the overall RMSE is their
     # quadratic mean.
     return tr.TrainConfig(
@@ -33,6 +34,7 @@ def run_to_target_config(
         fisher_samples=fisher_samples,
         chunk=5,
         ng_kernel=ng_kernel,
+        init="random",
     )
 
 
@@ -50,7 +52,8 @@ class GaitProblem(NamedTuple):
     period: float
 
     def init(self, config, size, key):
-        """A swarm of ``size`` particles a joint, drawn and scored."""
+        """A swarm of ``size`` particles a joint, all drawn uniformly (no harmonic
+        start, as the peers get none) and scored."""
         return tr._init_swarms(
             self.spec,
             tr._compiled_part(config),
@@ -61,6 +64,7 @@ class GaitProblem(NamedTuple):
             self.y,
             self.mask,
             self.has_edge,
+            jnp.full(self.bounds.lower.shape, jnp.nan),
         )
 
     def chunk(self, config, length, key, states, hp=None):
@@ -107,11 +111,12 @@ def flat_box(spec, bounds):
     return lower, upper
 
 
-def _evosax_setup(spec, t, y, box, size):
+def _evosax_setup(spec, t, y, box, size, first=None):
     """evosax's PSO (its default w, c1, c2) on the overall RMSE of the biped's Eq. 11
     outputs against ``y (T, J)``: a jitted ``start(key) -> state`` that draws ``size``
-    particles uniformly in ``box`` (``flat_box``) and scores them, and one
-    ask / evaluate / tell generation ``(state, key) -> (state, best)``."""
+    particles uniformly in ``box`` (``flat_box``), particle 0 at ``first`` if given
+    (a flat parameter vector), and scores them, and one ask / evaluate / tell
+    generation ``(state, key) -> (state, best)``."""
     from evosax.algorithms import PSO
 
     lower, upper = (jnp.asarray(x, jnp.float32) for x in box)
@@ -132,6 +137,8 @@ def _evosax_setup(spec, t, y, box, size):
     def start(key):
         k1, k2 = jax.random.split(key)
         pop = jax.random.uniform(k1, (size, lower.shape[0]), minval=lower, maxval=upper)
+        if first is not None:
+            pop = pop.at[0].set(jnp.asarray(first, pop.dtype))
         return es.init(k2, pop, fitness(pop), params)
 
     def generation(state, k):
@@ -143,11 +150,11 @@ def _evosax_setup(spec, t, y, box, size):
     return start, generation
 
 
-def evosax_pso(spec, t, y, box, size, length):
+def evosax_pso(spec, t, y, box, size, length, first=None):
     """evosax's PSO as its users would write it (:func:`_evosax_setup`): jitted
     ``start(key) -> state`` and ``chunk(state, key) -> (state, best (length,))``, which
     runs ``length`` generations in a ``lax.scan``."""
-    start, generation = _evosax_setup(spec, t, y, box, size)
+    start, generation = _evosax_setup(spec, t, y, box, size, first)
 
     @jax.jit
     def chunk(state, key):

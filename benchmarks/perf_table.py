@@ -31,6 +31,7 @@ SCRIPTS = {
     "time_to_target": "bench_time_to_target.py",
     "mjx": "bench_mjx.py",
     "walker": "eval_walker.py",
+    "real_gait": "bench_real_gait.py",
 }
 
 
@@ -232,10 +233,30 @@ def walker_rows():
     return out
 
 
+def real_gait_rows():
+    out = []
+    for card, path, data in _files("real_gait"):
+        for r in data["results"]:
+            out.append(
+                (
+                    f"fit of the recorded walk {r['recording']!r}, {r['method']}: "
+                    f"median (worst) of {data['seeds']} seeds",
+                    card,
+                    f"{data['particles']} particles, {data['generations']} iterations",
+                    f"{r['ratio_median']:.3f} ({r['ratio_worst']:.3f}) x the optimum",
+                    f"worst joint {r['worst_joint_ratio']:.3f} x its optimum",
+                    *_provenance("real_gait", data),
+                    path,
+                )
+            )
+    return out
+
+
 def table() -> str:
     rows = (
         throughput_rows()
         + generation_rows()
+        + real_gait_rows()
         + time_to_target_rows()
         + mjx_rows()
         + walker_rows()

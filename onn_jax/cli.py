@@ -152,17 +152,19 @@ def _compilation_cache() -> None:
     """Keep XLA's compiled programs on disk between runs (JAX's persistent
     compilation cache), so that a second run of the same settings starts in seconds
     instead of after the compile. ``JAX_COMPILATION_CACHE_DIR`` chooses the folder
-    (default ``~/.cache/onn_jax/xla``, at most 1 GB); ``ONN_JAX_CACHE=0`` turns it
-    off."""
+    (default ``~/.cache/onn_jax/xla``, capped at 1 GB; a folder given there keeps
+    JAX's own size setting); ``ONN_JAX_CACHE=0`` turns it off."""
     import jax
 
     if os.environ.get("ONN_JAX_CACHE", "1") == "0":
         return
-    if not jax.config.jax_compilation_cache_dir:
-        base = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
-        jax.config.update(
-            "jax_compilation_cache_dir", os.path.join(base, "onn_jax", "xla")
-        )
+    if jax.config.jax_compilation_cache_dir:
+        # A folder of the user's: its size policy is theirs too. JAX's size cap
+        # needs a time stamp beside every entry, which writers without the cap do
+        # not leave, so capping a shared folder would fail on their entries.
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
+    jax.config.update("jax_compilation_cache_dir", os.path.join(base, "onn_jax", "xla"))
     if jax.config.jax_compilation_cache_max_size == -1:
         jax.config.update("jax_compilation_cache_max_size", 2**30)
 
@@ -276,12 +278,59 @@ class _Signal(NamedTuple):
     data_period: float  # s: detected on the file's samples, or the built-in gait's
 
 
+def _neurons(text: str):
+    """``--neurons``: a positive integer or ``auto``."""
+    if text == "auto":
+        return text
+    return POSITIVE_INT(text)
+
+
+def _network_and_signal(args):
+    """The network of ``--preset`` and ``--neurons`` and the teaching signal on its
+    time step: ``(spec, signal, needed)``, ``needed (J,)`` the neurons each joint
+    needs with ``--neurons auto`` (else None)."""
+    from onn_jax.network import NetworkSpec
+
+    make = getattr(NetworkSpec, args.preset)
+    if args.neurons != "auto":
+        spec = make(neurons_per_joint=args.neurons)
+        return spec, _load_teaching_signal(args, spec), None
+    from onn_jax.sizing import sized_spec
+
+    spec = make()
+    signal = _load_teaching_signal(args, spec)
+    sized, needed = sized_spec(
+        spec, signal.t, signal.y, signal.period, tolerance=args.fit_tolerance,
+        max_neurons=args.max_neurons,
+    )  # fmt: skip
+    if sized.dt != spec.dt:  # a finer Euler step: the signal on its grid
+        signal = _load_teaching_signal(args, sized)
+    return sized, signal, needed
+
+
+def _say_network(spec, needed) -> str:
+    text = f"network: {spec.neurons_per_joint} O-neurons a joint"
+    if needed is not None:
+        text += (
+            f" (--neurons auto: the joints need {', '.join(map(str, needed))}; "
+            f"v1 up to {spec.v1_max:.3g} rad/s, dt {spec.dt:.4g} s)"
+        )
+    return text
+
+
 def _load_teaching_signal(args, spec) -> _Signal:
     """--trajectory (its period detected on its own samples, before resampling, or
     --period) or the built-in gait."""
     import numpy as np
 
-    from onn_jax.gaits import load_trajectory, nao_walk, resample, steady_cycles
+    from onn_jax.gaits import (
+        ensemble_cycle,
+        load_trajectory,
+        nao_walk,
+        resample,
+        steady_cycles,
+        trim_cycles,
+    )
 
     given = getattr(args, "period", None)
     if args.trajectory:
@@ -290,12 +339,19 @@ def _load_teaching_signal(args, spec) -> _Signal:
         if not os.path.exists(args.trajectory):
             raise ValueError(f"--trajectory: no such file {args.trajectory}")
         traj = load_trajectory(args.trajectory)  # its period, on its own samples
+        source = args.trajectory
+        ensemble = getattr(args, "ensemble", False)
+        if ensemble or getattr(args, "whole_cycles", False):  # the mean's are whole
+            cut = ensemble_cycle if ensemble else trim_cycles
+            traj = cut(traj, getattr(args, "period", None))
+            what = "the mean of its whole cycles" if ensemble else "whole cycles"
+            source = f"{source} ({what})"
         fine = resample(traj, spec.dt)
         signal = _Signal(
             fine.t,
             fine.values,
             traj.period,
-            args.trajectory,
+            source,
             "detected",
             traj.period_confidence,
             traj.period,
@@ -351,6 +407,7 @@ def _train_config(args, **more):
         sigma=args.sigma,
         fisher_samples=args.fisher_samples,
         ng_kernel=args.ng_kernel,
+        init=args.init,
         **more,
     )
 
@@ -434,13 +491,12 @@ def _train(args: argparse.Namespace) -> int:
 
     from onn_jax.figures import plot_fit, plot_learning_curve
     from onn_jax.fitness import harmonic_fit, harmonic_spectrum, overall_rmse
-    from onn_jax.network import NetworkSpec, closed_form
+    from onn_jax.network import closed_form
     from onn_jax.pso import PSOHyperparams
     from onn_jax.training import DEFAULT_C3, CheckpointError, train, validate_inputs
 
-    spec = getattr(NetworkSpec, args.preset)()
     with _output_directory(args.out) as out:
-        signal = _load_teaching_signal(args, spec)
+        spec, signal, needed = _network_and_signal(args)
         t, y, period, source = signal.t, signal.y, signal.period, signal.source
         config = _train_config(
             args,
@@ -480,6 +536,7 @@ def _train(args: argparse.Namespace) -> int:
         validate_inputs(spec, t, y, config, period)  # before the "compiling" line
         if not args.quiet:
             print(f"teaching signal: {source}, {len(t)} samples, {_say_period(signal)}")
+            print(_say_network(spec, needed))
         progress = _TrainProgress(config.stages, args.quiet)
         began = time.time()
         try:
@@ -554,6 +611,12 @@ def _train(args: argparse.Namespace) -> int:
             "versions": _versions(),
             "config": {
                 "preset": args.preset,
+                "neurons_per_joint": spec.neurons_per_joint,
+                "neurons_needed": None if needed is None else needed.tolist(),
+                "fit_tolerance_rad": args.fit_tolerance,
+                "v1_max": spec.v1_max,
+                "dt": spec.dt,
+                "init": args.init,
                 "trajectory": source,
                 "samples": len(t),
                 "period_s": period,
@@ -611,9 +674,9 @@ def _train(args: argparse.Namespace) -> int:
         worst = max(beyond, key=beyond.get)
         if beyond[worst] > 0.01:
             print(
-                f"  {100 * beyond[worst]:.1f}% of {worst}'s variance lies beyond "
-                f"{n} harmonics of the period, out of reach of {n} neurons a joint "
-                "(metrics.json: per_joint)"
+                f"  {100 * beyond[worst]:.1f}% of {worst}'s variance is not in "
+                f"harmonics 1-{n} of the period (higher harmonics, noise or drift), "
+                f"out of reach of {n} neurons a joint (metrics.json: per_joint)"
             )
         print(
             "wrote metrics.json, params.npz, history.csv, fit.png, learning_curve.png "
@@ -809,19 +872,18 @@ def _sweep(args: argparse.Namespace) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from onn_jax.network import NetworkSpec
     from onn_jax.pso import PSOHyperparams
     from onn_jax.training import sweep
 
-    spec = getattr(NetworkSpec, args.preset)()
     if args.seed + args.seeds > MAX_SEED:
         raise ValueError(f"--seed + --seeds must be at most {MAX_SEED}")
     with _output_directory(args.out) as out:
-        signal = _load_teaching_signal(args, spec)
+        spec, signal, needed = _network_and_signal(args)
         t, y, period, source = signal.t, signal.y, signal.period, signal.source
         config = _train_config(args)
         if not args.quiet:
             print(f"teaching signal: {source}, {len(t)} samples, {_say_period(signal)}")
+            print(_say_network(spec, needed))
         grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
         rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
         keys = jnp.stack([jax.random.key(args.seed + r[0]) for r in rows])
@@ -1070,6 +1132,46 @@ def _add_training_arguments(parser, *, out: str, particles: int, stages: str) ->
         type=POSITIVE_INT,
         default=2,
         help="cycles of the built-in gait to train on",
+    )
+    parser.add_argument(
+        "--whole-cycles",
+        action="store_true",
+        help="drop the --trajectory's partial first and last cycles, cut where "
+        "the largest fundamental passes phase zero (onn_jax.gaits.trim_cycles)",
+    )
+    parser.add_argument(
+        "--ensemble",
+        action="store_true",
+        help="train on the mean of the --trajectory's whole cycles, repeated twice "
+        "(onn_jax.gaits.ensemble_cycle; implies --whole-cycles)",
+    )
+    parser.add_argument(
+        "--neurons",
+        type=_neurons,
+        default=3,
+        metavar="N|auto",
+        help="O-neurons a joint, or auto: the fewest whose bias + N harmonics fit "
+        "meets --fit-tolerance on every joint (onn_jax.sizing)",
+    )
+    parser.add_argument(
+        "--fit-tolerance",
+        type=POSITIVE,
+        default=0.02,
+        metavar="RAD",
+        help="with --neurons auto: the harmonic fit's RMSE a joint must reach (rad)",
+    )
+    parser.add_argument(
+        "--max-neurons",
+        type=POSITIVE_INT,
+        default=8,
+        help="with --neurons auto: the most neurons a joint",
+    )
+    parser.add_argument(
+        "--init",
+        choices=("harmonic", "random"),
+        default="harmonic",
+        help="swarm start: one particle a joint at the least-squares harmonic fit "
+        "(harmonic), or all uniform in the box (random, as in the paper)",
     )
 
 

@@ -90,6 +90,11 @@ class TrainConfig:
         in the paper's Fig. 9), otherwise all search ``[0.5, N + 0.5] omega``; bands
         are capped at ``spec.v1_max``.
       harmonic_bands: see ``v1_range``.
+      init: ``"harmonic"`` (the default): particle 0 of each joint's swarm starts at
+        the least-squares bias + N harmonics fit of the period in use
+        (:func:`harmonic_start`), the rest uniform in the box; ``"random"``: all
+        uniform in the box (the paper's initialisation). Without a period (none
+        given and none detected) both are uniform.
       chunk: iterations per compiled chunk.
       fitness: ``"closed_form"`` (Eq. 11) or ``"simulate"`` (Euler steps of Eq. 1-3;
         the sample times must lie on the grid ``k spec.dt``). ``"fused"`` is
@@ -126,6 +131,7 @@ class TrainConfig:
     num_episodes: int = 64
     v1_range: tuple[float, float] | None = None
     harmonic_bands: bool = True
+    init: str = "harmonic"
     chunk: int = 20
     trust_region: float | None = 0.05
     fitness: str = "closed_form"
@@ -144,6 +150,8 @@ class TrainConfig:
             raise ValueError(
                 f"estimator must be 'exact', 'enac' or 'none', got {self.estimator!r}"
             )
+        if self.init not in ("harmonic", "random"):
+            raise ValueError(f"init must be 'harmonic' or 'random', got {self.init!r}")
         if self.fitness not in ("closed_form", "simulate", "fused"):
             raise ValueError(
                 "fitness must be 'closed_form', 'simulate' or 'fused', got "
@@ -237,10 +245,7 @@ def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
     if config.v1_range is not None:
         bands = [tuple(config.v1_range)] * n
     else:
-        if period is None:
-            from onn_jax.gaits.files import detect_period
-
-            period, _ = detect_period(t, y)
+        period = _period_in_use(t, y, period)
         if period is None:
             bands = [(1.0, spec.v1_max)] * n
         else:
@@ -257,6 +262,46 @@ def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
                 f"spec.v1_max = {spec.v1_max} is too low for this trajectory's period"
             )
     return bands
+
+
+def _period_in_use(t, y, period):
+    """``period``, or the one detected in ``y (T, J)`` (None if it is not periodic)."""
+    if period is None:
+        from onn_jax.gaits.files import detect_period
+
+        period, _ = detect_period(t, y)
+    return period
+
+
+def harmonic_start(spec: NetworkSpec, t, y_teach, period, bounds: Bounds) -> np.ndarray:
+    """Each joint's least-squares fit as a particle ``(J, 3 N + 2)``, inside ``bounds``.
+
+    The fit is ``y_j(t) ~= c_j + sum_h a_jh cos(h omega t) + b_jh sin(h omega t)``,
+    ``h = 1..N``, ``omega = 2 pi / period`` (:func:`onn_jax.fitness.harmonic_design`);
+    since ``a cos x + b sin x = A sin(x + phi)`` with ``A = hypot(a, b)`` and ``phi =
+    atan2(a, b)``, and Eq. 11's neuron is ``w O(1, v1 t + v2) ~= w sin(v1 t + v2)``,
+    neuron ``k`` starts at ``w = A_{k+1}``, ``v1 = (k + 1) omega``, ``v2 = phi_{k+1}``,
+    the bias at ``c_j`` and the phase shift ``d`` at 0; each is then clipped (or, for
+    the phases, wrapped) into its box. The O-function is within 2% of the sine, so
+    this is a start near the optimum, not the optimum; training refines it.
+    """
+    from onn_jax.fitness import harmonic_design
+
+    n = spec.neurons_per_joint
+    t = np.asarray(t, np.float64)
+    design = harmonic_design(t, period, n)
+    coef, *_ = np.linalg.lstsq(design, np.asarray(y_teach, np.float64), rcond=None)
+    a, b = coef[1::2].T, coef[2::2].T  # (J, N): cos and sin coefficients
+    omega = 2 * math.pi / period * np.arange(1, n + 1)
+    neurons = np.stack(
+        [np.hypot(a, b), np.broadcast_to(omega, a.shape), np.arctan2(a, b)], axis=-1
+    )
+    start = np.concatenate(
+        [neurons.reshape(len(a), 3 * n), coef[:1].T, np.zeros((len(a), 1))], axis=1
+    )
+    lower, upper, mode = (np.asarray(x) for x in bounds)
+    wrapped = lower + np.mod(start - lower, upper - lower)
+    return np.where(mode == PERIODIC, wrapped, np.clip(start, lower, upper))
 
 
 # The fitnesses that integrate Eq. 1-3 on the grid k spec.dt (the others: closed form).
@@ -510,13 +555,20 @@ def _loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _init_swarms(spec, config, num_particles, key, bounds, t, y, mask, has_edge):
+def _init_swarms(
+    spec, config, num_particles, key, bounds, t, y, mask, has_edge, start
+):  # fmt: skip
+    """Every joint's swarm drawn in its box, particle 0 at ``start (J, 3 N + 2)``
+    where that is not NaN (:func:`harmonic_start`), and scored."""
+
     def place(k, bnd, m):
         return swarm_draw(k, num_particles, bnd, m)
 
     # Draw every joint's swarm, then score all joints together.
     keys = jax.random.split(key, spec.num_joints)
     position, velocity = jax.vmap(place)(keys, bounds, mask)
+    first = jnp.where(jnp.isnan(start), position[:, 0], start.astype(position.dtype))
+    position = position.at[:, 0].set(first)
     fitness = _swarm_fitness(spec, config, t, y, has_edge, position)
     return jax.vmap(lambda p, v, f: swarm_from_positions(p, v, lambda _: f))(
         position, velocity, fitness
@@ -821,7 +873,8 @@ def train(
         params, per_joint, run = _train_program(spec, config, key, *inputs)
         return _result(params, per_joint, *run, time.perf_counter() - start)
     # One transfer for the four, not a dispatch each.
-    bounds, t_j, y_j, has_edge = jax.device_put(_prepare(spec, config, t, y, period))
+    host = jax.device_put(_prepare(spec, config, t, y, period))
+    bounds, t_j, y_j, has_edge, start_j = host
     fingerprint = None
     if checkpoint is not None:
         fingerprint = _fingerprint(spec, config, hp, t, y, bounds, key)
@@ -829,7 +882,8 @@ def train(
         progress = load_checkpoint(checkpoint, fingerprint)
     else:
         key, k_init = jax.random.split(key)
-        dynamic = (k_init, bounds, t_j, y_j, _first_mask(spec, config), has_edge)
+        first = _first_mask(spec, config)
+        dynamic = (k_init, bounds, t_j, y_j, first, has_edge, start_j)
         draw = compile_checked(
             _init_swarms,
             (spec, _compiled_part(config), config.num_particles),
@@ -878,11 +932,16 @@ def train(
 def _prepare(spec, config, t, y, period):
     """:func:`train`'s host work before its loop, from the validated ``t (T,)`` and
     ``y (T, J)``, all NumPy: the search box (:func:`joint_bounds` of the harmonic
-    fits' bands) and, as float32, ``t``, ``y`` and which joints have an incoming
-    edge ``(J,)``."""
+    fits' bands) and, as float32, ``t``, ``y``, which joints have an incoming edge
+    ``(J,)`` and the start of each swarm's particle 0 ``(J, 3 N + 2)``
+    (:func:`harmonic_start`; NaN where it is drawn like the others)."""
+    period = _period_in_use(t, y, period)
     bounds = _box(spec, y, frequency_bands(spec, config, t, y, period))
     has_edge = (np.asarray(spec.incoming_edge()) >= 0).astype(np.float32)
-    return bounds, t.astype(np.float32), y.astype(np.float32), has_edge
+    start = np.full(bounds.lower.shape, np.nan, np.float32)  # NaN rows: drawn
+    if config.init == "harmonic" and period is not None:
+        start = harmonic_start(spec, t, y, period, bounds).astype(np.float32)
+    return bounds, t.astype(np.float32), y.astype(np.float32), has_edge, start
 
 
 def _pack(tree):
@@ -974,10 +1033,10 @@ def _train_jit(
     float32 buffer: the per-joint RMSE ``(J,)``, the history ``(capacity, J)``, and
     the iterations ``(1,)`` and history's stages ``(capacity,)`` as int32 bits
     (:func:`_program_out`: one read back, not four)."""
-    hp, bounds, t, y, first_mask, arrays, has_edge = _unpack(layout, buffers)
+    hp, bounds, t, y, first_mask, arrays, has_edge, start = _unpack(layout, buffers)
     key, k_init = jax.random.split(key)
     states = _init_swarms(
-        spec, config, num_particles, k_init, bounds, t, y, first_mask, has_edge
+        spec, config, num_particles, k_init, bounds, t, y, first_mask, has_edge, start
     )
     out = _run_stages(
         spec, config, chunk, capacity, key, states, hp, bounds, t, y, *arrays,
@@ -1003,9 +1062,9 @@ def _program_args(spec, config, hp, host):
     :func:`_prepare`'s ``host`` arrays: ``(stages, static, layout, buffers)``, the
     host arrays packed in two buffers (:func:`_pack`)."""
     stages, static, arrays = _loop_args(spec, config)
-    bounds, t, y, has_edge = host
+    bounds, t, y, has_edge, start = host
     layout, buffers = _pack(
-        (hp, bounds, t, y, _first_mask(spec, config), arrays, has_edge)
+        (hp, bounds, t, y, _first_mask(spec, config), arrays, has_edge, start)
     )
     return stages, static, layout, buffers
 
@@ -1175,12 +1234,13 @@ class SweepResult(NamedTuple):
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _sweep_jit(spec, config, keys, hps, bounds, t, y, masks, has_edge):
+def _sweep_jit(spec, config, keys, hps, bounds, t, y, masks, has_edge, start):
     def one(key, hp):
         key, k_init = jax.random.split(key)
         states = _init_swarms(
-            spec, config, config.num_particles, k_init, bounds, t, y, masks[0], has_edge
-        )
+            spec, config, config.num_particles, k_init, bounds, t, y, masks[0],
+            has_edge, start,
+        )  # fmt: skip
         hist = []
         for (_, budget), mask in zip(config.stages, masks, strict=True):
             states = states._replace(velocity=jnp.zeros_like(states.velocity))
@@ -1227,10 +1287,10 @@ def sweep(
     hps = _loop_hyperparams(config, hps)
     masks = tuple(_stage_mask(spec, name) for name, _ in config.stages)
     # One transfer for the box, the data and the masks, as train's host loop does.
-    (bounds, t_j, y_j, has_edge), masks = jax.device_put(
+    (bounds, t_j, y_j, has_edge, start), masks = jax.device_put(
         (_prepare(spec, config, t, y, period), masks)
     )
-    dynamic = (keys, hps, bounds, t_j, y_j, masks, has_edge)
+    dynamic = (keys, hps, bounds, t_j, y_j, masks, has_edge, start)
     program = compile_checked(
         _sweep_jit,
         (spec, config),

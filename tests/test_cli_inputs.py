@@ -30,6 +30,7 @@ def _cases(tmp):
         for tk in t
     )
     degrees_as_rad = _csv(tmp / "deg.csv", f"# units=rad\n{header}\n{rows}\n")
+    sines = _csv(tmp / "sines.csv", f"# units=deg\n{header}\n{rows}\n")  # 2 cycles
     header_only = _csv(tmp / "header.csv", f"# units=rad\n{header}\n")
     one_row = _csv(tmp / "one.csv", f"# units=rad\n{header}\n0,0,0,0,0,0,0\n")
     no_time = ",".join(header.split(",")[1:])
@@ -85,6 +86,15 @@ def _cases(tmp):
         ([*train, "--stages", "neurons"], 2, "--stages: items are NAME:ITERATIONS"),
         ([*train, "--fisher-samples", "5"], 2, "fisher_samples = 5 needs"),
         ([*train, "--estimator", "sgd"], 2, "invalid choice: 'sgd'"),
+        ([*train, "--neurons", "0"], 2, "--neurons: must be >= 1"),
+        ([*train, "--neurons", "many"], 2, "--neurons: expected an integer"),
+        ([*train, "--fit-tolerance", "0"], 2, "--fit-tolerance: must be > 0"),
+        ([*train, "--init", "lsq"], 2, "invalid choice: 'lsq'"),
+        (
+            [*train, "--trajectory", sines, "--whole-cycles"],
+            2,
+            "at most half the record",
+        ),
         (["rollout", "--params", str(tmp), "--out", out], 2, "is a directory"),
         (
             ["rollout", "--params", degrees_as_rad, "--out", out],

@@ -131,3 +131,21 @@ def test_harmonic_reach_marks_patterns_beyond_three_harmonics():
     batch = pattern_batch([three, four])
     np.testing.assert_array_equal(harmonic_reach(batch, 3, 0.1), [True, False])
     np.testing.assert_array_equal(harmonic_reach(batch, 4, 0.1), [True, True])
+
+
+def test_each_row_states_its_parameters_and_the_auto_row_its_size(result, patterns):
+    """Parameters a pattern: 3 N + 1 for the ONNs and evosax (w, v1, v2 a neuron and
+    the bias), 3 N for PCPG, 2 N + 1 + kernels for CDS-ODS; the auto-sized network
+    has as many neurons as the patterns' harmonics need (the suite's random patterns
+    have up to 4)."""
+    from onn_jax.experiments.compare import pattern_batch, sized_neurons
+
+    rows = summary(result)
+    n = TINY.num_oscillators
+    assert rows["onn_ngpso"]["parameters"] == rows["evosax_pso"]["parameters"]
+    assert rows["onn_ngpso"]["parameters"] == 3 * n + 1
+    assert rows["pcpg"]["parameters"] == 3 * n
+    assert rows["cds_ods"]["parameters"] == 2 * n + 1 + TINY.cds_ods.num_kernels
+    auto = sized_neurons(pattern_batch(patterns), TINY)
+    assert 1 <= auto <= 4
+    assert rows["onn_ngpso_auto"]["parameters"] == 3 * auto + 1

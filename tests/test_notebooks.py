@@ -58,6 +58,8 @@ def test_notebook_runs_at_small_size_and_draws_its_figures(path, monkeypatch):
     monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's own: inline
     nb = nbformat.read(path, as_version=4)
     code = [c for c in nb.cells if c.cell_type == "code"]
+    if any("recorded_walk" in c.source for c in code):
+        pytest.importorskip("gaitkit", reason="the recorded walk needs gaitkit")
     for cell in code:
         if any(d in cell.source for d in DRAWS):
             assert "figure" in cell.metadata.get("tags", []), cell.source[:200]

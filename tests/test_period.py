@@ -18,36 +18,7 @@ from onn_jax.gaits import (
     save_trajectory,
 )
 from onn_jax.gaits.period import estimate_period
-
-
-def gait_like(rate, period, cycles, seed, *, jitter=0.0, noise=0.01, harmonics=8):
-    """Six joints, three a leg, the right leg half a period behind the left: up to
-    ``harmonics`` harmonics and a sharp heel-strike bump a cycle, a random start
-    phase and a partial last cycle; each cycle's duration ``period (1 + jitter z)``.
-    Returns ``(t, y, mean period)``, the mean being the record's time over its
-    number of cycles."""
-    rng = np.random.default_rng(seed)
-    n = int(cycles * period * rate)
-    t = np.arange(n) / rate
-    durations = period * (1 + jitter * rng.standard_normal(int(cycles) + 3))
-    edges = np.concatenate([[0.0], np.cumsum(durations)]) - rng.uniform(0, period)
-    k = np.searchsorted(edges, t, side="right") - 1
-    phase = 2 * np.pi * (k + (t - edges[k]) / durations[k])  # continuous, per cycle
-    amps = rng.uniform(0.2, 1.0, (3, harmonics)) / np.arange(1, harmonics + 1)
-    offsets = rng.uniform(0, 2 * np.pi, (3, harmonics))
-    cols = []
-    for shift in (0.0, np.pi):
-        for j in range(3):
-            ph = phase + shift
-            h = np.arange(1, harmonics + 1)[:, None]
-            y = (amps[j][:, None] * np.sin(h * ph + offsets[j][:, None])).sum(0)
-            y = y + 0.5 * np.exp(-((np.mod(ph, 2 * np.pi) - 1.0) ** 2) / 0.0128)
-            cols.append(0.3 * y)
-    y = np.stack(cols, 1)
-    y = y + noise * np.ptp(y, axis=0) * rng.standard_normal(y.shape)
-    mean = (t[-1] - t[0]) * 2 * np.pi / (phase[-1] - phase[0])
-    return t, y, mean
-
+from onn_jax.gaits.synthetic import gait_like
 
 RATES = (50, 60, 100, 120, 200, 250)
 

@@ -80,12 +80,15 @@ def sum_of_sines():
 def test_natural_gradient_term_reaches_the_target_in_fewer_iterations():
     spec, t, y = sum_of_sines()
     budget = 200
+    # From uniform starts: the harmonic fit of this sum of sines is within the O-
+    # function's 2% of the target already, and the test is of the optimiser.
     config = dict(
         num_particles=32,
         stages=(("all", budget),),
         target_rmse=2e-3,
         chunk=10,
         patience=budget,
+        init="random",
     )
     # "sampled": the exact estimator from 24 of the 200 steps (fisher_samples).
     fields = {
@@ -153,8 +156,9 @@ def test_simulated_fitness_equals_the_closed_form_and_trains(walk):
     training through it improves the network as the closed form does."""
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
+    # Uniform starts: from the harmonic fit there would be little left to improve.
     small = TrainConfig(
-        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
+        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10, init="random"
     )
     a = train(jax.random.key(3), spec, t, y, small, period=period)
     b = train(
@@ -295,7 +299,10 @@ def test_fused_natural_gradient_kernel_in_a_sweep_batches_over_runs(walk, monkey
 
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
-    config = TrainConfig(num_particles=16, stages=(("neurons", 3),), fisher_samples=12)
+    # Uniform starts, so that three iterations move the runs' bests apart.
+    config = TrainConfig(
+        num_particles=16, stages=(("neurons", 3),), fisher_samples=12, init="random"
+    )
     keys = jnp.stack([jax.random.key(0), jax.random.key(1)])
     inertia, c3 = np.array([0.7, 0.5], np.float32), np.array([0.5, 1.0], np.float32)
     calls = _interpreted_on_a_gpu(monkeypatch, "joint_natural_gradient_fused")
@@ -501,6 +508,7 @@ def test_the_compiled_stage_loop_takes_the_host_loops_steps(walk):
         patience=4,
         stall_tol=2e-3,
         target_rmse=0.12,
+        init="random",  # the harmonic start would meet the target at once
     )
     calls = []
     device = train(jax.random.key(5), spec, t, y, config, period=period)

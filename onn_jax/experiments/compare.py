@@ -5,9 +5,15 @@ every pattern of a :class:`PatternBatch` from one seed, reports its training err
 after every epoch, is frozen, runs on, and reports its testing error.
 
 - ``onn_ngpso``: an O-neuron network of ``N`` neurons a pattern trained by NG-PSO
-  (exact natural gradient, :func:`onn_jax.train`); ``onn_pso`` the same with
-  ``c3 = 0`` (plain PSO); ``onn_ng`` natural gradient only (``w = c1 = c2 = 0``,
-  ``c3 = 1``: every particle takes Gauss-Newton steps on its own).
+  (exact natural gradient, :func:`onn_jax.train`) from swarms drawn uniformly in
+  their boxes, as in the paper; ``onn_pso`` the same with ``c3 = 0`` (plain PSO);
+  ``onn_ng`` natural gradient only (``w = c1 = c2 = 0``, ``c3 = 1``: every particle
+  takes Gauss-Newton steps on its own).
+- ``onn_ngpso_lsq``: ``onn_ngpso`` with the library's default start, particle 0 of
+  each swarm at the least-squares harmonic fit (``TrainConfig(init="harmonic")``);
+  ``onn_ngpso_auto`` the same with the neurons a pattern chosen from the data
+  (:func:`onn_jax.sizing.neurons_needed` with a tolerance of half the acceptable
+  error; the network takes the largest count), so it has more parameters.
 - ``evosax_pso``: evosax's PSO with its defaults on the same fitness and box.
 - ``pcpg``: adaptive Hopf oscillators (:mod:`onn_jax.baselines.pcpg`).
 - ``cds_ods``: adaptive-frequency pool and rhythmic DMP
@@ -59,7 +65,16 @@ from onn_jax.baselines.cds_ods import CDSODSConfig, cds_ods_init, cds_ods_learn
 from onn_jax.baselines.online import PeriodicTable, periodic_table, teach
 from onn_jax.baselines.pcpg import PCPGConfig, pcpg_init, pcpg_learn
 
-METHODS = ("onn_ngpso", "onn_pso", "onn_ng", "evosax_pso", "pcpg", "cds_ods")
+METHODS = (
+    "onn_ngpso",
+    "onn_pso",
+    "onn_ng",
+    "onn_ngpso_lsq",
+    "onn_ngpso_auto",
+    "evosax_pso",
+    "pcpg",
+    "cds_ods",
+)
 
 # The paper's Table II (its units; epochs for the time).
 PAPER_TABLE = {
@@ -169,11 +184,13 @@ def pattern_batch(patterns) -> PatternBatch:
 
 class LearnerRun(NamedTuple):
     """One seed of one learner: training error after every epoch ``(P, E)``, testing
-    error ``(P,)`` (the pattern's unit) and the wall time (s) of the call."""
+    error ``(P,)`` (the pattern's unit), the wall time (s) of the call and the
+    parameters it learns a pattern (0: not stated)."""
 
     curve: np.ndarray
     test_error: np.ndarray
     wall_time: float
+    num_params: int = 0
 
 
 def initial_frequencies(key, num_patterns: int, n: int, period) -> jnp.ndarray:
@@ -217,7 +234,11 @@ def _online(config: CompareConfig, method: str, key, batch: PatternBatch):
     start = time.perf_counter()
     curve, test = _online_batch(config, method, batch.table, omega0)
     curve, test = np.asarray(curve), np.asarray(test)
-    return LearnerRun(curve, test, time.perf_counter() - start)
+    n = config.num_oscillators
+    # PCPG: omega, alpha and phi a oscillator (phi_0 fixed) and the offset; CDS-ODS:
+    # omega and alpha a pool oscillator, the offset and the DMP's kernel weights.
+    learned = 3 * n if method == "pcpg" else 2 * n + 1 + config.cds_ods.num_kernels
+    return LearnerRun(curve, test, time.perf_counter() - start, learned)
 
 
 def learn_pcpg(key, batch: PatternBatch, config: CompareConfig) -> LearnerRun:
@@ -241,28 +262,40 @@ def _normalised_record(batch: PatternBatch, config: CompareConfig, cycles, start
     return tau.astype(np.float32), np.asarray(y).T
 
 
-def _onn_spec(num_patterns: int, config: CompareConfig):
+def _onn_spec(num_patterns: int, config: CompareConfig, neurons: int | None = None):
     from onn_jax.network import NetworkSpec
 
     # In periods the bands reach (N + 1.5) 2 pi; dt only bounds Euler's stability
     # check here (the fitness is the closed form).
-    v1_max = (config.num_oscillators + 2) * 2 * math.pi
+    neurons = config.num_oscillators if neurons is None else neurons
+    v1_max = (neurons + 2) * 2 * math.pi
     return NetworkSpec(
         num_joints=num_patterns,
-        neurons_per_joint=config.num_oscillators,
+        neurons_per_joint=neurons,
         dt=0.1 / (0.2 * v1_max**2),
         v1_max=v1_max,
     )
 
 
-def _learn_onn(estimator: str, hp_kind: str):
+def sized_neurons(batch: PatternBatch, config: CompareConfig) -> int:
+    """The neurons ``onn_ngpso_auto`` gives every pattern: the largest of the
+    patterns' :func:`onn_jax.sizing.neurons_needed`, each with a tolerance of half
+    its acceptable error (the other half is left to training)."""
+    from onn_jax.sizing import neurons_needed
+
+    tau, y = _normalised_record(batch, config, config.train_cycles)
+    tolerance = 0.5 * config.rel_threshold * batch.amplitude
+    return int(neurons_needed(tau, y, 1.0, tolerance=tolerance).max())
+
+
+def _learn_onn(estimator: str, hp_kind: str, init: str = "random", auto=False):
     def learner(key, batch: PatternBatch, config: CompareConfig) -> LearnerRun:
         from onn_jax.network import closed_form
         from onn_jax.pso import PSOHyperparams
         from onn_jax.training import TrainConfig, train
 
         n_pat = batch.amplitude.shape[0]
-        spec = _onn_spec(n_pat, config)
+        spec = _onn_spec(n_pat, config, sized_neurons(batch, config) if auto else None)
         tau, y = _normalised_record(batch, config, config.train_cycles)
         cfg = TrainConfig(
             num_particles=config.num_particles,
@@ -273,6 +306,7 @@ def _learn_onn(estimator: str, hp_kind: str):
             estimator=estimator,
             patience=10**9,
             chunk=50,
+            init=init,
         )
         hp = None
         if hp_kind == "ng_only":
@@ -285,7 +319,8 @@ def _learn_onn(estimator: str, hp_kind: str):
         out = np.asarray(closed_form(spec, res.params, jnp.asarray(tau_test)))
         test = np.sqrt(np.mean((out - y_test) ** 2, axis=0))
         curve = np.asarray(res.history).T  # (P, E)
-        return LearnerRun(curve, test, time.perf_counter() - start)
+        learned = 3 * spec.neurons_per_joint + 1  # w, v1, v2 a neuron and the bias
+        return LearnerRun(curve, test, time.perf_counter() - start, learned)
 
     return learner
 
@@ -293,6 +328,8 @@ def _learn_onn(estimator: str, hp_kind: str):
 learn_onn_ngpso = _learn_onn("exact", "constriction")
 learn_onn_pso = _learn_onn("none", "constriction")
 learn_onn_ng = _learn_onn("exact", "ng_only")
+learn_onn_ngpso_lsq = _learn_onn("exact", "constriction", init="harmonic")
+learn_onn_ngpso_auto = _learn_onn("exact", "constriction", init="harmonic", auto=True)
 
 
 @functools.lru_cache(maxsize=8)
@@ -361,13 +398,16 @@ def learn_evosax_pso(key, batch: PatternBatch, config: CompareConfig) -> Learner
         jnp.asarray(tau_test),
         jnp.asarray(y_test.T),
     )
-    return LearnerRun(np.asarray(curve), np.asarray(test), time.perf_counter() - start)
+    wall = time.perf_counter() - start
+    return LearnerRun(np.asarray(curve), np.asarray(test), wall, dim)
 
 
 LEARNERS: dict[str, Callable] = {
     "onn_ngpso": learn_onn_ngpso,
     "onn_pso": learn_onn_pso,
     "onn_ng": learn_onn_ng,
+    "onn_ngpso_lsq": learn_onn_ngpso_lsq,
+    "onn_ngpso_auto": learn_onn_ngpso_auto,
     "evosax_pso": learn_evosax_pso,
     "pcpg": learn_pcpg,
     "cds_ods": learn_cds_ods,
@@ -377,6 +417,8 @@ EPOCH_UNIT = {
     "onn_ngpso": "swarm iteration",
     "onn_pso": "swarm iteration",
     "onn_ng": "swarm iteration",
+    "onn_ngpso_lsq": "swarm iteration",
+    "onn_ngpso_auto": "swarm iteration",
     "evosax_pso": "swarm iteration",
     "pcpg": "period presented",
     "cds_ods": "period presented",
@@ -449,7 +491,10 @@ def summary(result: Comparison, per_run: dict | None = None) -> dict:
     per_run = _criteria_per_seed(result) if per_run is None else per_run
     rows = {}
     for method, per_seed in per_run.items():
-        row = {"epoch": EPOCH_UNIT[method]}
+        row = {
+            "epoch": EPOCH_UNIT[method],
+            "parameters": max(r.num_params for r in result.runs[method]),
+        }
         for name in (
             "convergence_time",
             "convergence_rate",
@@ -500,10 +545,12 @@ def _fmt(cell, scale=1.0, digits=3, pct=False):
 
 
 def markdown_table(
-    rows: dict, config: CompareConfig, num_patterns: int, reach: float | None = None
-) -> str:
+    rows: dict, config: CompareConfig, num_patterns: int, reach: float | None = None,
+    auto: tuple[int, float] | None = None,
+) -> str:  # fmt: skip
     """Table II's layout, ours then the paper's. ``reach``: the share of patterns
-    within reach of a bias plus ``num_oscillators`` harmonics."""
+    within reach of a bias plus ``num_oscillators`` harmonics; ``auto``: the neurons
+    of ``onn_ngpso_auto`` and the share within reach of as many harmonics."""
     lines = [
         f"{num_patterns} patterns x {config.seeds} seeds; acceptable error "
         f"{config.rel_threshold:g} x amplitude; mean ± std across seeds.",
@@ -513,9 +560,18 @@ def markdown_table(
             f"A least-squares bias + {config.num_oscillators} harmonics is within the "
             f"acceptable error on {reach:.0%} of the patterns."
         )
+    if auto is not None:
+        lines.append(
+            f"onn_ngpso_auto has {auto[0]} neurons a pattern, chosen from the data; "
+            f"a bias + {auto[0]} harmonics is within the acceptable error on "
+            f"{auto[1]:.0%} of the patterns. The ONN rows but the last two start "
+            "uniformly in their boxes, as in the paper; the last two start one "
+            "particle at the least-squares harmonic fit."
+        )
     lines += [
         "",
-        "| method | epoch | convergence time (epochs) | convergence rate | "
+        "| method | parameters a pattern | epoch | convergence time (epochs) | "
+        "convergence rate | "
         "average training error (rad) | testing error (rad) | "
         "testing error / amplitude | "
         + (
@@ -523,11 +579,12 @@ def markdown_table(
             if config.seeds > 1
             else "wall time, compile included (s) |"
         ),
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for method, row in rows.items():
         lines.append(
-            f"| {method} | {row['epoch']} | {_fmt(row['convergence_time'])} | "
+            f"| {method} | {row.get('parameters') or 'n/a'} | {row['epoch']} | "
+            f"{_fmt(row['convergence_time'])} | "
             f"{_fmt(row['convergence_rate'], 100, pct=True)} | "
             f"{_fmt(row['training_error'])} | {_fmt(row['testing_error'])} | "
             f"{_fmt(row['testing_error_rel'])} | {_fmt(row['wall_time_s'])} |"
@@ -557,10 +614,17 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
     rows = summary(result, per_run)
     batch, config = result.batch, result.config
     reach = harmonic_reach(batch, config.num_oscillators, config.rel_threshold)
+    auto = None
+    if "onn_ngpso_auto" in rows:
+        n_auto = sized_neurons(batch, config)
+        share = harmonic_reach(batch, n_auto, config.rel_threshold).mean()
+        auto = (n_auto, float(share))
     with open(os.path.join(out, "table.md"), "w") as f:
         if command:
             f.write(f"Command: `{command}`\n\n")
-        f.write(markdown_table(rows, config, len(batch.names), float(reach.mean())))
+        f.write(
+            markdown_table(rows, config, len(batch.names), float(reach.mean()), auto)
+        )
     payload = {
         "command": command,
         "config": dataclasses.asdict(config),

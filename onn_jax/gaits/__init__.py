@@ -1,5 +1,6 @@
 """Reference walking trajectories: a NAO-sized preview-control gait, files, patterns."""
 
+from onn_jax.gaits.cycles import cycle_starts, ensemble_cycle, trim_cycles
 from onn_jax.gaits.files import (
     Trajectory,
     TrajectoryError,
@@ -12,9 +13,11 @@ from onn_jax.gaits.files import (
 )
 from onn_jax.gaits.ik import GaitLimitError, ReachError, sagittal_fk, sagittal_ik
 from onn_jax.gaits.patterns import Pattern, pattern_suite
+from onn_jax.gaits.recorded import RECORDINGS, recorded_walk
 from onn_jax.gaits.walk import Gait, JointLimitError, nao_walk, steady_cycles
 
 __all__ = [
+    "RECORDINGS",
     "Gait",
     "GaitLimitError",
     "JointLimitError",
@@ -23,14 +26,18 @@ __all__ = [
     "Trajectory",
     "TrajectoryError",
     "TrajectoryWarning",
+    "cycle_starts",
     "detect_period",
+    "ensemble_cycle",
     "load_trajectory",
     "nao_walk",
     "pattern_suite",
+    "recorded_walk",
     "resample",
     "sagittal_fk",
     "sagittal_ik",
     "save_trajectory",
     "steady_cycles",
+    "trim_cycles",
     "validate_trajectory",
 ]

@@ -33,7 +33,16 @@ t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
 mask = jnp.asarray(tr._stage_mask(spec, "neurons"))
 has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
 states = tr._init_swarms(
-    spec, config, 8, jax.random.key(1), bounds, t32, y32, mask, has
+    spec,
+    config,
+    8,
+    jax.random.key(1),
+    bounds,
+    t32,
+    y32,
+    mask,
+    has,
+    jnp.full(bounds.lower.shape, jnp.nan),
 )
 states = tr.shard_swarms(states)
 hp = tr.PSOHyperparams(c3=10.0)
