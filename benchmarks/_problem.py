@@ -111,18 +111,22 @@ def flat_box(spec, bounds):
     return lower, upper
 
 
-def _evosax_setup(spec, t, y, box, size, first=None):
+def _evosax_setup(spec, t, y, box, size, first=None, clip=False):
     """evosax's PSO (its default w, c1, c2) on the overall RMSE of the biped's Eq. 11
     outputs against ``y (T, J)``: a jitted ``start(key) -> state`` that draws ``size``
     particles uniformly in ``box`` (``flat_box``), particle 0 at ``first`` if given
     (a flat parameter vector), and scores them, and one ask / evaluate / tell
-    generation ``(state, key) -> (state, best)``."""
+    generation ``(state, key) -> (state, best)``. evosax's PSO does not bound its
+    particles; with ``clip`` a particle outside the box is scored where it is clipped
+    to, as a user would bound an unconstrained strategy."""
     from evosax.algorithms import PSO
 
     lower, upper = (jnp.asarray(x, jnp.float32) for x in box)
     t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
 
     def fitness(pop):
+        if clip:
+            pop = jnp.clip(pop, lower, upper)
         out = jax.vmap(
             lambda th: oj.network._closed_form_single(
                 spec, oj.unravel_params(spec, th), t32
@@ -150,11 +154,11 @@ def _evosax_setup(spec, t, y, box, size, first=None):
     return start, generation
 
 
-def evosax_pso(spec, t, y, box, size, length, first=None):
+def evosax_pso(spec, t, y, box, size, length, first=None, clip=False):
     """evosax's PSO as its users would write it (:func:`_evosax_setup`): jitted
     ``start(key) -> state`` and ``chunk(state, key) -> (state, best (length,))``, which
     runs ``length`` generations in a ``lax.scan``."""
-    start, generation = _evosax_setup(spec, t, y, box, size, first)
+    start, generation = _evosax_setup(spec, t, y, box, size, first, clip)
 
     @jax.jit
     def chunk(state, key):

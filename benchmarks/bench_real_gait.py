@@ -16,7 +16,8 @@ and the iterations (and seconds, pro rata) to 1.10 times the optimum:
 - ``evosax_pso`` and ``pyswarms_gbest``: one swarm of 64 over the whole network, each
   package's own PSO and defaults, 340 generations (as many network evaluations as
   ``onn_jax``'s 340 iterations of 64 particles a joint), in the same box: the same
-  period prior. ``*_start`` also places particle 0 at the same harmonic fit.
+  period prior (PySwarms clamps to it; evosax's particles are scored where they are
+  clipped to). ``*_start`` also places particle 0 at the same harmonic fit.
 
 Times: each method's first call (compile and run) apart from the median of the
 later seeds' calls. JSON into ``results/real_gait_<backend>_<device>.json``.
@@ -93,7 +94,7 @@ def run_onn(spec, t, y, period, seed, config):
 
 @functools.lru_cache(maxsize=4)
 def _evosax_program(spec, t, y, box, first):
-    return evosax_pso(spec, t, y, box, PARTICLES, GENERATIONS, first)
+    return evosax_pso(spec, t, y, box, PARTICLES, GENERATIONS, first, clip=True)
 
 
 def run_evosax(spec, t, y, box, first, seed):
@@ -101,7 +102,7 @@ def run_evosax(spec, t, y, box, first, seed):
     begin = time.perf_counter()
     k1, k2 = jax.random.split(jax.random.key(seed))
     state, curve = chunk(start_fn(k1), k2)
-    best = np.asarray(state.best_solution)
+    best = np.clip(np.asarray(state.best_solution), *box)  # where it was scored
     seconds = time.perf_counter() - begin
     return seconds, _per_joint(spec, best, t, y), np.asarray(curve)
 

@@ -234,17 +234,28 @@ def walker_rows():
 
 
 def real_gait_rows():
+    """One row a method and group of signals (the recorded walks, the synthetic
+    ones): the largest median and the worst run of the group's signals, and the
+    worst joint of any run, each over the optimum."""
     out = []
     for card, path, data in _files("real_gait"):
+        groups = {}
         for r in data["results"]:
+            group = "synthetic" if r["signal"].startswith("synth") else "recorded"
+            groups.setdefault((group, r["method"]), []).append(r)
+        for (group, method), rows in groups.items():
+            names = ", ".join(r["signal"] for r in rows)
+            median = max(r["ratio_median"] for r in rows)
+            worst = max(r["ratio_worst"] for r in rows)
+            joint = max(r["worst_joint_ratio"] for r in rows)
             out.append(
                 (
-                    f"fit of the recorded walk {r['recording']!r}, {r['method']}: "
-                    f"median (worst) of {data['seeds']} seeds",
+                    f"fit / bias + 3-harmonic optimum, {method}, {group} walks "
+                    f"({names}): largest median (worst) of {data['seeds']} seeds",
                     card,
                     f"{data['particles']} particles, {data['generations']} iterations",
-                    f"{r['ratio_median']:.3f} ({r['ratio_worst']:.3f}) x the optimum",
-                    f"worst joint {r['worst_joint_ratio']:.3f} x its optimum",
+                    f"{median:.3f} ({worst:.3f})",
+                    f"worst joint {joint:.3f} x its optimum",
                     *_provenance("real_gait", data),
                     path,
                 )

@@ -398,8 +398,8 @@ def learn_evosax_pso(key, batch: PatternBatch, config: CompareConfig) -> Learner
         jnp.asarray(tau_test),
         jnp.asarray(y_test.T),
     )
-    wall = time.perf_counter() - start
-    return LearnerRun(np.asarray(curve), np.asarray(test), wall, dim)
+    curve, test = np.asarray(curve), np.asarray(test)  # the read back ends the run
+    return LearnerRun(curve, test, time.perf_counter() - start, dim)
 
 
 LEARNERS: dict[str, Callable] = {
