@@ -50,7 +50,11 @@ from jax import Array
 
 from onn_jax import natural_gradient as ng
 from onn_jax import network
-from onn_jax.fitness import closed_form_fitness, time_blocked_mean_square
+from onn_jax.fitness import (
+    closed_form_fitness,
+    harmonic_design,
+    time_blocked_mean_square,
+)
 from onn_jax.fused import joint_natural_gradient_fused, simulate_fitness_fused
 from onn_jax.memory import compile_checked
 from onn_jax.network import NetworkSpec, ONNParams
@@ -285,8 +289,6 @@ def harmonic_start(spec: NetworkSpec, t, y_teach, period, bounds: Bounds) -> np.
     the phases, wrapped) into its box. The O-function is within 2% of the sine, so
     this is a start near the optimum, not the optimum; training refines it.
     """
-    from onn_jax.fitness import harmonic_design
-
     n = spec.neurons_per_joint
     t = np.asarray(t, np.float64)
     design = harmonic_design(t, period, n)

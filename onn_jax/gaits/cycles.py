@@ -38,10 +38,10 @@ def cycle_starts(traj: Trajectory, period: float | None = None) -> np.ndarray:
     omega = 2 * math.pi / period
     phi = math.atan2(coef[1, ref], coef[2, ref])
     first = math.ceil((omega * t[0] + phi) / (2 * math.pi) - 1e-9)
-    starts = (2 * math.pi * np.arange(first, first + len(t)) - phi) / omega
     # A hair past the last sample still counts: the record ends one step after it.
     end = t[-1] + 1e-6 * (t[1] - t[0])
-    starts = starts[starts <= end]
+    last = math.floor((omega * end + phi) / (2 * math.pi))
+    starts = (2 * math.pi * np.arange(first, last + 1) - phi) / omega
     if len(starts) < 2:
         raise TrajectoryError(
             f"the record ({t[-1] - t[0]:.3g} s) holds no whole cycle of {period:.4g} s "

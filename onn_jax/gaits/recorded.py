@@ -25,6 +25,8 @@ a constant offset is what each joint's bias learns.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from onn_jax.gaits.files import Trajectory, TrajectoryError, validate_trajectory
@@ -55,7 +57,7 @@ def recorded_walk(name: str = "healthy") -> Trajectory:
     t = np.arange(len(values)) / float(trial["fps"])
     traj = Trajectory(t=t, values=values, joint_names=BIPED_JOINTS)
     period, confidence = validate_trajectory(traj)
-    return Trajectory(t, values, BIPED_JOINTS, period, confidence)
+    return dataclasses.replace(traj, period=period, period_confidence=confidence)
 
 
 def source_of(name: str) -> dict:
