@@ -44,7 +44,6 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/plot_scaling.py --results $(BENCH_OUT)
 	$(BIN)/python benchmarks/bench_time_to_target.py --sizes 256 \
 	  --skip numpy_algorithm1 --out $(BENCH_OUT)
-	$(BIN)/python benchmarks/bench_train_overhead.py --sizes 256 --out $(BENCH_OUT)
 	$(BIN)/python benchmarks/bench_mjx.py --sizes 64 --out $(BENCH_OUT)
 
 lint: $(STAMP)

@@ -3,6 +3,8 @@ cycles of the built-in gait, as :func:`onn_jax.train` compiles it."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -11,7 +13,6 @@ import numpy as np
 
 import onn_jax as oj
 from onn_jax import training as tr
-from onn_jax.gaits import nao_walk, steady_cycles
 
 TARGET = 0.05  # rad: the time-to-target runs stop at this overall RMSE
 
@@ -38,6 +39,25 @@ def run_to_target_config(
     )
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _generations(spec, settings, length, key, states, hp, problem):
+    """``length`` iterations of :func:`onn_jax.training.iteration` under the problem's
+    first mask, in a scan; the per-joint best RMSE after each ``(length, J)``."""
+    keys = tr.iteration_keys(spec.num_joints, jax.random.split(key, length))
+
+    def body(s, k):
+        s = tr.iteration(spec, settings, hp, problem, problem.masks[0], s, k)
+        return s, s.gbest_fitness
+
+    return jax.lax.scan(body, states, keys)
+
+
+_init = jax.jit(
+    lambda spec, settings, key, problem: tr.init_swarms(key, spec, settings, problem),
+    static_argnums=(0, 1),
+)
+
+
 class GaitProblem(NamedTuple):
     """The arrays of ``train``'s loop: ``t (T,)``, ``y (T, J)`` float32, the search
     box, which joints have an incoming edge ``(J,)``, the all-stage mask, and the
@@ -51,54 +71,33 @@ class GaitProblem(NamedTuple):
     mask: jax.Array
     period: float
 
+    @property
+    def problem(self) -> tr.Problem:
+        """As :class:`onn_jax.training.Problem`: every coordinate free, uniform
+        starts (no harmonic start, as the peers get none)."""
+        return tr.Problem(
+            self.bounds, self.t, self.y, self.has_edge,
+            jnp.full(self.bounds.lower.shape, jnp.nan), self.mask[None],
+            jnp.zeros(1, jnp.int32),
+        )  # fmt: skip
+
+    def settings(self, config, size):
+        return dataclasses.replace(config, num_particles=size).settings()
+
+    def fitness(self, config, positions):
+        """``train``'s swarm fitness ``(J, S)`` of ``positions (J, S, 3 N + 2)``."""
+        settings = self.settings(config, positions.shape[1])
+        return tr.swarm_fitness(self.spec, settings, self.problem, positions)
+
     def init(self, config, size, key):
-        """A swarm of ``size`` particles a joint, all drawn uniformly (no harmonic
-        start, as the peers get none) and scored."""
-        return tr._init_swarms(
-            self.spec,
-            tr._compiled_part(config),
-            size,
-            key,
-            self.bounds,
-            self.t,
-            self.y,
-            self.mask,
-            self.has_edge,
-            jnp.full(self.bounds.lower.shape, jnp.nan),
-        )
+        """A swarm of ``size`` particles a joint, all drawn uniformly and scored."""
+        return _init(self.spec, self.settings(config, size), key, self.problem)
 
     def chunk(self, config, length, key, states, hp=None):
-        """``length`` generations of ``train``'s compiled loop (``hp`` as there)."""
-        return tr._run_chunk(
-            self.spec,
-            tr._compiled_part(config),
-            length,
-            key,
-            states,
-            tr._loop_hyperparams(config, hp),
-            self.bounds,
-            self.t,
-            self.y,
-            self.mask,
-            self.has_edge,
-        )
-
-
-def gait_problem(cycles: int) -> GaitProblem:
-    """``cycles`` steady cycles of the built-in gait (100 steps a cycle)."""
-    gait = nao_walk(num_cycles=cycles + 2)  # steady cycles between the transients
-    t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, cycles))
-    spec = oj.NetworkSpec.biped()
-    bands = tr.frequency_bands(spec, tr.TrainConfig(), t, y, gait.period)
-    return GaitProblem(
-        spec,
-        jnp.asarray(t, jnp.float32),
-        jnp.asarray(y, jnp.float32),
-        tr.joint_bounds(spec, y, bands),
-        jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32),
-        jnp.asarray(tr._stage_mask(spec, "all")),
-        gait.period,
-    )
+        """``length`` generations of ``train``'s iteration (``hp`` as there)."""
+        settings = self.settings(config, states.position.shape[1])
+        hp = tr.loop_hyperparams(config, hp)
+        return _generations(self.spec, settings, length, key, states, hp, self.problem)
 
 
 def flat_box(spec, bounds):
@@ -128,9 +127,7 @@ def _evosax_setup(spec, t, y, box, size, first=None, clip=False):
         if clip:
             pop = jnp.clip(pop, lower, upper)
         out = jax.vmap(
-            lambda th: oj.network._closed_form_single(
-                spec, oj.unravel_params(spec, th), t32
-            )
+            lambda th: oj.network.closed_form_tj(spec, oj.unravel_params(spec, th), t32)
         )(pop)
         return jnp.sqrt(jnp.mean((out - y32) ** 2, axis=(1, 2)))
 

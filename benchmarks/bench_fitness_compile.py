@@ -2,7 +2,7 @@
 mean over T as one reduction (``whole``) and in blocks (``blocked``).
 
 Off the CPU :func:`onn_jax.fitness.closed_form_fitness` and training's swarm fitness
-(``training._swarm_fitness``) lay out the outputs ``(T, J, P)`` and take the mean of the
+(``training.swarm_fitness``) lay out the outputs ``(T, J, P)`` and take the mean of the
 squared error over T. On an H200, XLA compiled that one reduction at 65536 particles in
 0.83 s for 250 steps and not within two minutes for 1000; the library now sums it
 :data:`onn_jax.fitness.TIME_BLOCK` steps a kernel (:func:`onn_jax.fitness.
@@ -64,10 +64,11 @@ def run_case(kernel: str, variant: str, particles: int, steps: int) -> dict:
         arg = params
     else:
         has_edge = jnp.asarray([float(e >= 0) for e in spec.incoming_edge()])
-        config = training.TrainConfig()
+        settings = training.TrainConfig(num_particles=particles).settings()
+        problem = training.Problem(None, t, y, has_edge, None, None, None)
 
         def fn(p):
-            return training._swarm_fitness(spec, config, t, y, has_edge, p)
+            return training.swarm_fitness(spec, settings, problem, p)
 
         b = 3 * spec.neurons_per_joint + 2
         arg = jax.random.uniform(jax.random.key(2), (spec.num_joints, particles, b))

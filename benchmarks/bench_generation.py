@@ -89,9 +89,7 @@ def main(argv=None) -> None:
         states = problem.init(base, size, jax.random.key(0))
 
         def fitness(position):
-            return tr._swarm_fitness(
-                spec, base, problem.t, problem.y, problem.has_edge, position
-            )
+            return problem.fitness(base, position)
 
         fit = time_jitted(fitness, states.position, repeats=args.repeats)
         fit_s = fit["run_s_median"]

@@ -68,7 +68,7 @@ def main(argv=None) -> None:
             name: (
                 problem.y[:, JOINT],
                 t,
-                jnp.asarray(tr._stage_mask(spec, name)[JOINT]),
+                jnp.asarray(tr.stage_mask(spec, name)[JOINT]),
             )
             for name in args.stages
         }

@@ -106,7 +106,7 @@ def ng_rows(neurons, steps, size, repeats):
         d = spec.num_params
 
         def mean(th, spec=spec, t=t):
-            return oj.network._closed_form_single(spec, oj.unravel_params(spec, th), t)
+            return oj.network.closed_form_tj(spec, oj.unravel_params(spec, th), t)
 
         kernels = {
             "ng_dense": lambda th, mean=mean, y=y: oj.exact_natural_gradient(

@@ -7,8 +7,7 @@
 # kind run it alone, with --mode distributed as a second call). Each step is time-boxed, so
 # that one slow step cannot take the others' results with it; the JSON lands in OUT_DIR
 # (commit it to benchmarks/results/). At most eight files come back from one call, gpu.txt
-# and suite.log included: a part writes no more than six JSON files, and an HLO dump
-# (bench_train_overhead.py --hlo, four files) needs a call of its own. MuJoCo needs no GL.
+# and suite.log included: a part writes no more than six JSON files. MuJoCo needs no GL.
 set -u
 out=${1:?usage: gpu_suite.sh OUT_DIR a|b|c}
 part=${2:?usage: gpu_suite.sh OUT_DIR a|b|c}
@@ -33,12 +32,9 @@ if [ "$part" = a ]; then
   step 180 scaling benchmarks/bench_scaling.py --particles 64 1024 16384 262144 1048576 \
     --run-max 1048576 --fixed 65536 --steps 250 1000 4000 --neurons 1 3 8 --ng-size 4096
 elif [ "$part" = b ]; then
-  # Time to target and train's overhead took 80 s together on an H100 (5 seeds). They
-  # come first: the README's GPU time to target waits on them.
+  # Time to target comes first: the README's GPU time to target waits on it.
   step 150 time_to_target benchmarks/bench_time_to_target.py --sizes 4096 65536 \
     --skip numpy_algorithm1 pyswarms_gbest
-  step 110 train_overhead benchmarks/bench_train_overhead.py --sizes 4096 65536 \
-    --device-chunks 1 2 5
   step 90 ng_kernel benchmarks/bench_ng_kernel.py --sizes 4096 65536 --cycles 2 10
   step 150 natural_gradient benchmarks/bench_natural_gradient.py \
     --sizes 1 256 1024 4096 16384 65536 --batch-size 1024 \

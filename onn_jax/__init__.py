@@ -4,16 +4,24 @@ Shahbazi, Jamshidi, Monadjemi, Eslami Manoochehri, "Training oscillatory neural 
 using natural gradient particle swarm optimization", Robotica.
 """
 
+from onn_jax.ascent import natural_gradient_ascent, natural_gradient_preconditioner
+from onn_jax.dynamics import (
+    network_init,
+    network_output,
+    network_phase,
+    network_step,
+    simulate,
+    time_grid,
+)
 from onn_jax.natural_gradient import (
     ENACResult,
     enac_natural_gradient,
     exact_natural_gradient,
-    natural_gradient_ascent,
-    natural_gradient_preconditioner,
     network_natural_gradient,
 )
 from onn_jax.network import (
     BIPED_JOINTS,
+    JointLayout,
     NetworkSpec,
     NetworkState,
     NeuronInputs,
@@ -21,14 +29,10 @@ from onn_jax.network import (
     check_params,
     closed_form,
     init_params,
-    network_init,
-    network_output,
-    network_phase,
-    network_step,
+    joint_layout,
+    joint_output,
     phase_offsets,
     ravel_params,
-    simulate,
-    time_grid,
     unravel_params,
 )
 from onn_jax.neuron import (
@@ -66,6 +70,7 @@ __all__ = [
     "Bounds",
     "CheckpointError",
     "ENACResult",
+    "JointLayout",
     "NetworkSpec",
     "NetworkState",
     "NeuronInputs",
@@ -81,6 +86,8 @@ __all__ = [
     "enac_natural_gradient",
     "exact_natural_gradient",
     "init_params",
+    "joint_layout",
+    "joint_output",
     "natural_gradient_ascent",
     "natural_gradient_preconditioner",
     "network_init",

@@ -77,7 +77,7 @@ NON_NEGATIVE = _number(float, low=0)
 FINITE = _number(float)
 
 
-def _stages(text: str) -> tuple[tuple[str, int], ...]:
+def stage_list(text: str) -> tuple[tuple[str, int], ...]:
     """``--stages NAME:ITERATIONS,...``."""
     stages = []
     for item in text.split(","):
@@ -94,7 +94,7 @@ def _stages(text: str) -> tuple[tuple[str, int], ...]:
 
 
 @contextlib.contextmanager
-def _output_directory(path: str):
+def output_directory(path: str):
     """Create ``path`` and hold a lock on it for the run: a second run on the same
     directory is refused while the first holds it (the lock ends with the process)."""
     if os.path.exists(path) and not os.path.isdir(path):
@@ -294,17 +294,17 @@ def _network_and_signal(args):
     make = getattr(NetworkSpec, args.preset)
     if args.neurons != "auto":
         spec = make(neurons_per_joint=args.neurons)
-        return spec, _load_teaching_signal(args, spec), None
+        return spec, load_teaching_signal(args, spec), None
     from onn_jax.sizing import sized_spec
 
     spec = make()
-    signal = _load_teaching_signal(args, spec)
+    signal = load_teaching_signal(args, spec)
     sized, needed = sized_spec(
         spec, signal.t, signal.y, signal.period, tolerance=args.fit_tolerance,
         max_neurons=args.max_neurons,
     )  # fmt: skip
     if sized.dt != spec.dt:  # a finer Euler step: the signal on its grid
-        signal = _load_teaching_signal(args, sized)
+        signal = load_teaching_signal(args, sized)
     return sized, signal, needed
 
 
@@ -318,7 +318,7 @@ def _say_network(spec, needed) -> str:
     return text
 
 
-def _load_teaching_signal(args, spec) -> _Signal:
+def load_teaching_signal(args, spec) -> _Signal:
     """--trajectory (its period detected on its own samples, before resampling, or
     --period) or the built-in gait."""
     import numpy as np
@@ -386,7 +386,7 @@ def _load_teaching_signal(args, spec) -> _Signal:
     return signal
 
 
-def _say_period(signal: _Signal) -> str:
+def say_period(signal: _Signal) -> str:
     if signal.period_source == "detected":
         how = f"detected on the file's samples, confidence {signal.confidence:.2f}"
     elif signal.period_source == "given":
@@ -412,7 +412,7 @@ def _train_config(args, **more):
     )
 
 
-class _TrainProgress:
+class TrainProgress:
     """``train``'s callback on the console: a "compiling" line if the first chunk
     has not returned within a second (checks that fail fail sooner, so a bad input
     stays one line), then a bar whose total is the iterations still planned (a stage
@@ -495,7 +495,7 @@ def _train(args: argparse.Namespace) -> int:
     from onn_jax.pso import PSOHyperparams
     from onn_jax.training import DEFAULT_C3, CheckpointError, train, validate_inputs
 
-    with _output_directory(args.out) as out:
+    with output_directory(args.out) as out:
         spec, signal, needed = _network_and_signal(args)
         t, y, period, source = signal.t, signal.y, signal.period, signal.source
         config = _train_config(
@@ -535,9 +535,9 @@ def _train(args: argparse.Namespace) -> int:
             )
         validate_inputs(spec, t, y, config, period)  # before the "compiling" line
         if not args.quiet:
-            print(f"teaching signal: {source}, {len(t)} samples, {_say_period(signal)}")
+            print(f"teaching signal: {source}, {len(t)} samples, {say_period(signal)}")
             print(_say_network(spec, needed))
-        progress = _TrainProgress(config.stages, args.quiet)
+        progress = TrainProgress(config.stages, args.quiet)
         began = time.time()
         try:
             result = train(
@@ -810,7 +810,7 @@ def _rollout(args: argparse.Namespace) -> int:
         if args.push > 0
         else None
     )
-    with _output_directory(args.out) as out:
+    with output_directory(args.out) as out:
         biped = make_biped(np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
         text = f"{n} rollout{'s' * (n > 1)} of {args.seconds:g} s on {args.backend}"
         if args.backend == "cpu":
@@ -877,12 +877,12 @@ def _sweep(args: argparse.Namespace) -> int:
 
     if args.seed + args.seeds > MAX_SEED:
         raise ValueError(f"--seed + --seeds must be at most {MAX_SEED}")
-    with _output_directory(args.out) as out:
+    with output_directory(args.out) as out:
         spec, signal, needed = _network_and_signal(args)
         t, y, period, source = signal.t, signal.y, signal.period, signal.source
         config = _train_config(args)
         if not args.quiet:
-            print(f"teaching signal: {source}, {len(t)} samples, {_say_period(signal)}")
+            print(f"teaching signal: {source}, {len(t)} samples, {say_period(signal)}")
             print(_say_network(spec, needed))
         grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
         rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
@@ -1034,7 +1034,7 @@ def _compare(args: argparse.Namespace) -> int:
         cds_ods=dataclasses.replace(base.cds_ods, **cds),
         **changes,
     )
-    with _output_directory(args.out) as out:
+    with output_directory(args.out) as out:
         total = len(config.methods) * config.seeds
         bar = tqdm(total=total, desc="compare", unit="run", disable=args.quiet)
 
@@ -1086,7 +1086,7 @@ def _add_training_arguments(parser, *, out: str, particles: int, stages: str) ->
     )
     parser.add_argument(
         "--stages",
-        type=_stages,
+        type=stage_list,
         default=stages,
         metavar="NAME:ITERS,...",
         help="training stages in order, each with its iteration budget (bias, "

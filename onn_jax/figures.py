@@ -14,14 +14,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from onn_jax.network import (
-    NetworkSpec,
-    NeuronInputs,
-    ONNParams,
-    closed_form,
-    simulate,
-    time_grid,
-)
+from onn_jax.dynamics import simulate, time_grid
+from onn_jax.network import NetworkSpec, NeuronInputs, ONNParams, closed_form
 
 
 class PulseResponse(NamedTuple):

@@ -20,15 +20,29 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from onn_jax import network
+from onn_jax import backend, network
+from onn_jax.dynamics import simulate_fitness
 from onn_jax.network import (
     NetworkSpec,
-    NeuronInputs,
     ONNParams,
-    _closed_form_jt,
     check_params,
+    check_teaching_signal,
+    closed_form_jt,
+    unperturbed_output,
 )
-from onn_jax.neuron import o_function
+
+__all__ = [  # simulate_fitness and check_teaching_signal live beside the simulation
+    "check_teaching_signal",
+    "closed_form_fitness",
+    "harmonic_design",
+    "harmonic_fit",
+    "harmonic_spectrum",
+    "joint_rmse",
+    "overall_rmse",
+    "particle_minor_rmse",
+    "simulate_fitness",
+    "time_blocked_mean_square",
+]
 
 
 def joint_rmse(outputs: Array, y_teach: Array) -> Array:
@@ -56,17 +70,17 @@ def closed_form_fitness(
     """
     batch = check_params(spec, params)
 
-    if jax.default_backend() != "cpu":
+    if backend.particles_minor():
         flat = jax.tree.map(
             lambda x: jnp.reshape(x, (-1,) + jnp.shape(x)[len(batch) :]), params
         )
-        return _particle_minor_rmse(spec, flat, t, y_teach).reshape(
+        return particle_minor_rmse(spec, flat, t, y_teach).reshape(
             batch + (spec.num_joints,)
         )
     y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
 
     def one(p):
-        out = _closed_form_jt(spec, p, t)
+        out = closed_form_jt(spec, p, t)
         return jnp.sqrt(jnp.mean((out - y_t) ** 2, axis=-1))
 
     for _ in batch:
@@ -116,72 +130,26 @@ def time_blocked_mean_square(
     return (jax.lax.optimization_barrier(total) if barrier else total) / steps
 
 
-def _particle_minor_rmse(spec, params, t, y_teach):
+def particle_minor_rmse(spec, params, t, y_teach):
     """:func:`closed_form_fitness` of a flat swarm ``params`` (leading axis P) with the
     particles the minor axis: outputs ``(T, J, P)``, RMSE ``(P, J)``."""
-    theta0 = jax.vmap(functools.partial(network.phase_offsets, spec))(params)
+    shifts = jax.vmap(functools.partial(network.joint_shifts, spec))(params).T  # (J, P)
 
-    def minor(x):  # (P, ...) -> (..., P)
-        return jnp.moveaxis(x, 0, -1)
+    def minor(x, k):  # (P, J, N) -> neuron k's (J, P)
+        return x[:, :, k].T
 
-    w, v1, bias, theta0 = (
-        minor(params.w),
-        minor(params.v1),
-        minor(params.bias),
-        minor(theta0),
-    )
+    neurons = [
+        (minor(params.w, k), minor(params.v1, k), minor(params.v2, k))
+        for k in range(spec.neurons_per_joint)
+    ]
+    bias = params.bias.T
 
     def err(t_b, y_b):  # (B, J, P)
-        o = o_function(1.0, v1[None] * t_b[:, None, None, None] + theta0[None])
-        total = bias[None]
-        for k in range(spec.neurons_per_joint):  # Eq. 7, as network._synapse sums it
-            total = total + w[None, :, k] * o[:, :, k]
-        return jnp.clip(total, -spec.M1, spec.M1) - y_b[:, :, None]
+        out = unperturbed_output(neurons, bias, shifts, t_b[:, None, None], spec.M1)
+        return out - y_b[:, :, None]
 
     t = jnp.asarray(t)
     return jnp.sqrt(time_blocked_mean_square(err, t, jnp.asarray(y_teach))).T
-
-
-def check_teaching_signal(spec: NetworkSpec, y_teach) -> Array:
-    """``y_teach`` as an array, or a ValueError naming the expected ``(T, J)``."""
-    y_teach = jnp.asarray(y_teach)
-    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
-        raise ValueError(
-            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
-        )
-    return y_teach
-
-
-def simulate_fitness(
-    spec: NetworkSpec,
-    params: ONNParams,
-    y_teach: Array,
-    inputs: NeuronInputs | None = None,
-    *,
-    unroll: int = 1,
-) -> Array:
-    """Per-joint RMSE of :func:`onn_jax.simulate` against ``y_teach (T, J)``,
-    ``batch + (J,)``, without storing the trajectory.
-
-    The squared errors ``(y_k - y_teach,k)^2`` of every step are summed in the
-    ``lax.scan`` carry, so memory is that of the states, ``O(batch J N)``, against
-    ``O(batch T J)`` for ``joint_rmse(simulate(...), y_teach)``; the values are the
-    same (float32 sums over T steps, relative differences of order 1e-6). ``inputs``
-    as :func:`onn_jax.simulate`, over the same ``T`` steps. ``unroll`` steps of the
-    scan form one loop iteration (``lax.scan``'s ``unroll``): on a GPU that lets XLA
-    fuse several steps into one kernel, on the CPU it was slower (1 is the default).
-    """
-    batch = check_params(spec, params)
-    y_teach = check_teaching_signal(spec, y_teach)
-    if isinstance(unroll, bool) or int(unroll) != unroll or unroll < 1:
-        raise ValueError(f"unroll must be a positive integer, got {unroll!r}")
-    num_steps = y_teach.shape[0]
-    inputs, axes = network._check_inputs(spec, inputs, num_steps, batch)
-    params = ONNParams(*(jnp.asarray(x) for x in params))
-    y_teach = y_teach.astype(jnp.result_type(params.w))
-    return network._simulate_fitness_jit(
-        spec, num_steps, axes, int(unroll), params, inputs, y_teach
-    )
 
 
 def harmonic_design(t, period: float, num_harmonics: int) -> np.ndarray:

@@ -39,11 +39,11 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from onn_jax import network
+from onn_jax import backend, network
 from onn_jax.fitness import check_teaching_signal
-from onn_jax.natural_gradient import psd_solve_entries
+from onn_jax.linalg import psd_solve_entries
 from onn_jax.network import NetworkSpec, ONNParams, check_params
-from onn_jax.neuron import C1, C2, _half_period, o_function
+from onn_jax.neuron import C1, C2, half_period, o_function
 
 
 def _kernel(spec: NetworkSpec, num_steps: int, *refs):
@@ -129,7 +129,7 @@ def _fused_jit(spec, num_steps, block, interpret, params, y_teach):
     theta0 = jax.vmap(functools.partial(network.phase_offsets, spec))(params)
     leader, _ = spec.coupling_tables()
     v1 = params.v1.reshape(padded, m)
-    rho = network._safe_ratio(v1, v1[:, leader])
+    rho = network.safe_ratio(v1, v1[:, leader])
     columns = (
         [params.w.reshape(padded, m)[:, i] for i in range(m)]
         + [v1[:, i] for i in range(m)]
@@ -176,7 +176,7 @@ def simulate_fitness_fused(
     if block < 1 or block & (block - 1):
         raise ValueError(f"block must be a power of two, got {block}")
     if interpret is None:
-        interpret = jax.default_backend() != "gpu"
+        interpret = not backend.kernels_compiled()
     flat = jax.tree.map(
         lambda x: jnp.asarray(x, jnp.float32).reshape((-1,) + x.shape[len(batch) :]),
         params,
@@ -192,9 +192,9 @@ def simulate_fitness_fused(
 
 def _ratios(v1):
     """``r_k = v1_k / v1_0`` for a joint's frequencies (a list of vectors) as
-    ``network._safe_ratio`` forms it, with ``1 / v1_0`` and a 0/1 vector that is 0
-    where the denominator is clamped (``|v1_0| < _MIN_FREQ``, a constant there)."""
-    tiny = network._MIN_FREQ
+    ``network.safe_ratio`` forms it, with ``1 / v1_0`` and a 0/1 vector that is 0
+    where the denominator is clamped (``|v1_0| < MIN_FREQ``, a constant there)."""
+    tiny = network.MIN_FREQ
     small = jnp.abs(v1[0]) < tiny
     den = jnp.where(small, jnp.where(v1[0] < 0, -tiny, tiny), v1[0])
     inv = 1.0 / den
@@ -209,7 +209,7 @@ def _joint_terms(w, v1, theta0, bias, t):
     for i in range(len(w)):
         # neuron.o_function and o_function_dc (Eq. 5, 15-16, a = 1) from one half
         # period, not two: the kernel's inner loop.
-        psi, sign = _half_period(v1[i] * t + theta0[i])
+        psi, sign = half_period(v1[i] * t + theta0[i])
         ph = psi * psi
         o.append(sign * (1.0 - ph * (C1 - ph * C2)))
         q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc
@@ -227,8 +227,8 @@ def _ng_kernel(n, num_steps, m1, gram_scale, grad_scale, damping, *refs):
     act = [act_ref[i] for i in range(d)]
     w, v1, v2 = z[0 : 3 * n : 3], z[1 : 3 * n : 3], z[2 : 3 * n : 3]
     bias, shift = z[3 * n], z[3 * n + 1]
-    # r_k = v1_k / v1_0 as network._safe_ratio forms it, and its derivatives: a
-    # clamped denominator (|v1_0| < _MIN_FREQ) is a constant, as jnp.where makes it.
+    # r_k = v1_k / v1_0 as network.safe_ratio forms it, and its derivatives: a
+    # clamped denominator (|v1_0| < MIN_FREQ) is a constant, as jnp.where makes it.
     ratio, inv, live = _ratios(v1)
     theta0 = [v2[k] + ratio[k] * shift for k in range(n)]
     # d r_k / d v1_0 (for k = 0 the two terms cancel unless the ratio is clamped).
@@ -337,7 +337,7 @@ def joint_natural_gradient_fused(
     D`` and ``r_i = v1_i / v1_0``, all zero where the output clips at ``+-M1``; it
     accumulates ``J^T J`` (its lower triangle) and ``J^T (y - g)`` in registers, and
     solves ``(weight J^T J / sigma^2 + damping I) x = 2 weight J^T (y - g)`` unrolled
-    (:func:`onn_jax.natural_gradient.psd_solve_entries`). Nothing of size T leaves the
+    (:func:`onn_jax.linalg.psd_solve_entries`). Nothing of size T leaves the
     kernel. ``y_j (T,)``, ``t (T,)``, ``active (3 N + 2,)`` as in
     ``joint_natural_gradient``; ``sigma``, ``damping`` and ``weight`` are static.
     ``block`` particles a program (a power of two); ``interpret`` as in
@@ -367,7 +367,7 @@ def joint_natural_gradient_fused(
             f"{sigma}, {damping}, {weight}"
         )
     if interpret is None:
-        interpret = jax.default_backend() != "gpu"
+        interpret = not backend.kernels_compiled()
     return _ng_jit(
         spec, float(sigma), float(damping), float(weight), int(block), bool(interpret),
         z, y_j, t, active,

@@ -58,15 +58,39 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jax import Array
-from jax.flatten_util import ravel_pytree
 from jax.typing import ArrayLike
 
-from onn_jax import network
-from onn_jax.network import NetworkSpec, time_grid, unravel_params
-from onn_jax.neuron import o_function
+from onn_jax.deprecation import moved
+from onn_jax.dynamics import time_grid
+from onn_jax.linalg import matmul as _mm
+from onn_jax.linalg import psd_solve
+from onn_jax.network import (
+    NetworkSpec,
+    closed_form_tj,
+    joint_output,
+    unravel_params,
+)
 from onn_jax.policy import episode_return
+
+__all__ = [
+    "ENACResult",
+    "check_damping",
+    "check_policy_inputs",
+    "enac_closed_form",
+    "enac_estimate",
+    "enac_natural_gradient",
+    "enac_regression",
+    "exact_natural_gradient",
+    "is_shallow",
+    "joint_enac_direction",
+    "joint_exact_direction",
+    "joint_natural_gradient",
+    "mean_and_jacobian",
+    "network_natural_gradient",
+    "psd_solve",  # from onn_jax.linalg, where it now lives
+    "stratified_steps",
+]
 
 
 class ENACResult(NamedTuple):
@@ -76,145 +100,15 @@ class ENACResult(NamedTuple):
     baseline: Array
 
 
-# -- solves
-
-
-# Every product of a Fisher matrix, a gradient or a solve in full float32 (module
-# docstring): a near-singular Gauss-Newton matrix does not survive TF32. On the CPU
-# this is the default anyway.
-_mm = functools.partial(jnp.matmul, precision=jax.lax.Precision.HIGHEST)
-
-
-def _cholesky(matrix: Array) -> tuple[Array, Array]:
-    """Lower Cholesky factor of a PSD ``(d, d)`` matrix, dropping dependent columns.
-
-    Column j of ``L`` is ``v / sqrt(v_j)`` with ``v = A[:, j] - L L[j]^T`` (the
-    columns of ``L`` from j on are still zero, so the whole product is the partial
-    sum). A pivot ``v_j <= tol`` (``tol = eps max diag A``) marks column j as
-    linearly dependent on the earlier ones: it stays zero and ``keep[j]`` is False.
-    """
-    d = matrix.shape[-1]
-    eps = jnp.finfo(matrix.dtype).eps
-    # Rounding leaves an exactly dependent column a pivot of about eps max diag. A
-    # larger cutoff also drops weakly determined but real directions, and the fits
-    # got worse.
-    tol = eps * jnp.max(jnp.abs(jnp.diagonal(matrix)))
-    rows = jnp.arange(d)
-
-    def column(j, carry):
-        low, keep = carry
-        v = matrix[:, j] - _mm(low, low[j])
-        pivot = v[j]
-        ok = pivot > tol
-        col = jnp.where((rows >= j) & ok, v / jnp.sqrt(jnp.where(ok, pivot, 1.0)), 0)
-        return low.at[:, j].set(col), keep.at[j].set(ok)
-
-    init = (jnp.zeros_like(matrix), jnp.zeros(d, bool))
-    return jax.lax.fori_loop(0, d, column, init)
-
-
-def _solve_triangular_pair(low: Array, keep: Array, rhs: Array) -> Array:
-    """``x`` with ``L L^T x = rhs`` on the kept coordinates and 0 on the dropped."""
-    d = low.shape[-1]
-    diag = jnp.where(keep, jnp.diagonal(low), 1.0)
-
-    def forward(j, y):
-        return y.at[j].set(jnp.where(keep[j], (rhs[j] - _mm(low[j], y)) / diag[j], 0))
-
-    def backward(i, x):
-        j = d - 1 - i
-        return x.at[j].set(jnp.where(keep[j], (y[j] - _mm(low[:, j], x)) / diag[j], 0))
-
-    y = jax.lax.fori_loop(0, d, forward, jnp.zeros_like(rhs))
-    return jax.lax.fori_loop(0, d, backward, jnp.zeros_like(rhs))
-
-
-def psd_solve(matrix: Array, rhs: Array) -> Array:
-    """Solve ``matrix x = rhs`` for a symmetric positive semi-definite ``(d, d)``.
-
-    Cholesky without pivoting, written in ``jax.numpy``; a column whose pivot falls
-    below ``eps max diag`` (linearly dependent on the earlier ones, so the
-    matrix is singular) is dropped and its entry of ``x`` set to 0. For ``rhs`` in
-    the range of the matrix (every gradient ``J^T r`` is in that of ``J^T J``) this
-    is an exact solution, the basic one rather than the minimum-norm one; no NaN
-    leaves the solve. ``rhs (d,)``; batch it with vmap.
-
-    Why not LAPACK: jaxlib's CPU LAPACK kernels share XLA's intra-op thread pool,
-    and two batched factorisations that XLA schedules at once (the two sides of a
-    vmapped fallback, the blocks of several joints) can each wait on that pool for
-    ever: a 1024-particle swarm on a 2-core machine hung
-    (``benchmarks/repro_large_swarm_hang.py``). The loops below are plain fused
-    arithmetic and hold no thread. Cost ``O(d^3)`` in d sequential steps; up to
-    ``d = 16`` the same arithmetic is unrolled (:func:`_psd_solve_unrolled`).
-    """
-    if matrix.shape[-1] <= _UNROLL_MAX:
-        return _psd_solve_unrolled(matrix, rhs)
-    low, keep = _cholesky(matrix)
-    return _solve_triangular_pair(low, keep, rhs)
-
-
-# Up to this size psd_solve is unrolled into scalar arithmetic (about d^3 / 3 multiply-
-# adds in the graph); above it the d-step loops keep the graph small.
-_UNROLL_MAX = 16
-
-
-def _psd_solve_unrolled(matrix: Array, rhs: Array) -> Array:
-    """:func:`psd_solve` unrolled over the entries, for small static ``d``.
-
-    The same factorisation, pivot rule and triangular solves as the loops, written
-    entry by entry (:func:`psd_solve_entries`): under vmap every entry is a vector over
-    the batch, so the solve is elementwise arithmetic that XLA fuses, cheaper for a
-    swarm of 11 x 11 Fisher blocks than the loops' batched ``(d, d)`` products
-    (``benchmarks/bench_generation.py``).
-    """
-    d = matrix.shape[-1]
-    a = [[matrix[..., i, j] for j in range(d)] for i in range(d)]
-    return jnp.stack(psd_solve_entries(a, [rhs[..., j] for j in range(d)]), axis=-1)
-
-
-def psd_solve_entries(a: list, rhs: list) -> list:
-    """:func:`psd_solve` on a matrix given entry by entry: ``a[i][j]`` and ``rhs[i]``
-    arrays of one shape (a batch, elementwise), the solution as a list of ``d``.
-
-    Only ``a[i][j]`` with ``i >= j`` is read (the matrix is symmetric). Plain
-    elementwise arithmetic, so it also runs inside a Pallas kernel on ``(block,)``
-    vectors (:mod:`onn_jax.fused`).
-    """
-    d = len(rhs)
-    eps = float(jnp.finfo(jnp.asarray(rhs[0]).dtype).eps)
-    tol = eps * functools.reduce(jnp.maximum, [jnp.abs(a[i][i]) for i in range(d)])
-    low = [[None] * d for _ in range(d)]  # low[i][j], i >= j
-    keep, diag = [], []
-    for j in range(d):
-        pivot = a[j][j] - sum((low[j][k] ** 2 for k in range(j)), 0.0)
-        ok = pivot > tol
-        # A dependent column (pivot <= tol) stays zero, as in _cholesky.
-        inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, pivot, 1.0)), 0.0)
-        low[j][j] = pivot * inv
-        for i in range(j + 1, d):
-            v = a[i][j] - sum((low[i][k] * low[j][k] for k in range(j)), 0.0)
-            low[i][j] = v * inv
-        keep.append(ok)
-        diag.append(jnp.where(ok, low[j][j], 1.0))
-    y = []
-    for j in range(d):
-        v = rhs[j] - sum((low[j][k] * y[k] for k in range(j)), 0.0)
-        y.append(jnp.where(keep[j], v / diag[j], 0.0))
-    x = [None] * d
-    for j in reversed(range(d)):
-        v = y[j] - sum((low[i][j] * x[i] for i in range(j + 1, d)), 0.0)
-        x[j] = jnp.where(keep[j], v / diag[j], 0.0)
-    return x
-
-
-def _jacobian(mean_fn, theta):
+def mean_and_jacobian(mean_fn, theta):
+    """``g = mean_fn(theta)`` and its Jacobian ``(size of g, d)`` by ``jax.jacfwd``."""
     g = mean_fn(theta)
     jac = jax.jacfwd(mean_fn)(theta)
     return g, jac.reshape(-1, theta.shape[-1])
 
 
 def _exact_single(mean_fn, theta, y_teach, sigma, damping):
-    g, jac = _jacobian(mean_fn, theta)
+    g, jac = mean_and_jacobian(mean_fn, theta)
     grad = 2.0 * _mm(jac.T, (y_teach - g).reshape(-1))
     eye = jnp.eye(theta.shape[-1], dtype=jac.dtype)
     fisher = _mm(jac.T, jac) / sigma**2 + damping * eye
@@ -243,8 +137,11 @@ def enac_closed_form(psi: ArrayLike, returns: ArrayLike) -> ENACResult:
     return ENACResult(psd_solve(fisher, grad - phi * baseline), baseline)
 
 
-def _enac_single(mean_fn, num_episodes, key, theta, y_teach, sigma):
-    g, jac = _jacobian(mean_fn, theta)
+def enac_estimate(mean_fn, num_episodes, key, theta, y_teach, sigma) -> ENACResult:
+    """One particle's eNAC estimate (Algorithm 2) from ``num_episodes`` episodes
+    ``u = g + sigma eps`` around ``g = mean_fn(theta)``; unchecked, for use under jit
+    (:func:`enac_natural_gradient` is the checked, batched entry point)."""
+    g, jac = mean_and_jacobian(mean_fn, theta)
     eps = jax.random.normal(key, (num_episodes,) + g.shape, g.dtype)
     u = g + sigma * eps
     # sum_k (u_k - g_k) / sigma^2 grad g_k = J^T eps / sigma, for every episode at once.
@@ -256,7 +153,7 @@ def _enac_single(mean_fn, num_episodes, key, theta, y_teach, sigma):
 # -- validation and batching
 
 
-def _check(mean_fn, theta, y_teach, sigma):
+def check_policy_inputs(mean_fn, theta, y_teach, sigma):
     if not callable(mean_fn):
         raise TypeError(f"mean_fn must be callable, got {type(mean_fn).__name__}")
     theta = jnp.asarray(theta)
@@ -342,7 +239,7 @@ def _exact_jit(mean_fn, solver, batch_size, cg_maxiter, theta, y_teach, sigma, d
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _enac_jit(mean_fn, num_episodes, batch_size, keys, theta, y_teach, sigma):
     def fn(th, k, y, s):
-        return _enac_single(mean_fn, num_episodes, k, th, y, s)
+        return enac_estimate(mean_fn, num_episodes, k, th, y, s)
 
     return _per_particle(
         fn, theta, batch_size, (keys, True), (y_teach, False), (sigma, False)
@@ -359,7 +256,7 @@ def _check_batch_size(batch_size):
     return None if batch_size is None else int(batch_size)
 
 
-def _check_damping(damping):
+def check_damping(damping):
     if not (math.isfinite(float(damping)) and float(damping) >= 0):
         raise ValueError(f"damping must be >= 0 and finite, got {damping}")
     return float(damping)
@@ -400,8 +297,8 @@ def exact_natural_gradient(
     Returns:
       ``2 sigma^2 (J^T J + sigma^2 damping I)^-1 J^T (y_teach - g)``, shaped like theta.
     """
-    theta, y_teach, sigma = _check(mean_fn, theta, y_teach, sigma)
-    damping = _check_damping(damping)
+    theta, y_teach, sigma = check_policy_inputs(mean_fn, theta, y_teach, sigma)
+    damping = check_damping(damping)
     if solver not in ("cholesky", "cg"):
         raise ValueError(f"solver must be 'cholesky' or 'cg', got {solver!r}")
     batch_size = _check_batch_size(batch_size)
@@ -436,7 +333,7 @@ def enac_natural_gradient(
     Returns:
       ``ENACResult(natural_gradient (..., d), baseline (...))``.
     """
-    theta, y_teach, sigma = _check(mean_fn, theta, y_teach, sigma)
+    theta, y_teach, sigma = check_policy_inputs(mean_fn, theta, y_teach, sigma)
     d = theta.shape[-1]
     if isinstance(num_episodes, bool) or int(num_episodes) != num_episodes:
         raise ValueError(f"num_episodes must be an integer, got {num_episodes!r}")
@@ -456,26 +353,6 @@ def enac_natural_gradient(
 # -- the oscillatory network, exploiting its structure
 
 
-def _joint_output(spec, block, shift, t):
-    """One joint's output ``(T,) + batch`` from its ``3 N + 1`` parameters ``block
-    (3 N + 1,) + batch`` and shift D_j ``batch`` (broadcast), at times ``t (T,)``.
-
-    Unbatched, the time axis is the only one; with a batch in the block it is the
-    leading, major one (training's fitness on a GPU, ``training._swarm_fitness``).
-    """
-    n = spec.neurons_per_joint
-    batch = block.shape[1:]
-    neurons = block[: 3 * n].reshape((n, 3) + batch)
-    w, v1, v2 = neurons[:, 0], neurons[:, 1], neurons[:, 2]  # (N,) + batch
-    theta0 = v2 + network._safe_ratio(v1, v1[:1]) * shift
-    t = t.reshape(t.shape + (1,) * len(batch))
-    o = o_function(1.0, v1[:, None] * t + theta0[:, None])  # (N, T) + batch
-    total = block[3 * n]
-    for k in range(n):
-        total = total + w[k] * o[k]
-    return jnp.clip(total, -spec.M1, spec.M1)
-
-
 def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active, weight=1.0):
     """Exact natural gradient of one joint's output in its own coordinates.
 
@@ -487,10 +364,9 @@ def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active, weight=1.0):
     of K of an episode's T steps, ``weight = T / K`` makes them estimates of the whole
     episode's sums, so that ``damping`` keeps its meaning (:func:`stratified_steps`).
     """
-    b = 3 * spec.neurons_per_joint + 1
 
     def f(zz):
-        return _joint_output(spec, zz[:b], zz[b], t)
+        return joint_output(spec, zz, t)
 
     g = f(z)
     jac = jax.jacfwd(f)(z) * active
@@ -498,6 +374,50 @@ def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active, weight=1.0):
     # Inactive coordinates get a unit diagonal so that the block stays solvable.
     fisher = gram + jnp.diag(damping * active + (1.0 - active))
     return psd_solve(fisher, 2.0 * weight * _mm(jac.T, y_j - g))
+
+
+def joint_exact_direction(spec, t, y_j, sigma, damping, active, fisher_samples=None):
+    """The exact estimator as a swarm direction, ``direction(key, positions (S, 3 N +
+    2)) -> (S, 3 N + 2)``: :func:`joint_natural_gradient` of every particle of one
+    joint, against ``y_j (T,)`` at ``t (T,)``. With ``fisher_samples = K`` the
+    Jacobian, Fisher and gradient are formed at K stratified steps drawn with
+    ``key`` (:func:`stratified_steps`, sums scaled by ``T / K``); otherwise the key is
+    unused."""
+
+    def direction(key, positions):
+        tt, yy, weight = t, y_j, 1.0
+        if fisher_samples is not None:
+            steps = stratified_steps(key, t.shape[0], fisher_samples)
+            tt, yy, weight = t[steps], y_j[steps], t.shape[0] / fisher_samples
+
+        def one(z):
+            return joint_natural_gradient(
+                spec, z, yy, tt, sigma, damping, active, weight
+            )
+
+        return jax.vmap(one)(positions)
+
+    return direction
+
+
+def joint_enac_direction(spec, t, y_j, sigma, num_episodes, active):
+    """The sampled eNAC estimator (Algorithm 2) as a swarm direction,
+    ``direction(key, positions (S, 3 N + 2)) -> (S, 3 N + 2)``: ``num_episodes``
+    episodes a particle, the frozen coordinates (``active`` 0) held at the particle's
+    values and their entries 0."""
+
+    def direction(key, positions):
+        def one(k, z):
+            def mean(zz):
+                return joint_output(spec, jnp.where(active > 0, zz, z), t)
+
+            est = enac_estimate(mean, num_episodes, k, z, y_j, sigma)
+            return est.natural_gradient * active
+
+        keys = jax.random.split(key, positions.shape[0])
+        return jax.vmap(one)(keys, positions)
+
+    return direction
 
 
 def stratified_steps(key: Array, num_steps: int, num_samples: int) -> Array:
@@ -520,7 +440,7 @@ def stratified_steps(key: Array, num_steps: int, num_samples: int) -> Array:
     return lo + jnp.minimum((u * width).astype(jnp.int32), width - 1)
 
 
-def _is_shallow(spec) -> bool:
+def is_shallow(spec) -> bool:
     """No inter-joint leader follows another joint: then each d touches one joint."""
     followers = {j for _, j in spec.inter_edges}
     return all(i not in followers for i, _ in spec.inter_edges)
@@ -547,13 +467,13 @@ def _structured_single(spec, theta, y_teach, t, sigma, damping):
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _network_ng_jit(spec, batch_size, theta, y_teach, t, sigma, damping):
-    if _is_shallow(spec):
+    if is_shallow(spec):
         fn = functools.partial(_structured_single, spec)
     else:
 
         def fn(th, y, tt, s, lam):
             def mean(th_):
-                return network._closed_form_single(spec, unravel_params(spec, th_), tt)
+                return closed_form_tj(spec, unravel_params(spec, th_), tt)
 
             return _exact_single(mean, th, y, s, lam)
 
@@ -618,9 +538,9 @@ def network_natural_gradient(
         raise ValueError(f"t must have shape ({y_teach.shape[0]},), got {t.shape}")
 
     def mean_shape_check(th):
-        return network._closed_form_single(spec, unravel_params(spec, th), t)
+        return closed_form_tj(spec, unravel_params(spec, th), t)
 
-    _check(mean_shape_check, theta, y_teach, sigma)
+    check_policy_inputs(mean_shape_check, theta, y_teach, sigma)
     return _network_ng_jit(
         spec,
         _check_batch_size(batch_size),
@@ -628,121 +548,15 @@ def network_natural_gradient(
         y_teach,
         t.astype(theta.dtype),
         float(sigma),
-        _check_damping(damping),
+        check_damping(damping),
     )
 
 
-# -- optax
-
-
-def natural_gradient_preconditioner(
-    mean_fn, sigma: float = 1.0, damping: float = 1e-6
-) -> optax.GradientTransformation:
-    """An optax transformation mapping updates ``u`` to ``F(params)^-1 u``.
-
-    ``F = J^T J / sigma^2 + damping I`` is the Fisher matrix of the Gaussian policy
-    around ``mean_fn(params)`` (any params pytree; it is ravelled for the solve).
-    Composed with a gradient of the loss ``sum (g - y)^2``,
-    ``optax.chain(natural_gradient_preconditioner(f, sigma), optax.scale(-lr))`` steps
-    by ``lr`` times the natural gradient of the expected return.
-    """
-    sigma = float(sigma)
-    if not (math.isfinite(sigma) and sigma > 0):
-        raise ValueError(f"sigma must be positive and finite, got {sigma}")
-    if not (math.isfinite(damping) and damping >= 0):
-        raise ValueError(f"damping must be >= 0 and finite, got {damping}")
-
-    def init_fn(params):
-        del params
-        return optax.EmptyState()
-
-    def update_fn(updates, state, params=None):
-        if params is None:
-            raise ValueError("natural_gradient_preconditioner needs params in update")
-        flat_params, unravel_params = ravel_pytree(params)
-        flat_updates, unravel_updates = ravel_pytree(updates)
-        _, jac = _jacobian(lambda th: mean_fn(unravel_params(th)), flat_params)
-        eye = jnp.eye(flat_params.shape[0], dtype=jac.dtype)
-        fisher = _mm(jac.T, jac) / sigma**2 + damping * eye
-        return unravel_updates(psd_solve(fisher, flat_updates)), state
-
-    return optax.GradientTransformation(init_fn, update_fn)
-
-
-# -- ablation: natural-gradient ascent, one particle
-
-
-class AscentResult(NamedTuple):
-    """Final parameters ``(d,)`` and the RMSE before each step and after the last,
-    ``(num_steps + 1,)``."""
-
-    theta: Array
-    rmse: Array
-
-
-def natural_gradient_ascent(
-    key: Array | None,
-    mean_fn,
-    theta0: ArrayLike,
-    y_teach: ArrayLike,
-    sigma: float,
-    learning_rate: float,
-    num_steps: int,
-    *,
-    estimator: str = "exact",
-    damping: float = 0.0,
-    num_episodes: int | None = None,
-) -> AscentResult:
-    """Natural-gradient ascent ``theta <- theta + lr g_NG``, one particle (an ablation).
-
-    ``learning_rate = 1 / (2 sigma^2)`` makes the exact step a full Gauss-Newton step.
-    ``estimator`` is ``"exact"`` (``key`` may be None) or ``"enac"`` (``key`` required,
-    ``num_episodes`` episodes per step). The loop is one ``lax.scan``.
-    """
-    theta0, y_teach, sigma = _check(mean_fn, theta0, y_teach, sigma)
-    damping = _check_damping(damping)
-    if theta0.ndim != 1:
-        raise ValueError(f"theta0 must have shape (d,), got {theta0.shape}")
-    if estimator not in ("exact", "enac"):
-        raise ValueError(f"estimator must be 'exact' or 'enac', got {estimator!r}")
-    if estimator == "enac":
-        if key is None:
-            raise ValueError("estimator='enac' needs a PRNG key")
-        if num_episodes is None or num_episodes < theta0.shape[0] + 1:
-            raise ValueError(f"num_episodes must be >= d + 1, got {num_episodes}")
-    if int(num_steps) != num_steps or num_steps < 1:
-        raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
-    key = jax.random.key(0) if key is None else key
-    return _ascent_jit(
-        mean_fn,
-        estimator,
-        int(num_steps),
-        num_episodes,
-        key,
-        theta0,
-        y_teach,
-        sigma,
-        float(learning_rate),
-        float(damping),
-    )
-
-
-def _rmse(mean_fn, theta, y_teach):
-    return jnp.sqrt(jnp.mean((mean_fn(theta) - y_teach) ** 2))
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _ascent_jit(
-    mean_fn, estimator, num_steps, num_episodes, key, theta0, y, sigma, lr, damp
-):
-    def body(theta, k):
-        if estimator == "exact":
-            step = _exact_single(mean_fn, theta, y, sigma, damp)
-        else:
-            step = _enac_single(
-                mean_fn, num_episodes, k, theta, y, sigma
-            ).natural_gradient
-        return theta + lr * step, _rmse(mean_fn, theta, y)
-
-    theta, rmse = jax.lax.scan(body, theta0, jax.random.split(key, num_steps))
-    return AscentResult(theta, jnp.append(rmse, _rmse(mean_fn, theta, y)))
+# These moved in 0.2.
+_MOVED = {
+    "AscentResult": "onn_jax.ascent",
+    "natural_gradient_ascent": "onn_jax.ascent",
+    "natural_gradient_preconditioner": "onn_jax.ascent",
+    "psd_solve_entries": "onn_jax.linalg",
+}
+__getattr__ = moved(__name__, _MOVED)

@@ -27,13 +27,20 @@ limiter (:func:`closed_form`):
 
     g_j(t) = clip(sum_k w_jk O(1, theta_jk(t)) + bias_j, -M1, M1)          (Eq. 11)
 
-Simulation. :func:`simulate` integrates Eq. 1-3 (:mod:`onn_jax.neuron`) with
-``lax.scan``. It carries the phase as its deviation ``e = c - theta(t)`` from the
-unperturbed phase instead of ``c`` itself: the maths is Eq. 3 unchanged (``e' = e +
-(b - v1) dt + Pc + Pdc``, and the coupling becomes ``Pdc_j = kappa (rho_ij e_i -
-e_j)``), but float32 keeps full precision on long runs where ``c`` reaches hundreds of
-radians and ``rho c_i - c_j`` would cancel catastrophically. On an unperturbed run ``e``
-stays exactly zero, so ``simulate`` equals ``closed_form`` to rounding.
+One joint's coordinates. Training searches joint by joint, over ``z_j = [w_j0, v1_j0,
+v2_j0, ..., w_j,N-1, v1_j,N-1, v2_j,N-1, bias_j, D_j]`` (``3 N + 2``,
+:class:`JointLayout`); :func:`joint_output` is Eq. 11 on that layout and
+:func:`closed_form` on the whole network, both through :func:`unperturbed_output`, the
+one place Eq. 11 is written.
+
+Simulation (:mod:`onn_jax.dynamics`). :func:`simulate` integrates Eq. 1-3
+(:mod:`onn_jax.neuron`) with ``lax.scan``. It carries the phase as its deviation ``e = c
+- theta(t)`` from the unperturbed phase instead of ``c`` itself: the maths is Eq. 3
+unchanged (``e' = e + (b - v1) dt + Pc + Pdc``, and the coupling becomes ``Pdc_j = kappa
+(rho_ij e_i - e_j)``), but float32 keeps full precision on long runs where ``c`` reaches
+hundreds of radians and ``rho c_i - c_j`` would cancel catastrophically. On an
+unperturbed run ``e`` stays exactly zero, so ``simulate`` equals ``closed_form`` to
+rounding.
 
 Parameters (Eq. 12) per joint: ``[w, v1, v2]`` per neuron and the bias; one ``d`` per
 inter-joint edge. Shapes: ``w, v1, v2: (..., J, N)``, ``bias: (..., J)``, ``d: (...,
@@ -42,7 +49,6 @@ E)``; leading dimensions are a batch (a swarm) and are vmapped over.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from collections.abc import Sequence
@@ -54,222 +60,11 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from onn_jax.neuron import NeuronState, o_function
+from onn_jax.deprecation import moved
+from onn_jax.neuron import o_function
+from onn_jax.spec import BIPED_JOINTS, MIN_FREQ, NetworkSpec
 
-BIPED_JOINTS = (
-    "left_hip_pitch",
-    "left_knee_pitch",
-    "left_ankle_pitch",
-    "right_hip_pitch",
-    "right_knee_pitch",
-    "right_ankle_pitch",
-)
-
-# Below this |v1| (rad/s) a leader has no rhythm to set a phase relation by; the ratio
-# v1_j / v1_i is then taken with |v1_i| = _MIN_FREQ so that nothing turns into inf/NaN.
-_MIN_FREQ = 1e-3
-
-
-def _as_edges(edges, name: str) -> tuple[tuple[int, int], ...]:
-    try:
-        out = tuple((int(i), int(j)) for i, j in edges)
-    except (TypeError, ValueError) as err:
-        raise ValueError(
-            f"{name} must be a sequence of (leader, follower) integer pairs, "
-            f"got {edges!r}"
-        ) from err
-    return out
-
-
-def _check_forest(edges, num_nodes: int, name: str, what: str) -> None:
-    """Edges leader -> follower must form a forest: in range, <= 1 leader, no cycle."""
-    leader_of: dict[int, int] = {}
-    for i, j in edges:
-        if not (0 <= i < num_nodes and 0 <= j < num_nodes):
-            raise ValueError(
-                f"{name}: edge ({i}, {j}) is out of range; {what} indices must be in "
-                f"[0, {num_nodes})"
-            )
-        if i == j:
-            raise ValueError(f"{name}: edge ({i}, {j}) couples {what} {i} to itself")
-        if j in leader_of:
-            raise ValueError(
-                f"{name}: {what} {j} has two leaders ({leader_of[j]} and {i}); each "
-                "follower takes its phase from exactly one leader"
-            )
-        leader_of[j] = i
-    for start in range(num_nodes):
-        seen, node = {start}, start
-        while node in leader_of:
-            node = leader_of[node]
-            if node in seen:
-                raise ValueError(
-                    f"{name}: the coupling graph has a cycle through {node}"
-                )
-            seen.add(node)
-
-
-@dataclasses.dataclass(frozen=True)
-class NetworkSpec:
-    """Static, hashable description of an oscillatory network (a jit static argument).
-
-    Attributes:
-      num_joints: ``J``, number of outputs (one-dimensional networks, Fig. 7).
-      neurons_per_joint: ``N``, O-neurons per joint (Fig. 6).
-      intra_edges: ``(leader, follower)`` neuron indices inside every joint; neuron 0 is
-      the
-        joint's leader and never follows. ``None`` couples every neuron to neuron 0.
-      inter_edges: ``(leader_joint, follower_joint)`` pairs coupling joint leaders
-        (Fig. 7-8); edge ``e`` carries the trained difference ``d[e]``.
-      dt: Euler time step (s).
-      T1, T2: timing constants of Eq. 1-2 (1/s and s/rad^2).
-      M1: limiter bound of Eq. 7 (the output's unit, rad for joint angles).
-      kappa: coupling strength in ``[0, 1]`` per step; 1 is a hard phase lock, 0 no
-      coupling. v1_max: largest ``|v1|`` (rad/s) the network accepts; Euler needs
-        ``T2 v1_max^2 dt < 1``.
-      joint_names: optional names of the ``J`` outputs.
-    """
-
-    num_joints: int = 1
-    neurons_per_joint: int = 3
-    intra_edges: tuple[tuple[int, int], ...] | None = None
-    inter_edges: tuple[tuple[int, int], ...] = ()
-    dt: float = 0.01
-    T1: float = 5.0
-    T2: float = 0.2
-    M1: float = math.pi
-    kappa: float = 0.5
-    v1_max: float = 20.0
-    joint_names: tuple[str, ...] = ()
-
-    def __post_init__(self):
-        set_ = functools.partial(object.__setattr__, self)
-        for name in ("num_joints", "neurons_per_joint"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-            set_(name, int(value))
-        n, jn = self.neurons_per_joint, self.num_joints
-        intra = self.intra_edges
-        intra = tuple((0, k) for k in range(1, n)) if intra is None else intra
-        set_("intra_edges", _as_edges(intra, "intra_edges"))
-        set_("inter_edges", _as_edges(self.inter_edges, "inter_edges"))
-        set_("joint_names", tuple(str(s) for s in self.joint_names))
-        for name in ("dt", "T1", "T2", "M1", "kappa", "v1_max"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value}")
-            set_(name, value)
-        if self.dt <= 0:
-            raise ValueError(f"dt must be positive, got {self.dt}")
-        if self.M1 <= 0 or self.v1_max <= 0:
-            raise ValueError(
-                f"M1 and v1_max must be positive, got {self.M1}, {self.v1_max}"
-            )
-        if self.T1 < 0 or self.T2 < 0:
-            raise ValueError(f"T1 and T2 must be >= 0, got {self.T1}, {self.T2}")
-        if self.T1 * self.dt >= 1:
-            raise ValueError(
-                "Euler step of Eq. 1 is unstable: "
-                f"T1 dt = {self.T1 * self.dt:g} must be < 1"
-            )
-        if self.T2 * self.v1_max**2 * self.dt >= 1:
-            raise ValueError(
-                "Euler step of Eq. 2 is unstable: T2 v1_max^2 dt = "
-                f"{self.T2 * self.v1_max**2 * self.dt:g} must be < 1 "
-                "(lower T2, dt or v1_max)"
-            )
-        if not 0 <= self.kappa <= 1:
-            raise ValueError(f"kappa must be in [0, 1], got {self.kappa}")
-        _check_forest(self.intra_edges, n, "intra_edges", "neuron")
-        if any(j == 0 for _, j in self.intra_edges):
-            raise ValueError(
-                "intra_edges: neuron 0 is the joint's leader and cannot follow"
-            )
-        _check_forest(self.inter_edges, jn, "inter_edges", "joint")
-        if self.joint_names and len(self.joint_names) != jn:
-            raise ValueError(
-                f"joint_names has {len(self.joint_names)} names for {jn} joints"
-            )
-
-    # -- presets
-    # -------------------------------------------------------------------------
-    @classmethod
-    def single_joint(cls, neurons: int = 3, **kwargs) -> NetworkSpec:
-        """Fig. 6: one output, ``neurons`` O-neurons all following neuron 0."""
-        return cls(num_joints=1, neurons_per_joint=neurons, **kwargs)
-
-    @classmethod
-    def biped(cls, neurons_per_joint: int = 3, **kwargs) -> NetworkSpec:
-        """Fig. 8: six pitch joints (:data:`BIPED_JOINTS`), each right joint
-        following the same joint of the left leg (hip-hip, knee-knee, ankle-ankle)."""
-        return cls(
-            num_joints=6,
-            neurons_per_joint=neurons_per_joint,
-            inter_edges=((0, 3), (1, 4), (2, 5)),
-            joint_names=BIPED_JOINTS,
-            **kwargs,
-        )
-
-    @classmethod
-    def biped_master(cls, neurons_per_joint: int = 3, **kwargs) -> NetworkSpec:
-        """Six pitch joints whose leaders all follow the left hip, so a phase reset of
-        the left hip reaches every joint."""
-        return cls(
-            num_joints=6,
-            neurons_per_joint=neurons_per_joint,
-            inter_edges=tuple((0, j) for j in range(1, 6)),
-            joint_names=BIPED_JOINTS,
-            **kwargs,
-        )
-
-    # -- derived sizes and static index tables
-    # ---------------------------------------------
-    @property
-    def num_edges(self) -> int:
-        """``E``, the number of inter-joint edges (trained differences ``d``)."""
-        return len(self.inter_edges)
-
-    @property
-    def num_neurons(self) -> int:
-        return self.num_joints * self.neurons_per_joint
-
-    @property
-    def num_params(self) -> int:
-        """Length of the flat parameter vector: ``J (3 N + 1) + E``."""
-        return self.num_joints * (3 * self.neurons_per_joint + 1) + self.num_edges
-
-    def coupling_tables(self) -> tuple[np.ndarray, np.ndarray]:
-        """Flat neuron index ``j N + k`` of each neuron's leader (itself if none), and a
-        mask of the neurons that follow someone. Both shape ``(J N,)``."""
-        n = self.neurons_per_joint
-        leader = np.arange(self.num_neurons)
-        for j in range(self.num_joints):
-            for lead, follow in self.intra_edges:
-                leader[j * n + follow] = j * n + lead
-        for lead_joint, follow_joint in self.inter_edges:
-            leader[follow_joint * n] = lead_joint * n
-        return leader, leader != np.arange(self.num_neurons)
-
-    def incoming_edge(self) -> tuple[int, ...]:
-        """Index of the inter-joint edge into each joint, or -1 for a root joint."""
-        out = [-1] * self.num_joints
-        for e, (_, j) in enumerate(self.inter_edges):
-            out[j] = e
-        return tuple(out)
-
-    def joint_order(self) -> tuple[tuple[int, int, int], ...]:
-        """Inter-joint edges ``(edge, leader, follower)`` ordered leaders first."""
-        order, done = [], {j for j in range(self.num_joints)}
-        done -= {f for _, f in self.inter_edges}
-        pending = list(enumerate(self.inter_edges))
-        while pending:
-            ready = [(e, i, j) for e, (i, j) in pending if i in done]
-            for e, i, j in ready:
-                order.append((e, i, j))
-                done.add(j)
-            pending = [(e, (i, j)) for e, (i, j) in pending if j not in done]
-        return tuple(order)
+__all__ = ["BIPED_JOINTS", "MIN_FREQ", "NetworkSpec"]  # re-exported from onn_jax.spec
 
 
 class ONNParams(NamedTuple):
@@ -311,7 +106,7 @@ class NetworkState(NamedTuple):
 # -------------------------------------------------------------------------------
 
 
-def _is_concrete(x) -> bool:
+def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
@@ -348,9 +143,9 @@ def check_params(spec: NetworkSpec, params: ONNParams) -> tuple[int, ...]:
             raise ValueError(f"params.{name} must be floating point, got {value.dtype}")
     for name in ONNParams._fields:
         value = getattr(params, name)
-        if _is_concrete(value) and not np.all(np.isfinite(np.asarray(value))):
+        if is_concrete(value) and not np.all(np.isfinite(np.asarray(value))):
             raise ValueError(f"params.{name} contains NaN or inf")
-    if _is_concrete(params.v1) and np.size(params.v1):
+    if is_concrete(params.v1) and np.size(params.v1):
         top = float(np.max(np.abs(np.asarray(params.v1))))
         if top > spec.v1_max:
             raise ValueError(
@@ -361,10 +156,14 @@ def check_params(spec: NetworkSpec, params: ONNParams) -> tuple[int, ...]:
     return batch
 
 
-def _batched(fn, num_batch_dims: int, in_axes):
-    for _ in range(num_batch_dims):
-        fn = jax.vmap(fn, in_axes=in_axes)
-    return fn
+def check_teaching_signal(spec: NetworkSpec, y_teach) -> Array:
+    """``y_teach`` as an array, or a ValueError naming the expected ``(T, J)``."""
+    y_teach = jnp.asarray(y_teach)
+    if y_teach.ndim != 2 or y_teach.shape[1] != spec.num_joints:
+        raise ValueError(
+            f"y_teach must have shape (T, {spec.num_joints}), got {y_teach.shape}"
+        )
+    return y_teach
 
 
 # -- parameters
@@ -461,224 +260,140 @@ def unravel_params(spec: NetworkSpec, flat: ArrayLike) -> ONNParams:
     )
 
 
-# -- the network, unbatched
-# ----------------------------------------------------------------------
+# -- Eq. 11
+# --------------------------------------------------------------------------------------
 
 
-def _safe_ratio(num: Array, den: Array) -> Array:
-    tiny = jnp.where(den < 0, -_MIN_FREQ, _MIN_FREQ).astype(den.dtype)
-    return num / jnp.where(jnp.abs(den) < _MIN_FREQ, tiny, den)
+def safe_ratio(num: Array, den: Array) -> Array:
+    """``num / den`` with ``|den|`` at least :data:`MIN_FREQ` (sign kept)."""
+    tiny = jnp.where(den < 0, -MIN_FREQ, MIN_FREQ).astype(den.dtype)
+    return num / jnp.where(jnp.abs(den) < MIN_FREQ, tiny, den)
+
+
+def joint_shifts(spec: NetworkSpec, params: ONNParams) -> Array:
+    """Each joint's phase shift ``D_j`` ``(J,)``: 0 at a root, ``(v1_j0 / v1_i0) D_i +
+    d_ij`` along an inter-joint edge ``i -> j``. Unbatched."""
+    shift = [None] * spec.num_joints  # None: a root joint, D_j = 0
+    for e, i, j in spec.joint_order():
+        inherited = 0.0
+        if shift[i] is not None:
+            inherited = safe_ratio(params.v1[j, 0], params.v1[i, 0]) * shift[i]
+        shift[j] = inherited + params.d[e]
+    zero = jnp.zeros((), params.v2.dtype)
+    return jnp.stack([zero if s is None else s for s in shift])
+
+
+def phase_at_zero(v1: Array, v2: Array, v1_leader: Array, shift: Array) -> Array:
+    """``theta(0) = v2 + (v1 / v1_0) D``: a neuron's unperturbed phase at ``t = 0``,
+    elementwise, with ``v1_0`` its joint's leader frequency and ``D`` the joint's
+    shift."""
+    return v2 + safe_ratio(v1, v1_leader) * shift
 
 
 def phase_offsets(spec: NetworkSpec, params: ONNParams) -> Array:
     """Unperturbed phase at ``t = 0`` of every neuron, ``theta_jk(0)``: ``(J, N)``.
 
     ``v2_jk + (v1_jk / v1_j0) D_j`` with ``D_j`` accumulated along inter-joint edges
-    (module docstring). Unbatched.
+    (:func:`joint_shifts`, module docstring). Unbatched.
     """
-    shift = [None] * spec.num_joints  # None: a root joint, D_j = 0
-    for e, i, j in spec.joint_order():
-        inherited = 0.0
-        if shift[i] is not None:
-            inherited = _safe_ratio(params.v1[j, 0], params.v1[i, 0]) * shift[i]
-        shift[j] = inherited + params.d[e]
-    zero = jnp.zeros((), params.v2.dtype)
-    shifts = jnp.stack([zero if s is None else s for s in shift])
-    return params.v2 + _safe_ratio(params.v1, params.v1[:, :1]) * shifts[:, None]
+    shifts = joint_shifts(spec, params)[:, None]
+    return phase_at_zero(params.v1, params.v2, params.v1[:, :1], shifts)
 
 
-def _synapse(spec: NetworkSpec, params: ONNParams, o: Array) -> Array:
-    """Eq. 7: limiter of the weighted sum of O-neuron outputs ``o: (..., J, N)``."""
+def unperturbed_output(neurons, bias, shift, t, m1: float) -> Array:
+    """Eq. 11, ``clip(bias + sum_k w_k O(1, v1_k t + theta_k(0)), -M1, M1)``.
+
+    ``neurons`` is a sequence of the ``N`` triples ``(w_k, v1_k, v2_k)``, neuron 0
+    the leader; they, ``bias``, the shift ``D`` and the times ``t`` broadcast together,
+    and the result has their broadcast shape. The layout (time minor on the CPU,
+    particles minor on a GPU) is the caller's, by the shapes it passes.
+    """
+    v1_leader = neurons[0][1]
+    total = bias
     # A Python sum over the static N neurons: XLA's CPU backend runs a reduction over a
     # minor axis of size 3 much slower than these fused elementwise adds.
-    total = params.bias
-    for k in range(spec.neurons_per_joint):
-        total = total + params.w[..., k] * o[..., k]
-    return jnp.clip(total, -spec.M1, spec.M1)
+    for w, v1, v2 in neurons:
+        theta = v1 * t + phase_at_zero(v1, v2, v1_leader, shift)
+        total = total + w * o_function(1.0, theta)
+    return jnp.clip(total, -m1, m1)
 
 
-def network_init(spec: NetworkSpec, params: ONNParams) -> NetworkState:
-    """Eq. 4 for every neuron: ``a = 1``, ``b = v1``, unperturbed phase (``e = 0``)."""
-    v1 = params.v1
-    return NetworkState(
-        a=jnp.ones_like(v1), b=v1, e=jnp.zeros_like(v1), step=jnp.zeros((), jnp.int32)
-    )
+class JointLayout(NamedTuple):
+    """Where one joint's coordinates sit in its particle ``z_j`` ``(3 N + 2,)``:
+    ``w_k, v1_k, v2_k`` at ``3 k, 3 k + 1, 3 k + 2``, the bias at ``3 N``, the shift
+    ``D`` (the ``d`` of the edge into the joint) at ``3 N + 1``."""
+
+    neurons: int
+
+    @property
+    def bias(self) -> int:
+        return 3 * self.neurons
+
+    @property
+    def d(self) -> int:
+        return 3 * self.neurons + 1
+
+    @property
+    def size(self) -> int:
+        return 3 * self.neurons + 2
 
 
-def network_phase(spec: NetworkSpec, params: ONNParams, state: NetworkState) -> Array:
-    """The phase ``c = theta(t) + e`` of each neuron, ``(J, N)``, at ``t = step dt``."""
-    t = state.step.astype(params.v1.dtype) * spec.dt
-    return params.v1 * t + phase_offsets(spec, params) + state.e
+def joint_layout(spec: NetworkSpec) -> JointLayout:
+    """The :class:`JointLayout` of ``spec``'s joints."""
+    return JointLayout(spec.neurons_per_joint)
 
 
-def network_output(spec: NetworkSpec, params: ONNParams, state: NetworkState) -> Array:
-    """Eq. 7 on the current state: the ``J`` outputs, shape ``(J,)``."""
-    return _synapse(
-        spec, params, o_function(state.a, network_phase(spec, params, state))
-    )
+def joint_output(spec: NetworkSpec, z: Array, t: Array, shift=None) -> Array:
+    """Eq. 11 of one joint from its coordinates ``z (..., 3 N + 2)`` (or ``3 N + 1``,
+    without ``D``) at times ``t``, which broadcast against ``z``'s batch shape ``...``.
 
-
-def network_step(
-    spec: NetworkSpec,
-    params: ONNParams,
-    state: NetworkState,
-    inputs: NeuronInputs | None = None,
-) -> NetworkState:
-    """Advance every neuron by one Euler step of Eq. 1-3, with coupling ``Pdc``.
-
-    ``inputs`` holds this step's ``Pa, Pb, Pc`` (each ``(J, N)``, scalar or ``None``).
-    Unbatched and pure: use it inside your own ``lax.scan`` (e.g. with a simulator that
-    computes the inputs from sensors) and ``jax.vmap`` it over a swarm. The output seen
-    by the caller is :func:`network_output` of the state before or after the step.
+    ``shift`` is ``D`` (default: ``z``'s last coordinate; 0 without one).
     """
-    inputs = NeuronInputs() if inputs is None else inputs
-    pa, pb, pc = (0.0 if x is None else x for x in inputs)
-    jn, n = spec.num_joints, spec.neurons_per_joint
-    leader, follows = spec.coupling_tables()
-    v1 = params.v1.reshape(-1)
-    e = state.e.reshape(-1)
-    rho = _safe_ratio(v1, v1[leader])
-    pdc = jnp.where(follows, spec.kappa * (rho * e[leader] - e), 0.0).reshape(jn, n)
-    a, b = state.a, state.b
-    a_next = a + (spec.T1 * (1.0 - a * a) * a + pa) * spec.dt
-    b_next = b + (spec.T2 * (params.v1 * params.v1 - b * b) * b + pb) * spec.dt
-    # Eq. 3 for c = theta(t) + e, with theta(t + dt) = theta(t) + v1 dt.
-    e_next = state.e + (b - params.v1) * spec.dt + pc + pdc
-    return NetworkState(a_next, b_next, e_next, state.step + 1)
+    lay = joint_layout(spec)
+    if shift is None:
+        shift = z[..., lay.d] if z.shape[-1] == lay.size else 0.0
+    neurons = [
+        (z[..., 3 * k], z[..., 3 * k + 1], z[..., 3 * k + 2])
+        for k in range(lay.neurons)
+    ]
+    return unperturbed_output(neurons, z[..., lay.bias], shift, t, spec.M1)
 
 
-def _closed_form_jt(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
-    """Eq. 11 for one network with time as the minor axis: ``(J, T)``."""
+def closed_form_jt(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
+    """Eq. 11 of one (unbatched) network with time as the minor axis: ``(J, T)``."""
     # Time minor: XLA's CPU backend vectorises the long T axis, where the (T, J, N)
     # layout leaves lanes of 6 and 3.
-    theta = params.v1[..., None] * t + phase_offsets(spec, params)[..., None]
-    o = o_function(1.0, theta)  # (J, N, T)
-    total = params.bias[:, None]
-    for k in range(spec.neurons_per_joint):
-        total = total + params.w[:, k, None] * o[:, k]
-    return jnp.clip(total, -spec.M1, spec.M1)
+    neurons = [
+        (params.w[:, k, None], params.v1[:, k, None], params.v2[:, k, None])
+        for k in range(spec.neurons_per_joint)
+    ]
+    shifts = joint_shifts(spec, params)[:, None]
+    return unperturbed_output(neurons, params.bias[:, None], shifts, t, spec.M1)
 
 
-def _closed_form_single(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
-    theta = params.v1 * t[:, None, None] + phase_offsets(spec, params)
-    return _synapse(spec, params, o_function(1.0, theta))
+def closed_form_tj(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
+    """Eq. 11 of one (unbatched) network, time major: ``(T, J)``."""
+    neurons = [
+        (params.w[:, k], params.v1[:, k], params.v2[:, k])
+        for k in range(spec.neurons_per_joint)
+    ]
+    shifts = joint_shifts(spec, params)
+    return unperturbed_output(neurons, params.bias, shifts, t[:, None], spec.M1)
 
 
-def _simulate_single(spec, num_steps, return_states, params, inputs):
-    def body(state, step_inputs):
-        y = network_output(spec, params, state)
-        out = y
-        if return_states:
-            c = network_phase(spec, params, state)
-            out = (y, NeuronState(state.a, state.b, c))
-        return network_step(spec, params, state, step_inputs), out
-
-    _, out = jax.lax.scan(body, network_init(spec, params), inputs, length=num_steps)
-    return out
+def batched(fn, num_batch_dims: int, in_axes):
+    """``fn`` vmapped ``num_batch_dims`` times over leading axes (``in_axes``)."""
+    for _ in range(num_batch_dims):
+        fn = jax.vmap(fn, in_axes=in_axes)
+    return fn
 
 
-def _simulate_sse_single(spec, num_steps, params, inputs, y_teach, unroll=1):
-    """Per-joint RMSE ``(J,)`` of one simulated network against ``y_teach (T, J)``,
-    the squared error summed in the scan's carry (no trajectory is stored)."""
-
-    def body(carry, xs):
-        state, sse = carry
-        step_inputs, y_k = xs
-        err = network_output(spec, params, state) - y_k
-        return (network_step(spec, params, state, step_inputs), sse + err * err), None
-
-    sse0 = jnp.zeros(spec.num_joints, params.w.dtype)
-    carry = (network_init(spec, params), sse0)
-    (_, sse), _ = jax.lax.scan(
-        body, carry, (inputs, y_teach), length=num_steps, unroll=unroll
-    )
-    return jnp.sqrt(sse / num_steps)
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
-def _simulate_fitness_jit(spec, num_steps, input_axes, unroll, params, inputs, y_teach):
-    fn = functools.partial(_simulate_sse_single, spec, num_steps, unroll=unroll)
-    batch_dims = params.w.ndim - 2
-    return _batched(fn, batch_dims, (0, input_axes, None))(params, inputs, y_teach)
-
-
-def _simulate_impl(spec, num_steps, return_states, input_axes, params, inputs):
-    fn = functools.partial(_simulate_single, spec, num_steps, return_states)
-    batch_dims = params.w.ndim - 2
-    return _batched(fn, batch_dims, (0, input_axes))(params, inputs)
-
-
-_simulate_jit = jax.jit(_simulate_impl, static_argnums=(0, 1, 2, 3))
 _closed_form_jit = jax.jit(
-    lambda spec, params, t: _batched(
-        functools.partial(_closed_form_single, spec), params.w.ndim - 2, (0, None)
+    lambda spec, params, t: batched(
+        functools.partial(closed_form_tj, spec), params.w.ndim - 2, (0, None)
     )(params, t),
     static_argnums=0,
 )
-
-
-def _check_inputs(spec, inputs, num_steps, batch):
-    if inputs is None:
-        return NeuronInputs(), NeuronInputs()
-    if not isinstance(inputs, NeuronInputs):
-        raise TypeError(f"inputs must be a NeuronInputs, got {type(inputs).__name__}")
-    per_step = (num_steps, spec.num_joints, spec.neurons_per_joint)
-    values, axes = {}, {}
-    for name in NeuronInputs._fields:
-        value = getattr(inputs, name)
-        if value is None:
-            values[name], axes[name] = None, None
-            continue
-        value = jnp.asarray(value)
-        if value.shape == per_step:
-            axes[name] = None
-        elif value.shape == batch + per_step:
-            axes[name] = 0
-        else:
-            raise ValueError(
-                f"inputs.{name} must have shape {per_step} or {batch + per_step}, got "
-                f"{value.shape}"
-            )
-        if _is_concrete(value) and not np.all(np.isfinite(np.asarray(value))):
-            raise ValueError(f"inputs.{name} contains NaN or inf")
-        values[name] = value
-    return NeuronInputs(**values), NeuronInputs(**axes)
-
-
-def simulate(
-    spec: NetworkSpec,
-    params: ONNParams,
-    num_steps: int,
-    inputs: NeuronInputs | None = None,
-    *,
-    return_states: bool = False,
-):
-    """Run ``num_steps`` Euler steps of Eq. 1-3 with coupling (``lax.scan``).
-
-    Step ``k`` outputs Eq. 7 of the state at ``t_k = k dt`` and then applies the inputs
-    of step ``k``, so an input first shows in the output of step ``k + 1``. Started on
-    the unperturbed trajectory, an input-free run equals :func:`closed_form` at ``t_k``.
-
-    Args:
-      spec: the network (static).
-      params: ``ONNParams`` with any batch shape (vmapped).
-      num_steps: ``T``, a positive int (static).
-      inputs: optional ``NeuronInputs`` of ``Pa, Pb, Pc`` time series, each
-        ``(T, J, N)`` (shared by the batch) or ``batch + (T, J, N)``.
-      return_states: also return the neurons' ``NeuronState(a, b, c)``, each
-        ``batch + (T, J, N)``.
-
-    Returns:
-      Outputs ``batch + (T, J)``; with ``return_states`` a pair ``(outputs, states)``.
-    """
-    if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
-        raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
-    batch = check_params(spec, params)
-    inputs, axes = _check_inputs(spec, inputs, int(num_steps), batch)
-    params = ONNParams(*(jnp.asarray(x) for x in params))
-    return _simulate_jit(
-        spec, int(num_steps), bool(return_states), axes, params, inputs
-    )
 
 
 def closed_form(spec: NetworkSpec, params: ONNParams, t: ArrayLike) -> Array:
@@ -699,13 +414,41 @@ def closed_form(spec: NetworkSpec, params: ONNParams, t: ArrayLike) -> Array:
     t = jnp.asarray(t)
     if t.ndim != 1:
         raise ValueError(f"t must have shape (T,), got {t.shape}")
-    if _is_concrete(t) and not np.all(np.isfinite(np.asarray(t))):
+    if is_concrete(t) and not np.all(np.isfinite(np.asarray(t))):
         raise ValueError("t contains NaN or inf")
     params = ONNParams(*(jnp.asarray(x) for x in params))
     t = t.astype(jnp.result_type(params.v1))
     return _closed_form_jit(spec, params, t)
 
 
-def time_grid(spec: NetworkSpec, num_steps: int, dtype=jnp.float32) -> Array:
-    """The times ``t_k = k dt`` of :func:`simulate`'s steps, ``(num_steps,)``."""
-    return jnp.arange(num_steps, dtype=dtype) * jnp.asarray(spec.dt, dtype)
+def joints_to_params(spec: NetworkSpec, z: Array) -> ONNParams:
+    """Network parameters from every joint's coordinates ``z (J, 3 N + 2)``: each
+    edge's ``d`` is the ``D`` of the joint it leads into."""
+    lay = joint_layout(spec)
+    z = jnp.asarray(z)
+    neurons = z[:, : 3 * lay.neurons].reshape(spec.num_joints, lay.neurons, 3)
+    edge_of = spec.incoming_edge()
+    rows = [edge_of.index(e) for e in range(spec.num_edges)]
+    d = z[np.asarray(rows, np.int32), lay.d] if rows else jnp.zeros(0, z.dtype)
+    return ONNParams(
+        w=neurons[..., 0],
+        v1=neurons[..., 1],
+        v2=neurons[..., 2],
+        bias=z[:, lay.bias],
+        d=d.reshape(spec.num_edges),
+    )
+
+
+# The simulation moved to onn_jax.dynamics in 0.2.
+_MOVED = {
+    name: "onn_jax.dynamics"
+    for name in (
+        "network_init",
+        "network_phase",
+        "network_output",
+        "network_step",
+        "simulate",
+        "time_grid",
+    )
+}
+__getattr__ = moved(__name__, _MOVED)

@@ -53,7 +53,7 @@ TWO_PI = 2.0 * jnp.pi
 O_FUNCTION_MAX_ERROR = 0.0196
 
 
-def _half_period(c: ArrayLike) -> tuple[Array, Array]:
+def half_period(c: ArrayLike) -> tuple[Array, Array]:
     """Signed offset Psi from the centre of c's half period, and that half's sign s."""
     # One floor of c / pi gives the half period and, by its parity, the sign: the same
     # arithmetic as c mod 2 pi followed by a comparison, with one rounding fewer.
@@ -69,7 +69,7 @@ def psi(x: ArrayLike) -> Array:
 
     Elementwise; any shape. ``dPhi/dx = 2 Psi``.
     """
-    return _half_period(x)[0]
+    return half_period(x)[0]
 
 
 def phi(x: ArrayLike) -> Array:
@@ -87,14 +87,14 @@ def o_function(a: ArrayLike, c: ArrayLike) -> Array:
     everywhere; ``jax.grad`` agrees with :func:`o_function_dc` away from the half-period
     boundaries.
     """
-    p, s = _half_period(c)
+    p, s = half_period(c)
     ph = p * p
     return s * a * (1.0 - ph * (C1 - ph * C2))
 
 
 def o_function_dc(a: ArrayLike, c: ArrayLike) -> Array:
     """Eq. 15-16: the analytic ``dO/dc = s a Psi (4 C2 Psi^2 - 1)``. Elementwise."""
-    p, s = _half_period(c)
+    p, s = half_period(c)
     return s * a * p * (4.0 * C2 * p * p - 1.0)
 
 

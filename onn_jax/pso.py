@@ -13,6 +13,13 @@ best. Non-finite fitness counts as +inf, so NaN or inf never becomes a best.
 ``r1`` and ``r2`` share one 32-bit draw, 16 bits each (:func:`pso_coefficients`): on
 multiples of ``2^-16`` in ``[0, 1)``.
 
+The strategy is an ask/tell pair in the manner of evosax: :func:`init` makes a swarm
+at rest from scored positions (:func:`draw` gives uniform ones), :func:`ask` moves it
+(Eq. 8-9, bounds) and returns the positions to score, :func:`tell` does the
+bookkeeping. Nothing here knows what is optimised: a natural-gradient ``direction``
+``(S, d)`` is an argument of :func:`ask`, and a coordinate is frozen by a zero
+``v_max`` in that dimension (``hp.v_max`` may be a ``(d,)`` array).
+
 The printed Eq. 8 has no inertia (w = 1), under which velocities grow without bound;
 :meth:`PSOHyperparams.paper` keeps that form, and the default is Clerc's constriction
 (w = 0.7298, c1 = c2 = 1.49618), inside Poli's stability region
@@ -26,6 +33,7 @@ over seeds and settings; the key comes first and is split by the caller.
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -43,7 +51,9 @@ class PSOHyperparams(NamedTuple):
     c1: float | Array = 1.49618
     c2: float | Array = 1.49618
     c3: float | Array = 0.0
-    v_max: float | Array = 0.2  # velocity clamp, a fraction of (upper - lower)
+    # Velocity clamp, a fraction of (upper - lower); a (d,) array of them may hold some
+    # dimensions still (0 there), which is how a training stage freezes coordinates.
+    v_max: float | Array = 0.2
 
     @classmethod
     def paper(cls, c1: float = 2.0, c2: float = 2.0, c3: float = 0.0, v_max=0.2):
@@ -131,42 +141,24 @@ def _apply_bounds(bounds: Bounds, position, velocity):
     return out, velocity
 
 
-def swarm_draw(key: Array, num_particles: int, bounds: Bounds, mask=None):
-    """Initial positions uniform in the box and velocities uniform in ``+-0.1 span``,
-    each ``(S, d)``; ``mask (d,)`` zeroes the frozen dimensions' velocities."""
-    k1, k2 = jax.random.split(key)
+def draw(key: Array, num_particles: int, bounds: Bounds) -> Array:
+    """Positions ``(S, d)`` uniform in the box."""
     lo, hi = bounds.lower, bounds.upper
-    shape = (num_particles, lo.shape[-1])
-    position = jax.random.uniform(k1, shape, minval=lo, maxval=hi)
-    velocity = 0.1 * (hi - lo) * jax.random.uniform(k2, shape, minval=-1.0, maxval=1.0)
-    if mask is not None:
-        velocity = velocity * mask
-    return position, velocity
+    return jax.random.uniform(key, (num_particles, lo.shape[-1]), minval=lo, maxval=hi)
 
 
-def swarm_init(
-    key: Array, num_particles: int, bounds: Bounds, fitness_fn, mask=None
-) -> SwarmState:
-    """Algorithm 1's initialisation: :func:`swarm_draw`, personal bests at the start,
-    the best of them global.
-
-    ``fitness_fn(positions (S, d)) -> (S,)``, lower is better. ``mask (d,)`` of 0/1
-    freezes the dimensions with 0 (their velocity stays 0).
-    """
-    position, velocity = swarm_draw(key, num_particles, bounds, mask)
-    return swarm_from_positions(position, velocity, fitness_fn)
-
-
-def swarm_from_positions(position, velocity, fitness_fn) -> SwarmState:
-    """A swarm whose personal bests are the given positions."""
-    fitness = _finite(fitness_fn(position))
+def init(positions: Array, fitness: Array) -> SwarmState:
+    """A swarm at rest at ``positions (S, d)`` with their ``fitness (S,)`` (lower is
+    better): personal bests there, the best of them global, velocities zero.
+    Non-finite fitness counts as ``+inf``."""
+    fitness = _finite(fitness)
     best = jnp.argmin(fitness)
     return SwarmState(
-        position=position,
-        velocity=velocity,
-        pbest=position,
+        position=positions,
+        velocity=jnp.zeros_like(positions),
+        pbest=positions,
         pbest_fitness=fitness,
-        gbest=position[best],
+        gbest=positions[best],
         gbest_fitness=fitness[best],
         iteration=jnp.zeros((), jnp.int32),
     )
@@ -178,78 +170,57 @@ def pso_coefficients(key: Array, shape, dtype=jnp.float32) -> tuple[Array, Array
     result is cast to ``dtype``; float16 and bfloat16 round a few values up to 1."""
     # Threefry was most of a PSO move on the CPU (two float draws a coordinate); one
     # draw halves it, and a 2^-16 grid is far finer than anything Eq. 8 resolves.
-    return coefficients_from_bits(jax.random.bits(key, shape, jnp.uint32), dtype)
-
-
-def coefficients_from_bits(bits: Array, dtype=jnp.float32) -> tuple[Array, Array]:
-    """:func:`pso_coefficients` from the 32-bit draw ``bits`` (uint32, any shape)."""
+    bits = jax.random.bits(key, shape, jnp.uint32)
     # In float32 first: 65535 overflows float16. A narrower dtype may round up to 1.
     low = ((bits & 0xFFFF).astype(jnp.float32) * 2.0**-16).astype(dtype)
     high = ((bits >> 16).astype(jnp.float32) * 2.0**-16).astype(dtype)
     return low, high
 
 
-def velocity_update(
-    hp: PSOHyperparams, r1, r2, position, velocity, pbest, gbest, ng, span
-):
-    """Eq. 8 and the velocity clamp, elementwise with broadcasting: ``w v + c1 r1
-    (pbest - p) + c2 r2 (gbest - p) + c3 NG`` clipped to ``+-v_max span``, ``span``
-    the box's width. ``ng`` is None for plain PSO. Shared by :func:`swarm_move` and
-    the fused swarm kernel of :mod:`onn_jax.fused`, which calls it on one
-    coordinate's vector of particles."""
-    v = (
-        hp.inertia * velocity
-        + hp.c1 * r1 * (pbest - position)
-        + hp.c2 * r2 * (gbest - position)
-    )
-    if ng is not None:
-        v = v + hp.c3 * ng
-    return jnp.clip(v, -hp.v_max * span, hp.v_max * span)
-
-
-def swarm_move(
+def ask(
     key: Array,
     state: SwarmState,
     hp: PSOHyperparams,
     bounds: Bounds,
-    ng_fn=None,
-    mask=None,
-) -> tuple[Array, Array]:
-    """Eq. 8-9 with clamping and bounds: the new positions and velocities ``(S, d)``.
+    direction: Array | None = None,
+) -> tuple[Array, SwarmState]:
+    """Eq. 8-9 with the velocity clamp and the bounds: ``(positions (S, d), state)``.
 
-    The first half of :func:`swarm_step` (an ``ask``); :func:`swarm_tell` is the
-    second. Split so that a fitness which needs several swarms' new positions at once
-    (one network simulated from every joint's particle) can sit between them.
+    ``v <- clip(w v + c1 r1 (pbest - p) + c2 r2 (gbest - p) + c3 direction, +-v_max
+    (upper - lower))``, ``p <- p + v``, then each dimension's handling (a clipped
+    coordinate stops at the wall, a reflected one turns). ``direction (S, d)`` is the
+    natural-gradient term (a descent direction of the fitness); None is plain PSO.
+    The returned state carries the new velocities; :func:`tell` takes the positions
+    with their fitness.
     """
-    r1, r2 = pso_coefficients(key, state.position.shape, state.position.dtype)
     p = state.position
-    ng = None if ng_fn is None else ng_fn(p)
-    span = bounds.upper - bounds.lower
-    v = velocity_update(
-        hp, r1, r2, p, state.velocity, state.pbest, state.gbest, ng, span
+    r1, r2 = pso_coefficients(key, p.shape, p.dtype)
+    v = (
+        hp.inertia * state.velocity
+        + hp.c1 * r1 * (state.pbest - p)
+        + hp.c2 * r2 * (state.gbest - p)
     )
-    if mask is not None:
-        v = v * mask
-    return _apply_bounds(bounds, p + v, v)
+    if direction is not None:
+        v = v + hp.c3 * direction
+    limit = hp.v_max * (bounds.upper - bounds.lower)
+    v = jnp.clip(v, -limit, limit)
+    position, velocity = _apply_bounds(bounds, p + v, v)
+    return position, state._replace(velocity=velocity)
 
 
-def swarm_tell(
-    state: SwarmState, position: Array, velocity: Array, fitness: Array
-) -> SwarmState:
-    """Algorithm 1's bookkeeping for moved particles with fitness ``(S,)``.
-
-    Non-finite fitness counts as ``+inf``, so it never becomes a personal or global
-    best.
-    """
+def tell(state: SwarmState, positions: Array, fitness: Array) -> SwarmState:
+    """Algorithm 1's bookkeeping for the moved ``positions (S, d)`` with ``fitness
+    (S,)``: each personal best that improved, then the global best. Non-finite
+    fitness counts as ``+inf``, so it never becomes a personal or global best."""
     fitness = _finite(fitness)
     better = fitness < state.pbest_fitness
-    pbest = jnp.where(better[:, None], position, state.pbest)
+    pbest = jnp.where(better[:, None], positions, state.pbest)
     pbest_fitness = jnp.where(better, fitness, state.pbest_fitness)
     best = jnp.argmin(pbest_fitness)
     improved = pbest_fitness[best] < state.gbest_fitness
     return SwarmState(
-        position=position,
-        velocity=velocity,
+        position=positions,
+        velocity=state.velocity,
         pbest=pbest,
         pbest_fitness=pbest_fitness,
         gbest=jnp.where(improved, pbest[best], state.gbest),
@@ -258,21 +229,55 @@ def swarm_tell(
     )
 
 
-def swarm_step(
-    key: Array,
-    state: SwarmState,
-    hp: PSOHyperparams,
-    bounds: Bounds,
-    fitness_fn,
-    ng_fn=None,
-    mask=None,
-) -> SwarmState:
-    """One iteration of Algorithm 1 (Eq. 8-9 with clamping, bounds and bookkeeping).
+def frozen(hp: PSOHyperparams, mask: Array) -> PSOHyperparams:
+    """``hp`` with the dimensions where ``mask (d,)`` is 0 held still (``v_max`` 0
+    there)."""
+    return hp._replace(v_max=hp.v_max * mask)
 
-    ``fitness_fn(positions (S, d)) -> (S,)``, lower is better. ``ng_fn(positions (S,
-    d)) -> (S, d)`` gives the natural-gradient term (ascent of the return, descent of
-    the fitness); None skips it (plain PSO). ``mask (d,)`` freezes dimensions with 0:
-    a training stage moves only its own parameters.
-    """
-    p, v = swarm_move(key, state, hp, bounds, ng_fn, mask)
-    return swarm_tell(state, p, v, fitness_fn(p))
+
+# -- the 0.1 names, kept for a release (CHANGELOG)
+
+
+def _deprecated(old: str, new: str) -> None:
+    warnings.warn(
+        f"onn_jax.pso.{old} is deprecated: use {new}", DeprecationWarning, stacklevel=3
+    )
+
+
+def swarm_init(
+    key: Array, num_particles: int, bounds: Bounds, fitness_fn, mask=None
+) -> SwarmState:
+    """Deprecated: ``init(p, fitness_fn(p))`` with ``p = draw(key, S, bounds)``, and
+    velocities uniform in ``+-0.1 (upper - lower)`` (zero where ``mask`` is 0)."""
+    _deprecated("swarm_init", "init(positions, fitness) with draw(key, S, bounds)")
+    k1, k2 = jax.random.split(key)
+    position = draw(k1, num_particles, bounds)
+    span = bounds.upper - bounds.lower
+    velocity = 0.1 * span * jax.random.uniform(k2, position.shape, minval=-1.0)
+    if mask is not None:
+        velocity = velocity * mask
+    return init(position, fitness_fn(position))._replace(velocity=velocity)
+
+
+def swarm_move(key, state, hp, bounds, ng_fn=None, mask=None):
+    """Deprecated: :func:`ask`, returning ``(positions, velocities)``."""
+    _deprecated("swarm_move", "ask(key, state, hp, bounds, direction)")
+    hp = hp if mask is None else frozen(hp, mask)
+    direction = None if ng_fn is None else ng_fn(state.position)
+    position, moved = ask(key, state, hp, bounds, direction)
+    return position, moved.velocity
+
+
+def swarm_tell(state, position, velocity, fitness) -> SwarmState:
+    """Deprecated: :func:`tell` (the velocities ride in the state from :func:`ask`)."""
+    _deprecated("swarm_tell", "tell(state, positions, fitness)")
+    return tell(state._replace(velocity=velocity), position, fitness)
+
+
+def swarm_step(key, state, hp, bounds, fitness_fn, ng_fn=None, mask=None):
+    """Deprecated: :func:`ask` then :func:`tell`."""
+    _deprecated("swarm_step", "ask then tell")
+    hp = hp if mask is None else frozen(hp, mask)
+    direction = None if ng_fn is None else ng_fn(state.position)
+    position, moved = ask(key, state, hp, bounds, direction)
+    return tell(moved, position, fitness_fn(position))

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from onn_jax import natural_gradient as ng
+from onn_jax.network import joint_output
 
 U32 = 2.0**-24  # float32 unit roundoff
 U64 = 2.0**-53  # float64 unit roundoff
@@ -41,11 +41,10 @@ U64 = 2.0**-53  # float64 unit roundoff
 def _systems(spec, z, y, t, sigma, damping, active, weight):
     """:func:`joint_systems` in float64 for particles ``z (S, d)``, compiled once a
     spec and shape."""
-    b = 3 * spec.neurons_per_joint + 1
 
     def one(zz):
         def f(q):
-            return ng._joint_output(spec, q[:b], q[b], t)
+            return joint_output(spec, q, t)
 
         g = f(zz)
         jac = jax.jacfwd(f)(zz) * active

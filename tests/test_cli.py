@@ -46,7 +46,7 @@ def test_fig2_pulse_responses_show_the_papers_phenomena():
 
 def test_the_progress_bar_ends_at_100_percent_when_a_stage_stops_early(capsys):
     stages = (("bias", 20), ("neurons", 300), ("d", 20))
-    bar = cli._TrainProgress(stages, quiet=False)
+    bar = cli.TrainProgress(stages, quiet=False)
     bar.timer.cancel()  # no "compiling" line: the calls below are instant
     bar("bias", 20, 0.1)
     for k in range(1, 8):  # the neurons stage stalls after 140 of its 300

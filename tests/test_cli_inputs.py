@@ -133,10 +133,10 @@ def test_bad_input_gives_one_line_and_a_nonzero_exit(tmp_path, capsys):
 
 def test_a_second_run_on_the_same_output_directory_is_refused(tmp_path, capsys):
     out = str(tmp_path / "busy")
-    with cli._output_directory(out):
+    with cli.output_directory(out):
         assert cli.main(["train", "--out", out]) == 2
     assert "in use by another onn-jax run" in capsys.readouterr().err
-    with cli._output_directory(out):  # released when the first run ends
+    with cli.output_directory(out):  # released when the first run ends
         pass
 
 
@@ -152,7 +152,7 @@ def test_every_option_has_help_and_shows_its_default():
             assert action.help, (name, action.dest)
             if action.default not in (None, False) and action.dest != "argv":
                 shown = str(action.default)
-                if action.type is cli._stages:
+                if action.type is cli.stage_list:
                     shown = "bias:"
                 assert f"(default: {shown}" in " ".join(text.split()), (
                     name,

@@ -8,7 +8,6 @@ import pytest
 
 import onn_jax as oj
 from onn_jax import fitness
-from onn_jax import natural_gradient as ng
 from onn_jax.fitness import (
     closed_form_fitness,
     joint_rmse,
@@ -56,8 +55,8 @@ def test_time_blocked_mean_square_equals_the_mean_over_all_steps(steps):
 
 
 def test_training_joint_output_equals_the_closed_form():
-    # Training scores each joint from its own block (natural_gradient._joint_output),
-    # time minor; it must match the network's Eq. 11 for every joint, edges included.
+    # Training scores each joint from its own coordinates (network.joint_output), time
+    # minor; it must match the network's Eq. 11 for every joint, edges included.
     spec = oj.NetworkSpec.biped()
     params = oj.init_params(jax.random.key(1), spec)
     params = params._replace(d=jnp.linspace(0.3, 2.0, spec.num_edges))
@@ -71,7 +70,7 @@ def test_training_joint_output_equals_the_closed_form():
                 params.bias[j : j + 1],
             ]
         )
-        out = ng._joint_output(spec, block, shifts[j], t)
+        out = oj.joint_output(spec, block, t, shift=shifts[j])
         np.testing.assert_allclose(out, full[:, j], atol=output_tolerance(params, 2.0))
 
 
@@ -99,7 +98,8 @@ def test_training_swarm_fitness_equals_the_assembled_networks_rmse(
     t = oj.time_grid(spec, 300)
     params = jax.vmap(lambda p: tr.assemble_params(spec, p), in_axes=1)(positions)
     y = oj.closed_form(spec, jax.tree.map(lambda x: x[2], params), t) + 0.03
-    got = tr._swarm_fitness(spec, tr.TrainConfig(), t, y, has_edge, positions)
+    problem = tr.Problem(None, t, y, has_edge, None, None, None)
+    got = tr.swarm_fitness(spec, tr.TrainConfig().settings(), problem, positions)
     want = closed_form_fitness(spec, params, t, y).T  # (J, S)
     assert got.shape == (spec.num_joints, size)
     rtol, atol = rmse_tolerance(params, 300, float(t[-1]))

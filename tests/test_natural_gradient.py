@@ -13,6 +13,7 @@ import onn_jax as oj
 from onn_jax import natural_gradient as ng
 from onn_jax import policy
 
+from compiles import count_compiles
 from numerics import (
     U32,
     U64,
@@ -53,7 +54,7 @@ T_GRID = oj.time_grid(SPEC, 200)
 
 def onn_mean(theta):
     params = oj.unravel_params(SPEC, theta)
-    return oj.network._closed_form_single(SPEC, params, T_GRID)[:, 0]
+    return oj.network.closed_form_tj(SPEC, params, T_GRID)[:, 0]
 
 
 def onn_target():
@@ -238,7 +239,7 @@ def test_optax_preconditioner_composes_to_a_natural_gradient_step(linear):
     mean_fn, a, theta, y = linear
     lr = 0.1
     opt = optax.chain(
-        ng.natural_gradient_preconditioner(mean_fn, SIGMA), optax.scale(-lr)
+        oj.natural_gradient_preconditioner(mean_fn, SIGMA), optax.scale(-lr)
     )
     state = opt.init(jnp.asarray(theta))
     grads = jax.grad(lambda th: jnp.sum((mean_fn(th) - y) ** 2))(jnp.asarray(theta))
@@ -254,14 +255,16 @@ def test_swarm_vmap_equals_loop_and_does_not_recompile():
     for i in range(4):
         one = oj.exact_natural_gradient(onn_mean, swarm[i], y, SIGMA, 1e-6)
         np.testing.assert_allclose(batched[i], one, rtol=1e-4, atol=1e-5)
-    size = ng._exact_jit._cache_size()
-    oj.exact_natural_gradient(onn_mean, swarm + 0.01, y, SIGMA, 1e-6)
-    assert ng._exact_jit._cache_size() == size
+    moved = swarm + 0.01  # (an eager add compiles a kernel of its own)
+    keys = jax.random.key(2)
+    with count_compiles() as seen:
+        oj.exact_natural_gradient(onn_mean, moved, y, SIGMA, 1e-6)
+    assert not seen
     res = oj.enac_natural_gradient(jax.random.key(1), onn_mean, swarm, y, SIGMA, 64)
     assert res.natural_gradient.shape == (4, 10) and res.baseline.shape == (4,)
-    size = ng._enac_jit._cache_size()
-    oj.enac_natural_gradient(jax.random.key(2), onn_mean, swarm + 0.01, y, SIGMA, 64)
-    assert ng._enac_jit._cache_size() == size
+    with count_compiles() as seen:
+        oj.enac_natural_gradient(keys, onn_mean, moved, y, SIGMA, 64)
+    assert not seen
 
 
 def test_bad_input_raises(linear):
@@ -426,7 +429,7 @@ def test_sampled_time_natural_gradient_weights_and_limit():
             [0.5, 2 * math.pi, 0.4, 0.3, 4 * math.pi, 1.0, -0.1, 6 * math.pi, 0.05]
         )
         t = np.asarray(oj.time_grid(spec, 400), np.float64)
-        y = np.asarray(ng._joint_output(spec, jnp.asarray(target), 0.0, t))
+        y = np.asarray(oj.joint_output(spec, jnp.asarray(target), t, shift=0.0))
         active = (np.arange(11) < 10).astype(np.float64)
 
         def solve(damping, weight=None, steps=slice(None)):
@@ -501,7 +504,7 @@ def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
 
     got = kernel(z, y, t)
     assert got.dtype == jnp.float32 and got.shape == z.shape
-    clipped = np.abs(ng._joint_output(spec, z.T[:10], z[:, 10], t)) >= spec.M1
+    clipped = np.abs(oj.joint_output(spec, z[:, None], t)) >= spec.M1
     assert clipped.any() and not clipped.all()  # the gate is exercised
     np.testing.assert_array_equal(got[:, 2], 0.0)
     assert_solves(spec, z, got, y, t, *args)

@@ -11,6 +11,8 @@ from jax.test_util import check_grads
 import onn_jax as oj
 from onn_jax import network
 
+from compiles import count_compiles
+
 # -- an independent float64 reference: Eq. 1-3 on the raw phase c, the coupling law in
 # -- its docs/o-neuron.md form, the printed O-function with c mod 2 pi
 
@@ -299,12 +301,11 @@ def test_second_call_with_new_values_does_not_recompile(biped):
     t = oj.time_grid(biped, 32)
     oj.simulate(biped, p1, 32)
     oj.closed_form(biped, p1, t)
-    sim_before = network._simulate_jit._cache_size()
-    cf_before = network._closed_form_jit._cache_size()
-    y2 = oj.simulate(biped, p2, 32)
-    oj.closed_form(biped, p2, t + 1.0)
-    assert network._simulate_jit._cache_size() == sim_before
-    assert network._closed_form_jit._cache_size() == cf_before
+    later = t + 1.0  # (an eager add compiles a kernel of its own)
+    with count_compiles() as seen:
+        y2 = oj.simulate(biped, p2, 32)
+        oj.closed_form(biped, p2, later)
+    assert not seen
     assert not np.allclose(y2, oj.simulate(biped, p1, 32))
 
 

@@ -152,9 +152,9 @@ def test_the_cli_finds_the_period_of_a_100_hz_recording_and_judges_honestly(
     save_trajectory(path, Trajectory(t, y))
     spec = oj.NetworkSpec.biped()
     args = argparse.Namespace(trajectory=str(path), period=None, fitness="rmse")
-    signal = cli._load_teaching_signal(args, spec)
+    signal = cli.load_teaching_signal(args, spec)
     assert signal.period == pytest.approx(truth, rel=0.005)
-    assert signal.period_source == "detected" and "confidence" in cli._say_period(
+    assert signal.period_source == "detected" and "confidence" in cli.say_period(
         signal
     )
     out = tmp_path / "wrong"

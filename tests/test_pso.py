@@ -1,10 +1,12 @@
-"""NG-PSO: convergence on test functions, presets, NaN handling, bounds."""
+"""NG-PSO: convergence on test functions, presets, NaN handling, bounds, and the
+ask/tell strategy against the 0.1 swarm step it replaced."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from onn_jax import pso
 from onn_jax.pso import (
     CLIP,
     PERIODIC,
@@ -13,19 +15,28 @@ from onn_jax.pso import (
     PSOHyperparams,
     poli_stable,
     pso_coefficients,
-    swarm_init,
-    swarm_step,
 )
+
+import pso_reference
+
+
+def start(key, particles, bounds, fitness):
+    positions = pso.draw(key, particles, bounds)
+    return pso.init(positions, fitness(positions))
 
 
 def run(fitness, bounds, hp, iterations, key=0, particles=32, ng_fn=None, mask=None):
     k_init, k_run = jax.random.split(jax.random.key(key))
-    state = swarm_init(k_init, particles, bounds, fitness, mask)
+    state = start(k_init, particles, bounds, fitness)
+    if mask is not None:
+        hp = pso.frozen(hp, mask)
 
     @jax.jit
     def loop(state, keys):
         def body(s, k):
-            s = swarm_step(k, s, hp, bounds, fitness, ng_fn, mask)
+            direction = None if ng_fn is None else ng_fn(s.position)
+            positions, s = pso.ask(k, s, hp, bounds, direction)
+            s = pso.tell(s, positions, fitness(positions))
             return s, s.gbest_fitness
 
         return jax.lax.scan(body, state, keys)
@@ -149,7 +160,7 @@ def test_mask_freezes_dimensions(mode):
     box = Bounds.box(np.full(5, -5.12), np.full(5, 5.12), mode)
     mask = jnp.array([1.0, 0.0, 1.0, 0.0, 1.0])
     k_init, _ = jax.random.split(jax.random.key(3))  # as run() splits it
-    state0 = swarm_init(k_init, 16, box, sphere, mask)
+    state0 = start(k_init, 16, box, sphere)
     state, _ = run(sphere, box, PSOHyperparams(), 50, key=3, particles=16, mask=mask)
     frozen = np.array([1, 3])
     np.testing.assert_array_equal(state.position[:, frozen], state0.position[:, frozen])
@@ -181,3 +192,56 @@ def test_bad_bounds_raise():
         Bounds.box([0.0], [1.0], mode=7)
     with pytest.raises(ValueError, match="vectors of one length"):
         Bounds.box([0.0, 1.0], [1.0])
+
+
+def reference_run(fitness, bounds, hp, iterations, key, particles, ng_fn, mask):
+    """The 0.1 swarm step from the same start as :func:`run` (velocities at rest)."""
+    k_init, k_run = jax.random.split(jax.random.key(key))
+    positions = pso.draw(k_init, particles, bounds)
+    state = pso_reference.swarm_from_positions(
+        positions, jnp.zeros_like(positions), fitness
+    )
+
+    @jax.jit
+    def loop(state, keys):
+        def body(s, k):
+            s = pso_reference.swarm_step(k, s, hp, bounds, fitness, ng_fn, mask)
+            return s, s.gbest_fitness
+
+        return jax.lax.scan(body, state, keys)
+
+    return loop(state, jax.random.split(k_run, iterations))
+
+
+@pytest.mark.parametrize("mode", [CLIP, REFLECT, PERIODIC])
+@pytest.mark.parametrize("with_mask", [False, True])
+@pytest.mark.parametrize("with_direction", [False, True])
+def test_ask_tell_reproduce_the_old_swarm_step(mode, with_mask, with_direction):
+    # The same keys, the same arithmetic: bit for bit, over iterations that hit the
+    # walls (v_max 0.9, optimum outside the box) with frozen dimensions and an NG term.
+    box = Bounds.box(np.full(5, -1.0), np.full(5, 1.0), mode)
+    mask = jnp.array([1.0, 0.0, 1.0, 1.0, 0.0]) if with_mask else None
+    ng_fn = (lambda p: 2.0 - p) if with_direction else None
+    hp = PSOHyperparams(v_max=0.9, c3=0.3)
+
+    def far_away(p):
+        return jnp.sum((p - jnp.array([3.0, 0.2, -0.4, 0.9, -3.0])) ** 2, axis=-1)
+
+    args = (far_away, box, hp, 40, 5, 12, ng_fn, mask)
+    new, new_hist = run(*args)
+    old, old_hist = reference_run(*args)
+    np.testing.assert_array_equal(new_hist, old_hist)
+    for name in pso.SwarmState._fields:
+        np.testing.assert_array_equal(getattr(new, name), getattr(old, name), name)
+    assert float(new_hist[-1]) < float(far_away(new.position).max())  # it moved
+
+
+def test_deprecated_names_warn_and_still_step():
+    hp = PSOHyperparams()
+    with pytest.warns(DeprecationWarning, match="swarm_init"):
+        state = pso.swarm_init(jax.random.key(0), 8, BOX5, sphere)
+    with pytest.warns(DeprecationWarning, match="swarm_step"):
+        stepped = pso.swarm_step(jax.random.key(1), state, hp, BOX5, sphere)
+    old = pso_reference.swarm_step(jax.random.key(1), state, hp, BOX5, sphere)
+    for name in pso.SwarmState._fields:
+        np.testing.assert_array_equal(getattr(stepped, name), getattr(old, name), name)

@@ -190,13 +190,13 @@ def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
 def test_parameter_noise_enac_recovers_the_natural_gradient_of_a_linear_return():
     """R(theta) = -a . theta: with psi = eps / s the regression gives exactly
     -s^2 a, the natural gradient under the parameter noise N(theta, s^2)."""
-    from onn_jax.sim.learn import WalkTrainConfig, _enac_parameter_noise
+    from onn_jax.sim.learn import WalkTrainConfig, parameter_noise_enac
 
     a = jnp.asarray([1.0, -2.0, 0.5, 3.0, 0.0])
     r = jnp.asarray([0.1, 0.2, 0.3, 0.4, 0.5])
     config = WalkTrainConfig(estimator="enac", num_episodes=12, sigma=0.5)
     positions = jax.random.normal(jax.random.key(0), (3, 5))
-    got = _enac_parameter_noise(
+    got = parameter_noise_enac(
         jax.random.key(1), lambda th: th @ a, positions, r, config
     )
     want = -((config.sigma * r) ** 2) * a

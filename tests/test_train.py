@@ -13,9 +13,9 @@ import onn_jax as oj
 from onn_jax import cli
 from onn_jax.fitness import closed_form_fitness, harmonic_fit
 from onn_jax.gaits import nao_walk, steady_cycles
-from onn_jax.memory import compiled_count
 from onn_jax.training import TrainConfig, train
 
+from compiles import count_compiles
 from numerics import assert_solves
 
 
@@ -184,8 +184,8 @@ def _interpreted_on_a_gpu(monkeypatch, name):
     """Make training see a GPU and run the Pallas kernel ``onn_jax.fused.<name>``
     interpreted, as a GPU would run it compiled; returns the list its calls append
     to."""
-    from onn_jax import fused
-    from onn_jax import training as module
+    from onn_jax import backend, fused
+    from onn_jax.training import step
 
     kernel, calls = getattr(fused, name), []
 
@@ -193,8 +193,8 @@ def _interpreted_on_a_gpu(monkeypatch, name):
         calls.append(1)
         return kernel(*args, interpret=True, **kwargs)
 
-    monkeypatch.setattr(module.jax, "default_backend", lambda: "gpu")
-    monkeypatch.setattr(module, name, interpreted)
+    monkeypatch.setattr(backend, "name", lambda: "gpu")
+    monkeypatch.setattr(step, name, interpreted)
     return calls
 
 
@@ -210,16 +210,14 @@ def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
         spec, y, module.frequency_bands(spec, config, t, y, period)
     )
     keys = jax.random.split(jax.random.key(0), spec.num_joints)
-    mask = jnp.asarray(module._stage_mask(spec, "all"))
-    positions = jax.vmap(lambda k, b, m: module.swarm_draw(k, 4, b, m)[0])(
-        keys, bounds, mask
-    )
+    positions = jax.vmap(lambda k, b: oj.pso.draw(k, 4, b))(keys, bounds)
     has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
     t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
+    problem = module.Problem(bounds, t32, y32, has, None, None, None)
 
     def fitness(name):
-        cfg = dataclasses.replace(config, fitness=name)
-        return module._swarm_fitness(spec, cfg, t32, y32, has, positions)
+        settings = dataclasses.replace(config, fitness=name).settings()
+        return module.swarm_fitness(spec, settings, problem, positions)
 
     want = fitness("simulate")  # (J, S), the scan
     np.testing.assert_array_equal(fitness("fused"), want)  # CPU: the scan itself
@@ -241,17 +239,22 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     bounds = module.joint_bounds(
         spec, y, module.frequency_bands(spec, config, t, y, period)
     )
+    from onn_jax.training.step import direction
+
     joint = 3  # the right hip pitch: an edge into it, so its d moves too
-    mask = module._stage_mask(spec, "all")[joint]
+    mask = module.stage_mask(spec, "all")[joint]
     box = jax.tree.map(lambda x: x[joint], bounds)
-    positions = module.swarm_draw(jax.random.key(0), 6, box, mask)[0]
+    positions = oj.pso.draw(jax.random.key(0), 6, box)
     t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y[:, joint], jnp.float32)
+    span = box.upper - box.lower
 
     def term(name):
-        cfg = dataclasses.replace(config, ng_kernel=name)
-        return module._ng_term(
-            spec, cfg, t32, y32, jnp.asarray(mask), jax.random.key(3), positions
-        )
+        # Without the trust region: the estimator's own direction.
+        cfg = dataclasses.replace(config, ng_kernel=name, trust_region=None)
+        return direction(
+            spec, cfg.settings(), t32, y32, jnp.asarray(mask), 1.0, span,
+            jax.random.key(3), positions,
+        )  # fmt: skip
 
     want = term("xla")
     for name in ("fused", "auto"):  # CPU: the XLA path itself
@@ -321,8 +324,6 @@ def test_fused_natural_gradient_kernel_in_a_sweep_batches_over_runs(walk, monkey
 
 
 def test_changing_the_stopping_rules_does_not_recompile(walk):
-    from onn_jax import training as module
-
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
     # The configuration of the reproducibility test above: its loop is compiled.
@@ -330,66 +331,10 @@ def test_changing_the_stopping_rules_does_not_recompile(walk):
         num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
     )
     train(jax.random.key(0), spec, t, y, small, period=period)
-    # Without a callback the run is one compiled program, _train_jit.
-    before = compiled_count(module._train_jit)
-    assert before >= 1
     other = dataclasses.replace(small, target_rmse=0.3, patience=7, stall_tol=1e-3)
-    train(jax.random.key(0), spec, t, y, other, period=period)
-    assert compiled_count(module._train_jit) == before
-
-
-def test_train_keeps_its_prepared_inputs_by_value(walk):
-    """The device loop's prepared, packed and copied inputs are kept for equal
-    values only: a copy of the data reuses them, other data or hyperparameters
-    prepare afresh, exactly as an empty cache would, and at most eight are kept."""
-    from onn_jax import training as module
-    from onn_jax.pso import PSOHyperparams
-
-    t, y, period = walk
-    spec = oj.NetworkSpec.biped()
-    # The configuration of the reproducibility test above: its loop is compiled.
-    small = TrainConfig(
-        num_particles=8, stages=(("bias", 5), ("neurons", 15)), chunk=10
-    )
-
-    def run(y, hp=None):
-        return train(jax.random.key(0), spec, t, y, small, hp, period=period)
-
-    module._PROGRAM_INPUTS.clear()
-    first = run(y)
-    again = run(y.copy())  # equal values, another array
-    assert len(module._PROGRAM_INPUTS) == 1
-    np.testing.assert_array_equal(again.history, first.history)
-    scaled = run(0.8 * y)
-    assert len(module._PROGRAM_INPUTS) == 2
-    assert not np.array_equal(scaled.history, first.history)
-    module._PROGRAM_INPUTS.clear()
-    np.testing.assert_array_equal(run(0.8 * y).history, scaled.history)
-    for c3 in np.linspace(0.1, 0.9, 9):
-        run(y, PSOHyperparams.constriction(c3=float(c3)))
-    assert len(module._PROGRAM_INPUTS) == module._PROGRAM_INPUTS_KEPT == 8
-
-
-def test_packed_program_arguments_round_trip_through_jit():
-    from onn_jax import training as module
-    from onn_jax.pso import PSOHyperparams
-
-    tree = (
-        PSOHyperparams.constriction(c3=0.25),  # Python floats
-        np.arange(6, dtype=np.int64).reshape(2, 3),
-        {"a": np.float32(2.5), "empty": np.zeros((0, 4)), "n": np.int32(-7)},
-        np.linspace(0.0, 1.0, 5),
-    )
-    layout, (floats, ints) = module._pack(tree)
-    assert (floats.dtype, floats.shape) == (np.float32, (5 + 1 + 0 + 5,))
-    assert (ints.dtype, ints.shape) == (np.int32, (6 + 1,))
-    got = jax.jit(module._unpack, static_argnums=0)(layout, (floats, ints))
-    assert jax.tree.structure(got) == jax.tree.structure(tree)
-    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(tree), strict=True):
-        w = np.asarray(w)
-        kind = np.int32 if np.issubdtype(w.dtype, np.integer) else np.float32
-        assert g.dtype == kind and g.shape == w.shape
-        np.testing.assert_array_equal(g, w.astype(kind))
+    with count_compiles() as seen:
+        result = train(jax.random.key(0), spec, t, y, other, period=period)
+    assert not seen and result.iterations <= 20
 
 
 def test_cli_train_writes_every_output(tmp_path):
@@ -587,3 +532,26 @@ def test_sweep_runs_many_swarms_in_one_call_and_matches_train(walk, tmp_path):
     assert cli.main(argv) == 0
     rows = (tmp_path / "sweep.csv").read_text().splitlines()
     assert len(rows) == 1 + 4 and rows[0].startswith("seed,inertia,c1,c2,c3")
+
+
+def test_a_sweep_run_is_the_training_run_of_its_key(walk):
+    # sweep is a vmap of train's stage loop with stopping rules that never fire: run k
+    # takes the steps of train(keys[k]) with the same hyperparameters. vmap may
+    # reorder a reduction, so the histories agree to float32 rounding of an RMSE.
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(
+        num_particles=8, stages=(("bias", 3), ("neurons", 12)), chunk=5,
+        patience=10**9, init="random",
+    )  # fmt: skip
+    hp = oj.PSOHyperparams.constriction(c3=0.5)
+    keys = jax.random.split(jax.random.key(4), 2)
+    swept = oj.sweep(keys, spec, t, y, hp, config, period=period)
+    for k in range(2):
+        alone = train(keys[k], spec, t, y, config, hp, period=period)
+        overall = np.sqrt(np.mean(alone.history**2, axis=1))
+        np.testing.assert_allclose(swept.history[k], overall, rtol=1e-5)
+        np.testing.assert_allclose(
+            swept.rmse_per_joint[k], alone.history[-1], rtol=1e-5
+        )
+    assert not np.allclose(swept.history[0], swept.history[1])

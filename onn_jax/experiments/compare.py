@@ -337,7 +337,7 @@ def _evosax_batch(config: CompareConfig, num_patterns: int):
     """The compiled evosax run for ``num_patterns`` patterns (built once)."""
     from evosax.algorithms import PSO
 
-    from onn_jax import natural_gradient as ng
+    from onn_jax.network import joint_output
 
     spec = _onn_spec(num_patterns, config)
     dim = 3 * config.num_oscillators + 1  # no coupling edge: the shift is inert
@@ -346,7 +346,7 @@ def _evosax_batch(config: CompareConfig, num_patterns: int):
     params = es.default_params
 
     def rmse(z, t, y_j):
-        out = ng._joint_output(spec, z, 0.0, t)
+        out = joint_output(spec, z, t, shift=0.0)
         return jnp.sqrt(jnp.mean((out - y_j) ** 2))
 
     def one(k, lo, hi, tau, y_j, tau_test, y_t):

@@ -18,25 +18,20 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from onn_jax.network import (
-    NetworkSpec,
-    ONNParams,
-    network_init,
-    network_output,
-    network_step,
-)
+from onn_jax.dynamics import network_init, network_output, network_step
+from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.sim.rollout import (
+    Accumulator,
     Biped,
     FeedbackGains,
     Push,
     RolloutConfig,
     WalkMetrics,
-    _Acc,
-    _alive,
-    _control,
-    _finish,
-    _prepare,
+    control,
     feedback_inputs,
+    finish_metrics,
+    is_alive,
+    prepare_rollout,
     sensor_signals,
     servo_torque,
 )
@@ -58,7 +53,7 @@ def _command(spec, config, params, net, q, integral):
 
     def one(p, n, qq, integ):
         setpoint = network_output(spec, p, n)
-        ctrl, integ = _control(config, setpoint, qq, integ, spec.dt)
+        ctrl, integ = control(config, setpoint, qq, integ, spec.dt)
         return setpoint, ctrl, integ
 
     return jax.vmap(one)(params, net, q, integral)
@@ -93,7 +88,7 @@ def rollout_cpu(
     Returns :class:`WalkMetrics` of NumPy arrays ``(B,)``.
     """
     config = RolloutConfig() if config is None else config
-    params, gains = _prepare(spec, config, biped, params, num_steps, gains)
+    params, gains = prepare_rollout(spec, config, biped, params, num_steps, gains)
     batch = params.w.shape[0]
     m = biped.model
     dt, sub = spec.dt, config.model.substeps
@@ -142,7 +137,7 @@ def rollout_cpu(
             spec, params, gains, net, jnp.asarray(sensordata, jnp.float32), biped.mass
         )
         qpos, qvel = state[:, iq : iq + nq], state[:, iv : iv + nv]
-        alive &= np.asarray(_alive(config, qpos))
+        alive &= np.asarray(is_alive(config, qpos))
         steps += alive
         x_last = np.where(alive, qpos[:, 0], x_last)
         sq_err = np.where(alive, sq_err + np.sum((setpoint - q) ** 2, axis=1), sq_err)
@@ -151,7 +146,7 @@ def rollout_cpu(
         effort = np.where(alive, effort + power * dt, effort)
         if record:
             trace[:, k] = qpos
-    acc = _Acc(alive, steps, x_last, sq_err, effort)
-    metrics = _finish(config, acc, x0, biped.mass, dt, num_steps)
+    acc = Accumulator(alive, steps, x_last, sq_err, effort)
+    metrics = finish_metrics(config, acc, x0, biped.mass, dt, num_steps)
     metrics = WalkMetrics(*(np.asarray(x) for x in metrics))
     return (metrics, trace) if record else metrics

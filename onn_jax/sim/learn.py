@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from onn_jax import pso
 from onn_jax.natural_gradient import enac_regression
 from onn_jax.network import (
     NetworkSpec,
@@ -34,14 +35,7 @@ from onn_jax.network import (
     ravel_params,
     unravel_params,
 )
-from onn_jax.pso import (
-    CLIP,
-    Bounds,
-    PSOHyperparams,
-    swarm_from_positions,
-    swarm_move,
-    swarm_tell,
-)
+from onn_jax.pso import CLIP, Bounds, PSOHyperparams
 from onn_jax.sim.rollout import Biped, FeedbackGains, Push, RolloutConfig, rollout
 
 NUM_SENSORS = 3
@@ -189,16 +183,15 @@ def train_walking(
     n = config.num_particles
     noise = jax.random.uniform(k_init, (n, centre.size), minval=-1.0, maxval=1.0)
     position = centre + config.init_spread * r * noise.at[0].set(0.0)
-    state = swarm_from_positions(position, jnp.zeros_like(position), fitness)
+    state = pso.init(position, fitness(position))
     history = []
     for it in range(config.iterations):
         key, k_move, k_ng = jax.random.split(key, 3)
-        ng_fn = None
+        direction = None
         if config.estimator == "enac":
-            ng = _enac_parameter_noise(k_ng, fitness, state.position, r, config)
-            ng_fn = lambda _p, ng=ng: ng  # noqa: E731 - computed on the host above
-        pos, vel = swarm_move(k_move, state, hp, bounds, ng_fn)
-        state = swarm_tell(state, pos, vel, fitness(pos))
+            direction = parameter_noise_enac(k_ng, fitness, state.position, r, config)
+        pos, state = pso.ask(k_move, state, hp, bounds, direction)
+        state = pso.tell(state, pos, fitness(pos))
         history.append(float(state.gbest_fitness))
         if callback is not None and callback(it + 1, history[-1]):
             break
@@ -212,7 +205,7 @@ def train_walking(
     )
 
 
-def _enac_parameter_noise(key, fitness, positions, r, config):
+def parameter_noise_enac(key, fitness, positions, r, config):
     """Per particle: ``M`` perturbed rollouts and the eNAC regression ``(S, d)``.
 
     Returned in units of the box (``sigma^2 r^2`` times the regression in ``eps``),

@@ -41,14 +41,8 @@ import numpy as np
 from jax import Array
 from mujoco import mjx
 
-from onn_jax.network import (
-    NetworkSpec,
-    NeuronInputs,
-    ONNParams,
-    network_init,
-    network_output,
-    network_step,
-)
+from onn_jax.dynamics import network_init, network_output, network_step
+from onn_jax.network import NetworkSpec, NeuronInputs, ONNParams
 from onn_jax.sim.model import SENSORS, BipedConfig, biped_model, standing_qpos
 
 G = 9.81
@@ -152,7 +146,7 @@ def make_biped(
     )
 
 
-def _prepare(spec, config, biped, params, num_steps, gains):
+def prepare_rollout(spec, config, biped, params, num_steps, gains):
     """Checks shared by both backends; returns float32 ``params`` and ``gains``."""
     control_dt = float(biped.model.opt.timestep) * config.model.substeps
     if abs(control_dt - spec.dt) > 1e-9:
@@ -189,7 +183,7 @@ def feedback_inputs(gains: FeedbackGains, signals: Array) -> NeuronInputs:
     return NeuronInputs(*(jnp.tensordot(signals, k, axes=1) for k in gains))
 
 
-class _Acc(NamedTuple):
+class Accumulator(NamedTuple):
     alive: Array
     steps: Array
     x_last: Array
@@ -197,7 +191,7 @@ class _Acc(NamedTuple):
     effort: Array
 
 
-def _alive(config: RolloutConfig, qpos) -> Array:
+def is_alive(config: RolloutConfig, qpos) -> Array:
     """Not fallen, for ``qpos (..., nq)``: finite, torso height and pitch in band."""
     lo, hi = config.height_band
     return (
@@ -208,7 +202,9 @@ def _alive(config: RolloutConfig, qpos) -> Array:
     )
 
 
-def _finish(config: RolloutConfig, acc: _Acc, x0, mass, dt, num_steps) -> WalkMetrics:
+def finish_metrics(
+    config: RolloutConfig, acc: Accumulator, x0, mass, dt, num_steps
+) -> WalkMetrics:
     steps = jnp.maximum(acc.steps, 1)
     distance = acc.x_last - x0
     cot = acc.effort / (mass * G * jnp.maximum(jnp.abs(distance), 1e-3))
@@ -237,7 +233,7 @@ def servo_torque(cfg: BipedConfig, ctrl, q, qdot):
     return jnp.clip(tau, -cfg.torque_limit, cfg.torque_limit)
 
 
-def _control(config: RolloutConfig, setpoint, q, integral, dt):
+def control(config: RolloutConfig, setpoint, q, integral, dt):
     """PID: the integral term shifts the PD servo's target (module docstring)."""
     lim = config.integral_limit
     integral = jnp.clip(integral + (setpoint - q) * dt, -lim, lim)
@@ -262,7 +258,7 @@ def _rollout_single(
         d, net, integral, acc = carry
         setpoint = network_output(spec, params, net)
         q = d.qpos[3:]
-        ctrl, integral = _control(config, setpoint, q, integral, dt)
+        ctrl, integral = control(config, setpoint, q, integral, dt)
         t = k * dt
         pushing = (t >= push.start) & (t < push.start + push.duration)
         xfrc = jnp.zeros_like(d.xfrc_applied)
@@ -271,10 +267,10 @@ def _rollout_single(
         d = jax.lax.fori_loop(0, cfg.substeps, substep, d)
         signals = sensor_signals(d.sensordata, mass)
         net = network_step(spec, params, net, feedback_inputs(gains, signals))
-        alive = acc.alive & _alive(config, d.qpos)
+        alive = acc.alive & is_alive(config, d.qpos)
         tau = servo_torque(cfg, ctrl, d.qpos[3:], d.qvel[3:])
         power = jnp.sum(jnp.abs(tau * d.qvel[3:]))
-        acc = _Acc(
+        acc = Accumulator(
             alive=alive,
             steps=acc.steps + alive,
             x_last=jnp.where(alive, d.qpos[0], acc.x_last),
@@ -286,10 +282,12 @@ def _rollout_single(
         return (d, net, integral, acc), (d.qpos, setpoint) if record else None
 
     zero = jnp.zeros((), jnp.float32)
-    acc0 = _Acc(jnp.array(True), jnp.zeros((), jnp.int32), data.qpos[0], zero, zero)
+    acc0 = Accumulator(
+        jnp.array(True), jnp.zeros((), jnp.int32), data.qpos[0], zero, zero
+    )
     carry0 = (data, network_init(spec, params), jnp.zeros(6, jnp.float32), acc0)
     (_, _, _, acc), trace = jax.lax.scan(body, carry0, jnp.arange(num_steps))
-    metrics = _finish(config, acc, data.qpos[0], mass, dt, num_steps)
+    metrics = finish_metrics(config, acc, data.qpos[0], mass, dt, num_steps)
     return (metrics, trace) if record else metrics
 
 
@@ -333,7 +331,7 @@ def rollout(
     Returns:
       :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
     """
-    params, gains = _prepare(spec, config, biped, params, num_steps, gains)
+    params, gains = prepare_rollout(spec, config, biped, params, num_steps, gains)
     push = Push.none() if push is None else Push(*(jnp.asarray(x) for x in push))
     return _rollout_jit(
         spec,

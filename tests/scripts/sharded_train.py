@@ -24,31 +24,18 @@ for a, b in zip(one.params, four.params, strict=True):
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
 np.testing.assert_allclose(one.history, four.history, rtol=1e-6)
 # The swarms really are split: placed over 4 devices and still so after a chunk.
-import jax.numpy as jnp  # noqa: E402
 
 from onn_jax import training as tr  # noqa: E402
 
-bounds = tr.joint_bounds(spec, y, tr.frequency_bands(spec, config, t, y, gait.period))
-t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
-mask = jnp.asarray(tr._stage_mask(spec, "neurons"))
-has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-states = tr._init_swarms(
-    spec,
-    config,
-    8,
-    jax.random.key(1),
-    bounds,
-    t32,
-    y32,
-    mask,
-    has,
-    jnp.full(bounds.lower.shape, jnp.nan),
-)
+problem = jax.device_put(tr.prepare(spec, config, t, y, gait.period))
+settings = config.settings(shard=True)
+states = tr.init_swarms(jax.random.key(1), spec, settings, problem)
 states = tr.shard_swarms(states)
-hp = tr.PSOHyperparams(c3=10.0)
-after, _ = tr._run_chunk(
-    spec, config, 2, jax.random.key(2), states, hp, bounds, t32, y32, mask, has
-)
+hp = oj.PSOHyperparams(c3=10.0)
+loop = tr.start(jax.random.key(2), states, 40)
+after = jax.jit(tr.chunk, static_argnums=(0, 1))(
+    spec, settings, problem, hp, config.rules(), loop
+).states
 for x in (states.position, after.position, after.pbest_fitness):
     assert len(x.sharding.device_set) == 4, x.sharding
     assert x.addressable_shards[0].data.shape[1] == 2, x.addressable_shards[

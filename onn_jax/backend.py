@@ -1,0 +1,26 @@
+"""Which implementation runs where: the one place the JAX backend is read.
+
+XLA's CPU backend vectorises a long minor axis, so the closed-form fitness lays time
+minor there and the particles minor elsewhere (:func:`particles_minor`); the Pallas
+kernels of :mod:`onn_jax.fused` run compiled only on a GPU, and elsewhere Pallas would
+interpret them, far slower than the XLA paths (:func:`kernels_compiled`).
+"""
+
+from __future__ import annotations
+
+import jax
+
+
+def name() -> str:
+    """The default backend: ``"cpu"``, ``"gpu"`` or ``"tpu"``."""
+    return jax.default_backend()
+
+
+def particles_minor() -> bool:
+    """Lay a swarm's fitness out ``(T, J, S)``, the particles on the minor axis."""
+    return name() != "cpu"
+
+
+def kernels_compiled() -> bool:
+    """The Pallas kernels compile for this backend (a GPU); elsewhere they interpret."""
+    return name() == "gpu"

@@ -1,0 +1,101 @@
+"""The code's shape: no module reaches into another's private names.
+
+A name with a leading underscore is its module's own; the library, its benchmarks and
+its tests use only public names of other modules (``NamedTuple``'s ``_replace``,
+``_fields``, ``_asdict`` and ``_make`` are public API despite the underscore). Checked
+on the syntax tree: ``from onn_jax.x import _y`` and ``alias._y`` where ``alias`` is
+bound to an ``onn_jax`` module or a name imported from one.
+"""
+
+import ast
+import os
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FOLDERS = ("onn_jax", "benchmarks", "tests")
+NAMEDTUPLE_API = {"_replace", "_fields", "_asdict", "_make"}
+
+
+def _private(name: str) -> bool:
+    dunder = name.startswith("__") and name.endswith("__")
+    return name.startswith("_") and not dunder and name not in NAMEDTUPLE_API
+
+
+def private_uses(source: str) -> list[tuple[int, str]]:
+    """``(line, use)`` of every private name of an ``onn_jax`` module in ``source``."""
+    tree = ast.parse(source)
+    bound, found = set(), []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] == "onn_jax":
+                    bound.add(alias.asname or "onn_jax")
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(
+            "onn_jax"
+        ):
+            for alias in node.names:
+                if _private(alias.name):
+                    found.append(
+                        (node.lineno, f"from {node.module} import {alias.name}")
+                    )
+                bound.add(alias.asname or alias.name)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            base = node.value
+            while isinstance(base, ast.Attribute):
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in bound:
+                found.append((node.lineno, ast.unparse(node)))
+    return sorted(found)
+
+
+def _sources():
+    for folder in FOLDERS:
+        for here, _, files in os.walk(os.path.join(ROOT, folder)):
+            for name in sorted(files):
+                if name.endswith(".py"):
+                    yield os.path.relpath(os.path.join(here, name), ROOT)
+
+
+def test_the_checker_finds_private_uses():
+    source = (
+        "import onn_jax as oj\nfrom onn_jax import training as tr\n"
+        "from onn_jax.network import _x, y\n"
+        "a = oj.network._closed_form(1)\nb = tr._pack\nc = y._z\n"
+        "d = state._replace(v=1)\ne = other._hidden\n"
+    )
+    uses = [use for _, use in private_uses(source)]
+    assert uses == [
+        "from onn_jax.network import _x",
+        "oj.network._closed_form",
+        "tr._pack",
+        "y._z",
+    ]
+
+
+@pytest.mark.parametrize("path", list(_sources()))
+def test_no_module_imports_another_modules_private_names(path):
+    with open(os.path.join(ROOT, path), encoding="utf-8") as f:
+        uses = private_uses(f.read())
+    assert not uses, f"{path}: " + "; ".join(f"line {n}: {u}" for n, u in uses)
+
+
+@pytest.mark.parametrize(
+    "module, name, home",
+    [
+        ("onn_jax.network", "simulate", "onn_jax.dynamics"),
+        ("onn_jax.network", "network_step", "onn_jax.dynamics"),
+        ("onn_jax.natural_gradient", "natural_gradient_ascent", "onn_jax.ascent"),
+        ("onn_jax.natural_gradient", "psd_solve_entries", "onn_jax.linalg"),
+    ],
+)
+def test_moved_names_still_resolve_with_a_warning(module, name, home):
+    import importlib
+
+    old = importlib.import_module(module)
+    with pytest.warns(DeprecationWarning, match=f"moved to {home}.{name}"):
+        found = getattr(old, name)
+    assert found is getattr(importlib.import_module(home), name)
+    with pytest.raises(AttributeError, match="no attribute"):
+        getattr(old, "no_such_name")
