@@ -98,4 +98,4 @@ def test_moved_names_still_resolve_with_a_warning(module, name, home):
         found = getattr(old, name)
     assert found is getattr(importlib.import_module(home), name)
     with pytest.raises(AttributeError, match="no attribute"):
-        getattr(old, "no_such_name")
+        old.no_such_name  # noqa: B018 - the lookup is the test

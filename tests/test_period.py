@@ -154,9 +154,7 @@ def test_the_cli_finds_the_period_of_a_100_hz_recording_and_judges_honestly(
     args = argparse.Namespace(trajectory=str(path), period=None, fitness="rmse")
     signal = cli.load_teaching_signal(args, spec)
     assert signal.period == pytest.approx(truth, rel=0.005)
-    assert signal.period_source == "detected" and "confidence" in cli.say_period(
-        signal
-    )
+    assert signal.period_source == "detected" and "confidence" in cli.say_period(signal)
     out = tmp_path / "wrong"
     argv = ["train", "--trajectory", str(path), "--out", str(out), "--quiet",
             "--particles", "8", "--stages", "bias:2,neurons:10", "--estimator", "none",
