@@ -89,6 +89,7 @@ __all__ = [
     "mean_and_jacobian",
     "network_natural_gradient",
     "psd_solve",  # from onn_jax.linalg, where it now lives
+    "sampled_steps",
     "stratified_steps",
 ]
 
@@ -376,6 +377,15 @@ def joint_natural_gradient(spec, z, y_j, t, sigma, damping, active, weight=1.0):
     return psd_solve(fisher, 2.0 * weight * _mm(jac.T, y_j - g))
 
 
+def sampled_steps(key, t, y_j, fisher_samples):
+    """``(t, y_j, weight)`` at ``fisher_samples`` stratified steps drawn with ``key``
+    (:func:`stratified_steps`), ``weight = T / K``; all steps and weight 1 for None."""
+    if fisher_samples is None:
+        return t, y_j, 1.0
+    steps = stratified_steps(key, t.shape[0], fisher_samples)
+    return t[steps], y_j[steps], t.shape[0] / fisher_samples
+
+
 def joint_exact_direction(spec, t, y_j, sigma, damping, active, fisher_samples=None):
     """The exact estimator as a swarm direction, ``direction(key, positions (S, 3 N +
     2)) -> (S, 3 N + 2)``: :func:`joint_natural_gradient` of every particle of one
@@ -385,10 +395,7 @@ def joint_exact_direction(spec, t, y_j, sigma, damping, active, fisher_samples=N
     unused."""
 
     def direction(key, positions):
-        tt, yy, weight = t, y_j, 1.0
-        if fisher_samples is not None:
-            steps = stratified_steps(key, t.shape[0], fisher_samples)
-            tt, yy, weight = t[steps], y_j[steps], t.shape[0] / fisher_samples
+        tt, yy, weight = sampled_steps(key, t, y_j, fisher_samples)
 
         def one(z):
             return joint_natural_gradient(

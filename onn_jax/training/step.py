@@ -76,11 +76,7 @@ def direction(spec, settings: Settings, t, y_j, active, has, span, key, position
     # A root joint's d coordinate is inert in the fitness: zero it here too.
     positions = positions.at[:, d].multiply(has)
     if settings.estimator == "exact" and settings.ng_kernel == "fused":
-        tt, yy, weight = t, y_j, 1.0
-        if settings.fisher_samples is not None:
-            steps = ng.stratified_steps(key, t.shape[0], settings.fisher_samples)
-            tt, yy = t[steps], y_j[steps]
-            weight = t.shape[0] / settings.fisher_samples
+        tt, yy, weight = ng.sampled_steps(key, t, y_j, settings.fisher_samples)
         step = joint_natural_gradient_fused(
             spec, positions, yy, tt, settings.sigma, settings.damping, active, weight
         )
