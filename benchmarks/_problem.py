@@ -13,6 +13,7 @@ import numpy as np
 
 import onn_jax as oj
 from onn_jax import training as tr
+from onn_jax.gaits import nao_walk, steady_cycles
 
 TARGET = 0.05  # rad: the time-to-target runs stop at this overall RMSE
 
@@ -98,6 +99,23 @@ class GaitProblem(NamedTuple):
         settings = self.settings(config, states.position.shape[1])
         hp = tr.loop_hyperparams(config, hp)
         return _generations(self.spec, settings, length, key, states, hp, self.problem)
+
+
+def gait_problem(cycles: int) -> GaitProblem:
+    """``cycles`` steady cycles of the built-in gait (100 steps a cycle)."""
+    gait = nao_walk(num_cycles=cycles + 2)  # steady cycles between the transients
+    t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, cycles))
+    spec = oj.NetworkSpec.biped()
+    bands = tr.frequency_bands(spec, tr.TrainConfig(), t, y, gait.period)
+    return GaitProblem(
+        spec,
+        jnp.asarray(t, jnp.float32),
+        jnp.asarray(y, jnp.float32),
+        tr.joint_bounds(spec, y, bands),
+        jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32),
+        jnp.asarray(tr.stage_mask(spec, "all")),
+        gait.period,
+    )
 
 
 def flat_box(spec, bounds):

@@ -153,3 +153,36 @@ ENTRY %main (x: f32[8]) -> f32[8] {
 }
 """
     assert counts(hlo) == {"total": 1, "loop_bodies": []}
+
+
+@pytest.mark.parametrize(
+    "name",
+    sorted(
+        f[:-3]
+        for f in os.listdir(os.path.join(ROOT, "benchmarks"))
+        if f.endswith(".py")
+    ),
+)
+def test_every_benchmark_script_imports(name):
+    # A script that no longer imports (a helper renamed under it) fails here, not
+    # on the next GPU call.
+    load(name)
+
+
+def test_the_shared_gait_problem_runs_through_the_public_training_api():
+    import jax
+    import numpy as np
+
+    problem = load("_problem")
+    gait = problem.gait_problem(1)
+    config = problem.run_to_target_config(8, max_iters=4)
+    states = gait.init(config, 8, jax.random.key(0))
+    fit = np.asarray(gait.fitness(config, states.position))
+    # At the start each personal best is the particle itself.
+    np.testing.assert_allclose(fit, np.asarray(states.pbest_fitness), rtol=1e-6)
+    _, best = gait.chunk(config, 3, jax.random.key(1), states)
+    best = np.asarray(best)
+    assert best.shape == (3, gait.spec.num_joints)
+    # A global best never gets worse.
+    assert np.all(np.diff(best, axis=0) <= 0)
+    assert np.all(best[0] <= np.asarray(states.gbest_fitness))
