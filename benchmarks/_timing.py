@@ -4,7 +4,6 @@ sizes and launch counts of the compiled program, JSON."""
 from __future__ import annotations
 
 import datetime as _dt
-import importlib.metadata
 import json
 import os
 import platform
@@ -16,16 +15,13 @@ import time
 
 import jax
 
+from onn_jax import backend
+
 
 def environment() -> dict:
     """Device, library versions and host facts to store beside every measurement."""
     devices = jax.devices()
-    versions = {}
-    for name in ("jax", "jaxlib", "numpy", "optax", "mujoco", "mujoco-mjx"):
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
+    versions = backend.library_versions()
     cpu_model = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:

@@ -31,15 +31,15 @@ HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CASES = {
     "generation": (
         "bench_generation.py",
-        ["--sizes", "256", "1024", "--samples", "--cycles", "2", "--repeats", "3"],
+        ["--sizes", "256", "1024", "--samples", "--cycles", "2", "--repeats", "20"],
         lambda d: {
             f"{r['kernel']}_{r['particles']}": r["run_s_median"] for r in d["results"]
         },
     ),
     "time_to_target": (
         "bench_time_to_target.py",
-        ["--sizes", "64", "256", "--skip", "numpy_algorithm1", "pyswarms_gbest",
-         "evosax_pso", "evosax_pso_device"],
+        ["--sizes", "64", "256", "--seeds", "9", "--skip", "numpy_algorithm1",
+         "pyswarms_gbest", "evosax_pso", "evosax_pso_device"],
         lambda d: {
             f"{r['method']}_{r['particles']}": r["seconds_to_target"]
             for r in d["results"]
@@ -48,7 +48,7 @@ CASES = {
     ),
     "mjx": (
         "bench_mjx.py",
-        ["--sizes", "16", "64", "--steps", "300", "--repeats", "2"],
+        ["--sizes", "16", "64", "--steps", "300", "--repeats", "3"],
         lambda d: {
             f"{r['backend_engine']}_{r['rollouts']}": min(r["run_s"])
             for r in d["results"]

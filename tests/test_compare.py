@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 
 from onn_jax import cli
-from onn_jax.experiments.compare import (
-    METHODS,
-    CompareConfig,
-    LearnerRun,
-    compare,
-    criteria,
-    summary,
-)
+from onn_jax.experiments.compare import METHODS, CompareConfig, LearnerRun, compare
+from onn_jax.experiments.table import criteria, summary
 from onn_jax.gaits import pattern_suite
 
 # One worker runs the whole module, so its module fixture is computed once.
@@ -121,7 +115,8 @@ def test_compare_cli_writes_the_table(tmp_path, capsys):
 
 
 def test_harmonic_reach_marks_patterns_beyond_three_harmonics():
-    from onn_jax.experiments.compare import harmonic_reach, pattern_batch
+    from onn_jax.experiments.compare import pattern_batch
+    from onn_jax.experiments.table import harmonic_reach
     from onn_jax.gaits import Pattern
 
     t = np.arange(0, 2.0, 0.01)

@@ -1,4 +1,5 @@
-"""The code's shape: no module reaches into another's private names.
+"""The code's shape: no module reaches into another's private names, and none is
+longer than 600 lines.
 
 A name with a leading underscore is its module's own; the library, its benchmarks and
 its tests use only public names of other modules (``NamedTuple``'s ``_replace``,
@@ -88,6 +89,7 @@ def test_no_module_imports_another_modules_private_names(path):
         ("onn_jax.network", "network_step", "onn_jax.dynamics"),
         ("onn_jax.natural_gradient", "natural_gradient_ascent", "onn_jax.ascent"),
         ("onn_jax.natural_gradient", "psd_solve_entries", "onn_jax.linalg"),
+        ("onn_jax.experiments.compare", "write_outputs", "onn_jax.experiments.table"),
     ],
 )
 def test_moved_names_still_resolve_with_a_warning(module, name, home):
@@ -99,3 +101,18 @@ def test_moved_names_still_resolve_with_a_warning(module, name, home):
     assert found is getattr(importlib.import_module(home), name)
     with pytest.raises(AttributeError, match="no attribute"):
         old.no_such_name  # noqa: B018 - the lookup is the test
+
+
+# A module a reader can hold at once: none of the library's is longer.
+MAX_LINES = 600
+
+
+def test_no_library_module_is_longer_than_a_reader_can_hold():
+    long = {}
+    for path in _sources():
+        if path.startswith("onn_jax" + os.sep):
+            with open(os.path.join(ROOT, path), encoding="utf-8") as f:
+                lines = sum(1 for _ in f)
+            if lines > MAX_LINES:
+                long[path] = lines
+    assert not long, f"over {MAX_LINES} lines: {long}"

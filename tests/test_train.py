@@ -248,13 +248,15 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y[:, joint], jnp.float32)
     span = box.upper - box.lower
 
-    def term(name):
-        # Without the trust region: the estimator's own direction.
+    def term(name, traced=False):
+        # Without the trust region: the estimator's own direction, the Gauss-Newton
+        # step; times 2 sigma^2 (exact in float64) the natural gradient solved for.
         cfg = dataclasses.replace(config, ng_kernel=name, trust_region=None)
-        return direction(
+        step = direction(
             spec, cfg.settings(), t32, y32, jnp.asarray(mask), 1.0, span,
             jax.random.key(3), positions,
         )  # fmt: skip
+        return step if traced else np.asarray(step, np.float64) * (2 * cfg.sigma**2)
 
     want = term("xla")
     for name in ("fused", "auto"):  # CPU: the XLA path itself
@@ -263,7 +265,8 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     got = term("fused")
     assert calls and got.shape == want.shape
     before = len(calls)
-    jax.eval_shape(lambda: term("auto"))  # the default: the kernel (traced only)
+    # The default, "auto": the kernel (traced only).
+    jax.eval_shape(lambda: term("auto", traced=True))
     assert len(calls) == before + 1
     # Both paths are correct float32 solves of the same 24-step system: cond(F) is
     # about 2e7 here (24 rows for 11 coordinates, damping 1e-3), so their forward

@@ -14,6 +14,7 @@ from onn_jax.gaits.files import (
 from onn_jax.gaits.ik import GaitLimitError, ReachError, sagittal_fk, sagittal_ik
 from onn_jax.gaits.patterns import Pattern, pattern_suite
 from onn_jax.gaits.recorded import RECORDINGS, recorded_walk
+from onn_jax.gaits.signal import TeachingSignal, say_period, teaching_signal
 from onn_jax.gaits.walk import Gait, JointLimitError, nao_walk, steady_cycles
 
 __all__ = [
@@ -23,6 +24,7 @@ __all__ = [
     "JointLimitError",
     "Pattern",
     "ReachError",
+    "TeachingSignal",
     "Trajectory",
     "TrajectoryError",
     "TrajectoryWarning",
@@ -37,7 +39,9 @@ __all__ = [
     "sagittal_fk",
     "sagittal_ik",
     "save_trajectory",
+    "say_period",
     "steady_cycles",
+    "teaching_signal",
     "trim_cycles",
     "validate_trajectory",
 ]

@@ -147,8 +147,12 @@ def train_walking(
     """NG-PSO on the walking fitness, from the controller ``params`` (and ``gains``).
 
     ``y_teach (T, 6)`` at times ``t (T,)`` is the imitation target of the RMSE term.
-    ``callback(iteration, best_fitness)`` after every iteration; a true return value
-    stops the run there (a time budget, say), with the best found so far.
+    ``hp`` as in :func:`onn_jax.pso.ask` (default the constriction preset with ``c3 =
+    0.5``): ``c3`` weighs the direction, here the eNAC natural gradient of the
+    parameter-noise policy (:func:`parameter_noise_enac`), which is already a step in
+    the box's units. ``callback(iteration, best_fitness)`` after every iteration; a
+    true return value stops the run there (a time budget, say), with the best found
+    so far.
     """
     rcfg = RolloutConfig() if rollout_config is None else rollout_config
     hp = PSOHyperparams.constriction(c3=0.5) if hp is None else hp

@@ -15,6 +15,11 @@ so the gyro and the foot contacts reach the O-neurons through the gains ``K``
 loop exactly. Only running scalars leave the scan (:class:`WalkMetrics`); the stacked
 ``Data`` never does.
 
+The loop is written once, :func:`closed_loop`: an engine is a reset and a control
+step (:func:`mjx_engine` here, :func:`onn_jax.sim.cpu.c_engine` for MuJoCo's C
+engine), and the controller's side, the set points, the PID, the sensors' inputs and
+the measures, is the same code for both.
+
 Walking fitness (docs/simulation.md): a rollout falls when the torso height or
 pitch leaves its band or the state is not finite; it is then frozen as dead, and every
 metric counts only the steps before that. ``distance`` is the torso's forward travel
@@ -184,11 +189,31 @@ def feedback_inputs(gains: FeedbackGains, signals: Array) -> NeuronInputs:
 
 
 class Accumulator(NamedTuple):
+    """The running measures of a batch of rollouts, each ``(B,)``."""
+
     alive: Array
     steps: Array
     x_last: Array
     sq_err: Array
     effort: Array
+
+
+class Observation(NamedTuple):
+    """What an engine gives back after a control step: ``qpos (B, nq)``, ``qvel (B,
+    nv)`` and ``sensordata (B, ns)``."""
+
+    qpos: Array
+    qvel: Array
+    sensordata: Array
+
+
+class ControlState(NamedTuple):
+    """The controller's side of a batch of rollouts: the network states, the PID
+    integral ``(B, 6)`` and the running measures."""
+
+    net: object
+    integral: Array
+    acc: Accumulator
 
 
 def is_alive(config: RolloutConfig, qpos) -> Array:
@@ -241,65 +266,130 @@ def control(config: RolloutConfig, setpoint, q, integral, dt):
     return setpoint + ki_over_kp * integral, integral
 
 
-def _rollout_single(
-    spec, config, num_steps, record, biped_mjx, qpos0, mass, params, gains, push
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _act(spec, config, params, push, ctl: ControlState, obs: Observation, k):
+    """Set points ``(B, 6)``, servo targets ``(B, 6)`` and the push force ``(B,)`` of
+    control step ``k``, and the integral they leave."""
+
+    def one(p, net, q, integral, force, start, duration):
+        setpoint = network_output(spec, p, net)
+        ctrl, integral = control(config, setpoint, q, integral, spec.dt)
+        t = k * spec.dt
+        pushing = (t >= start) & (t < start + duration)
+        return setpoint, ctrl, integral, jnp.where(pushing, force, 0.0)
+
+    q = jnp.asarray(obs.qpos, jnp.float32)[:, 3:]
+    setpoint, ctrl, integral, force = jax.vmap(one)(
+        params, ctl.net, q, ctl.integral, *push
+    )
+    return setpoint, ctrl, force, ctl._replace(integral=integral)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _observe(spec, config, mass, params, gains, ctl, setpoint, ctrl, before, after):
+    """The network states after a control step, with the sensors' inputs, and the
+    measures with this step counted where the rollout is still up."""
+    q = jnp.asarray(before.qpos, jnp.float32)[:, 3:]
+    qpos, qvel, sensordata = (jnp.asarray(x, jnp.float32) for x in after)
+
+    def step(p, g, net, s):
+        return network_step(spec, p, net, feedback_inputs(g, sensor_signals(s, mass)))
+
+    net = jax.vmap(step)(params, gains, ctl.net, sensordata)
+    acc = ctl.acc
+    alive = acc.alive & is_alive(config, qpos)
+    tau = servo_torque(config.model, ctrl, qpos[:, 3:], qvel[:, 3:])
+    power = jnp.sum(jnp.abs(tau * qvel[:, 3:]), axis=-1)
+    acc = Accumulator(
+        alive=alive,
+        steps=acc.steps + alive,
+        x_last=jnp.where(alive, qpos[:, 0], acc.x_last),
+        sq_err=jnp.where(
+            alive, acc.sq_err + jnp.sum((setpoint - q) ** 2, -1), acc.sq_err
+        ),
+        effort=jnp.where(alive, acc.effort + power * spec.dt, acc.effort),
+    )
+    return ControlState(net, ctl.integral, acc)
+
+
+def closed_loop(
+    spec, config, mass, params, gains, push, num_steps, physics, start, *, record, scan
 ):
-    dt = spec.dt
-    cfg = config.model
+    """The rollout loop of every engine, written once (module docstring).
+
+    An engine is ``start = (state, Observation)``, its reset of ``B`` rollouts, and
+    ``physics(state, ctrl (B, 6), force (B,)) -> (state, Observation)``, one control
+    step. ``scan``: the loop is traced (a ``lax.scan``, for an engine in JAX) or run
+    from the host (for the C engine). ``push`` fields are ``(B,)``. Returns the
+    :class:`WalkMetrics` ``(B,)`` and, with ``record``, ``(qpos (B, num_steps, nq),
+    setpoints (B, num_steps, 6))`` (else None).
+    """
+    state, obs = start
+    batch = params.w.shape[0]
+    net = jax.vmap(lambda p: network_init(spec, p))(params)
+    x0 = jnp.asarray(obs.qpos, jnp.float32)[:, 0]
+    zero = jnp.zeros(batch, jnp.float32)
+    acc = Accumulator(
+        jnp.ones(batch, bool), jnp.zeros(batch, jnp.int32), x0, zero, zero
+    )
+    ctl = ControlState(net, jnp.zeros((batch, 6), jnp.float32), acc)
+
+    def body(carry, k):
+        state, obs, ctl = carry
+        setpoint, ctrl, force, ctl = _act(spec, config, params, push, ctl, obs, k)
+        state, new = physics(state, ctrl, force)
+        ctl = _observe(spec, config, mass, params, gains, ctl, setpoint, ctrl, obs, new)
+        return (state, new, ctl), (new.qpos, setpoint) if record else None
+
+    carry = (state, obs, ctl)
+    if scan:
+        carry, trace = jax.lax.scan(body, carry, jnp.arange(num_steps))
+    else:
+        trace = []
+        for k in range(num_steps):
+            carry, out = body(carry, k)
+            trace.append(out)
+        trace = jax.tree.map(lambda *x: np.stack(x), *trace) if record else None
+    acc = carry[2].acc
+    metrics = finish_metrics(config, acc, x0, mass, spec.dt, num_steps)
+    if record:  # step-major from the loop: rollout-major as documented
+        swap = jnp.swapaxes if scan else np.swapaxes  # the C engine's stay float64
+        trace = jax.tree.map(lambda x: swap(x, 0, 1), trace)
+    return metrics, trace
+
+
+def mjx_engine(biped_mjx, qpos0, batch: int, substeps: int):
+    """MJX as an engine of :func:`closed_loop`: its reset and its control step."""
     data = mjx.make_data(biped_mjx)
     data = data.replace(qpos=jnp.asarray(qpos0, jnp.float32), ctrl=qpos0[3:])
     data = mjx.forward(biped_mjx, data)
+    data = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), data)
     torso = 1  # body id of the torso (world is 0)
 
-    def substep(_, d):
-        return mjx.step(biped_mjx, d)
-
-    def body(carry, k):
-        d, net, integral, acc = carry
-        setpoint = network_output(spec, params, net)
-        q = d.qpos[3:]
-        ctrl, integral = control(config, setpoint, q, integral, dt)
-        t = k * dt
-        pushing = (t >= push.start) & (t < push.start + push.duration)
-        xfrc = jnp.zeros_like(d.xfrc_applied)
-        xfrc = xfrc.at[torso, 0].set(jnp.where(pushing, push.force, 0.0))
+    def one(d, ctrl, force):
+        xfrc = jnp.zeros_like(d.xfrc_applied).at[torso, 0].set(force)
         d = d.replace(ctrl=ctrl, xfrc_applied=xfrc)
-        d = jax.lax.fori_loop(0, cfg.substeps, substep, d)
-        signals = sensor_signals(d.sensordata, mass)
-        net = network_step(spec, params, net, feedback_inputs(gains, signals))
-        alive = acc.alive & is_alive(config, d.qpos)
-        tau = servo_torque(cfg, ctrl, d.qpos[3:], d.qvel[3:])
-        power = jnp.sum(jnp.abs(tau * d.qvel[3:]))
-        acc = Accumulator(
-            alive=alive,
-            steps=acc.steps + alive,
-            x_last=jnp.where(alive, d.qpos[0], acc.x_last),
-            sq_err=jnp.where(
-                alive, acc.sq_err + jnp.sum((setpoint - q) ** 2), acc.sq_err
-            ),
-            effort=jnp.where(alive, acc.effort + power * dt, acc.effort),
-        )
-        return (d, net, integral, acc), (d.qpos, setpoint) if record else None
+        return jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(biped_mjx, x), d)
 
-    zero = jnp.zeros((), jnp.float32)
-    acc0 = Accumulator(
-        jnp.array(True), jnp.zeros((), jnp.int32), data.qpos[0], zero, zero
-    )
-    carry0 = (data, network_init(spec, params), jnp.zeros(6, jnp.float32), acc0)
-    (_, _, _, acc), trace = jax.lax.scan(body, carry0, jnp.arange(num_steps))
-    metrics = finish_metrics(config, acc, data.qpos[0], mass, dt, num_steps)
-    return (metrics, trace) if record else metrics
+    def physics(d, ctrl, force):
+        d = jax.vmap(one)(d, ctrl, force)
+        return d, Observation(d.qpos, d.qvel, d.sensordata)
+
+    return (data, Observation(data.qpos, data.qvel, data.sensordata)), physics
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 6))
 def _rollout_jit(
     spec, config, num_steps, record, biped_mjx, qpos0, mass, params, gains, push
 ):
-    fn = functools.partial(
-        _rollout_single, spec, config, num_steps, record, biped_mjx, qpos0, mass
-    )
-    push_axis = 0 if push.force.ndim else None
-    return jax.vmap(fn, in_axes=(0, 0, push_axis))(params, gains, push)
+    batch = params.w.shape[0]
+    start, physics = mjx_engine(biped_mjx, qpos0, batch, config.model.substeps)
+    push = Push(*(jnp.broadcast_to(x, (batch,)) for x in push))
+    metrics, trace = closed_loop(
+        spec, config, mass, params, gains, push, num_steps, physics, start,
+        record=record, scan=True,
+    )  # fmt: skip
+    return (metrics, trace) if record else metrics
 
 
 def rollout(

@@ -31,11 +31,13 @@ from onn_jax.training.checkpoint import (
     save_checkpoint,
 )
 from onn_jax.training.config import (
+    ABLATIONS,
     DEFAULT_C3,
     STAGES,
     Settings,
     StopRules,
     TrainConfig,
+    ablation,
     loop_hyperparams,
 )
 from onn_jax.training.loop import Loop, chunk, run_stages, start
@@ -51,7 +53,7 @@ from onn_jax.training.problem import (
     stages_in_use,
     validate_inputs,
 )
-from onn_jax.training.sharding import shard_swarms, to_host
+from onn_jax.training.sharding import shard_swarms, to_host, to_host_many
 from onn_jax.training.step import (
     final_fit,
     init_swarms,
@@ -61,6 +63,7 @@ from onn_jax.training.step import (
 )
 
 __all__ = [
+    "ABLATIONS",
     "DEFAULT_C3",
     "STAGES",
     "Bounds",
@@ -73,6 +76,7 @@ __all__ = [
     "SweepResult",
     "TrainConfig",
     "TrainResult",
+    "ablation",
     "assemble_params",
     "chunk",
     "final_fit",
@@ -242,14 +246,18 @@ def _drive(step, problem, hp, rules, loop, stages, callback, saved, every) -> Lo
     def save(loop):
         save_checkpoint(path, loop, fp, offset + time.perf_counter())
 
-    last_saved = int(to_host(loop.iterations))
+    def read(loop):  # one read-back a chunk: where the loop is and how well it does
+        got = to_host_many((loop.stage, loop.iterations, loop.states.gbest_fitness))
+        return int(got[0]), int(got[1]), float(np.sqrt(np.mean(got[2] ** 2)))
+
+    stage, last_saved, _ = read(loop)
     try:
-        while (stage := int(to_host(loop.stage))) < len(stages):
+        while stage < len(stages):
+            ran = stage
             loop = step(problem, hp, rules, loop)
-            iterations = int(to_host(loop.iterations))
+            stage, iterations, rmse = read(loop)
             if callback is not None:
-                best = to_host(loop.states.gbest_fitness)
-                callback(stages[stage][0], iterations, float(np.sqrt(np.mean(best**2))))
+                callback(stages[ran][0], iterations, rmse)
             if path is not None and every and iterations - last_saved >= every:
                 save(loop)
                 last_saved = iterations

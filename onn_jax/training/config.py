@@ -5,8 +5,8 @@ split three ways: :class:`Settings`, what one NG-PSO iteration compiles (with th
 backend's choices made, :meth:`TrainConfig.settings`); :class:`StopRules`, the
 stopping tests as arrays, so that changing them does not recompile; and the stages
 (each a coordinate mask and a budget, :func:`onn_jax.training.problem.stage_masks`).
-The PSO's ``c3`` is given in Gauss-Newton steps and divided by ``2 sigma^2`` for Eq. 8
-(:func:`loop_hyperparams`).
+The PSO's ``c3`` counts Gauss-Newton steps: the loop's direction is the step itself
+(:func:`loop_hyperparams`), so ``c3`` means the same in :func:`onn_jax.pso.ask`.
 """
 
 from __future__ import annotations
@@ -216,13 +216,43 @@ DEFAULT_C3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}
 
 
 def loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
-    """``hp`` (default: the constriction preset with ``c3`` 0.5 for the exact
-    estimator, 0.25 for eNAC, 0 for none) with ``c3`` in the loop's units.
+    """``hp``, or by default the constriction preset with ``c3`` 0.5 for the exact
+    estimator, 0.25 for eNAC and 0 for none.
 
-    ``c3`` multiplies ``F^-1 grad J = 2 sigma^2 x`` (the Gauss-Newton step): dividing
-    it by ``2 sigma^2`` makes ``c3 = 1`` add one Gauss-Newton step to the velocity,
-    whatever sigma is. Fields may be batched (a sweep's).
+    ``c3`` weighs the swarm's direction, and the direction the training loop gives is
+    the Gauss-Newton step ``x = F^-1 grad J / (2 sigma^2)`` (:func:`onn_jax.training.
+    direction`): ``c3 = 1`` adds one step to the velocity whatever sigma is, in
+    :func:`onn_jax.pso.ask` as in ``train``. Fields may be batched (a sweep's).
     """
     if hp is None:
         hp = PSOHyperparams.constriction(c3=DEFAULT_C3[config.estimator])
-    return hp._replace(c3=hp.c3 / (2 * config.sigma**2))
+    return hp
+
+
+# The training ablations of Table II, by the name the CLI and the comparison share.
+ABLATIONS = ("ng-pso", "pso", "ng-only")
+
+
+def ablation(
+    name: str, config: TrainConfig, hp: PSOHyperparams | None = None, ng_c3=1.0
+) -> tuple[TrainConfig, PSOHyperparams | None]:
+    """``(config, hp)`` of one of :data:`ABLATIONS`:
+
+    - ``ng-pso``: as given (NG-PSO; ``hp`` None is :func:`loop_hyperparams`' default);
+    - ``pso``: plain PSO, no natural-gradient term (``estimator="none"``, ``c3 = 0``);
+    - ``ng-only``: the natural gradient alone, ``w = c1 = c2 = 0`` and ``c3 = ng_c3``
+      (Gauss-Newton steps): every particle of the swarm descends on its own from its
+      start, with the same particles and fitness evaluations as NG-PSO.
+    """
+    if name not in ABLATIONS:
+        raise ValueError(f"ablation must be one of {ABLATIONS}, got {name!r}")
+    if name == "pso":
+        config = dataclasses.replace(
+            config, estimator="none", fisher_samples=None, ng_kernel="xla"
+        )
+        hp = loop_hyperparams(config, hp)._replace(c3=0.0)
+    elif name == "ng-only":
+        if config.estimator == "none":
+            raise ValueError("ablation 'ng-only' needs estimator 'exact' or 'enac'")
+        hp = PSOHyperparams(inertia=0.0, c1=0.0, c2=0.0, c3=ng_c3)
+    return config, hp

@@ -20,6 +20,13 @@ def to_host(x) -> np.ndarray:
     return np.asarray(x.addressable_shards[0].data)
 
 
+def to_host_many(xs: tuple) -> tuple:
+    """:func:`to_host` of each of ``xs``, in one transfer where all are local."""
+    if all(getattr(x, "is_fully_addressable", True) for x in xs):
+        return tuple(np.asarray(x) for x in jax.device_get(xs))
+    return tuple(to_host(x) for x in xs)
+
+
 def shard_swarms(states: SwarmState, devices=None) -> SwarmState:
     """Place the particle axis (axis 1 of ``(J, S, ...)`` fields) across ``devices``."""
     from jax.sharding import Mesh, NamedSharding

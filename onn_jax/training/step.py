@@ -10,8 +10,10 @@ The fitness of joint j's particle is the RMSE of its output against the joint's
 trajectory: Eq. 11 in closed form (laid out for the backend, :mod:`onn_jax.backend`),
 or Eq. 1-3 simulated, with particle i of every joint's swarm together network i.
 ``NG`` is the exact per-joint natural gradient (XLA or the fused Pallas kernel), the
-sampled eNAC estimate, or none; each particle's Gauss-Newton step is shrunk to a trust
-region, ``|step| / (2 sigma^2) <= trust_region (upper - lower)`` in every coordinate.
+sampled eNAC estimate, or none, given to the swarm as the Gauss-Newton step
+``x = NG / (2 sigma^2)`` (so ``c3`` counts steps, in the swarm as in ``train``), each
+particle's shrunk to a trust region, ``|x| <= trust_region (upper - lower)`` in every
+coordinate.
 A stage's frozen coordinates get ``v_max = 0`` (:func:`onn_jax.pso.frozen`).
 """
 
@@ -70,8 +72,9 @@ def swarm_fitness(spec: NetworkSpec, settings: Settings, problem: Problem, posit
 
 def direction(spec, settings: Settings, t, y_j, active, has, span, key, positions):
     """The natural-gradient term of Eq. 8 for one joint's swarm ``positions (S, 3 N +
-    2)``, ``(S, 3 N + 2)``: the estimator's ascent direction of the return, each
-    particle's step shrunk to the trust region. ``active`` is the stage's mask."""
+    2)``, ``(S, 3 N + 2)``: the estimator's Gauss-Newton step ``F^-1 grad J / (2
+    sigma^2)`` for each particle, shrunk to the trust region. ``active`` is the
+    stage's mask."""
     d = joint_layout(spec).d
     # A root joint's d coordinate is inert in the fitness: zero it here too.
     positions = positions.at[:, d].multiply(has)
@@ -91,13 +94,15 @@ def direction(spec, settings: Settings, t, y_j, active, has, span, key, position
             spec, t, y_j, settings.sigma, settings.num_episodes, active
         )
         step = estimate(key, positions)
+    # F^-1 grad J = 2 sigma^2 x: divided out, the direction is the Gauss-Newton step
+    # x itself, so that c3 = 1 adds one step to the velocity whatever sigma is.
+    step = step / (2 * settings.sigma**2)
     if settings.trust_region is None:
         return step
     # A Gauss-Newton step far from a minimum can be enormous: shrink each particle's
     # step so that no coordinate moves more than trust_region of its box.
-    gn = jnp.abs(step) / (2 * settings.sigma**2) / span
-    scale = jnp.minimum(1.0, settings.trust_region / (gn.max(-1) + 1e-30))
-    return step * scale[:, None]
+    scale = settings.trust_region / (jnp.max(jnp.abs(step) / span, -1) + 1e-30)
+    return step * jnp.minimum(1.0, scale)[:, None]
 
 
 def iteration_keys(num_joints: int, keys: Array) -> Array:

@@ -1,0 +1,157 @@
+"""What the ``onn-jax`` commands say on the console: long steps with their time, a
+progress bar for training, warnings as one line, and plain-text tables. Also where
+XLA's compiled programs are kept between runs."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+import warnings
+
+
+@contextlib.contextmanager
+def step(text: str, quiet: bool):
+    """Say what a long step without its own progress does, then how long it took.
+    On a terminal the elapsed time counts up meanwhile."""
+    if quiet:
+        yield
+        return
+    start = time.perf_counter()
+    if sys.stderr.isatty():
+        from rich.console import Console
+
+        with Console(stderr=True).status(f"{text} ...", spinner="line"):
+            yield
+    else:
+        print(f"{text} ...", file=sys.stderr, flush=True)
+        yield
+    print(f"{text}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+
+
+def warnings_as_lines(command: str):
+    """Show library warnings (a trajectory's unlikely units, say) as one line."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"onn-jax {command}: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
+
+
+def compilation_cache() -> None:
+    """Keep XLA's compiled programs on disk between runs (JAX's persistent
+    compilation cache), so that a second run of the same settings starts in seconds
+    instead of after the compile. ``JAX_COMPILATION_CACHE_DIR`` chooses the folder
+    (default ``~/.cache/onn_jax/xla``, capped at 1 GB; a folder given there keeps
+    JAX's own size setting); ``ONN_JAX_CACHE=0`` turns it off."""
+    import jax
+
+    if os.environ.get("ONN_JAX_CACHE", "1") == "0":
+        return
+    if jax.config.jax_compilation_cache_dir:
+        # A folder of the user's: its size policy is theirs too. JAX's size cap
+        # needs a time stamp beside every entry, which writers without the cap do
+        # not leave, so capping a shared folder would fail on their entries.
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
+    jax.config.update("jax_compilation_cache_dir", os.path.join(base, "onn_jax", "xla"))
+    if jax.config.jax_compilation_cache_max_size == -1:
+        jax.config.update("jax_compilation_cache_max_size", 2**30)
+
+
+def table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
+    """A plain-text table: ``columns`` are ``(key, heading, format)``."""
+    cells = [[format(r[k], f) if r[k] is not None else "-" for k, _, f in columns]
+             for r in rows]  # fmt: skip
+    widths = [
+        max(len(h), *(len(c[i]) for c in cells)) for i, (_, h, _) in enumerate(columns)
+    ]
+    line = "  ".join(h.rjust(w) for (_, h, _), w in zip(columns, widths, strict=True))
+    body = [
+        "  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells
+    ]
+    return "\n".join([line, *body])
+
+
+def say_network(spec, needed) -> str:
+    text = f"network: {spec.neurons_per_joint} O-neurons a joint"
+    if needed is not None:
+        text += (
+            f" (--neurons auto: the joints need {', '.join(map(str, needed))}; "
+            f"v1 up to {spec.v1_max:.3g} rad/s, dt {spec.dt:.4g} s)"
+        )
+    return text
+
+
+class TrainProgress:
+    """``train``'s callback on the console: a "compiling" line if the first chunk
+    has not returned within a second (checks that fail fail sooner, so a bad input
+    stays one line), then a bar whose total is the iterations still planned (a stage
+    that stops early gives its unused budget back), ending at 100%."""
+
+    def __init__(self, stages, quiet: bool):
+        import threading
+
+        self.stages = [(n, b) for n, b in stages if b > 0]
+        self.quiet = quiet
+        self.bar = None
+        self.stage = 0  # index into self.stages
+        self.spent = 0  # iterations of the current stage
+        self.start = time.perf_counter()
+        self.said = threading.Event()
+        self.timer = threading.Timer(1.0, self._compiling)
+        if not quiet:
+            self.timer.start()
+
+    def _compiling(self):
+        self.said.set()
+        print(
+            "compiling the training step (XLA; about 15 s on a 2-core CPU) ...",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def __call__(self, name: str, iteration: int, rmse: float):
+        if self.quiet:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.timer.cancel()
+            if self.said.is_set():
+                print(
+                    f"compiled and ran the first chunk in "
+                    f"{time.perf_counter() - self.start:.1f} s",
+                    file=sys.stderr,
+                )
+            total = sum(b for _, b in self.stages)
+            self.bar = tqdm(total=total, desc="NG-PSO", unit="it", file=sys.stderr)
+            # A resumed run starts part way: the stages before this one count as
+            # spent, and this one's share of the iterations so far as its own.
+            names = [n for n, _ in self.stages]
+            self.stage = names.index(name) if name in names else 0
+            before = sum(b for _, b in self.stages[: self.stage])
+            self.spent = max(iteration - before, 0)
+            self.bar.set_postfix_str(f"{name}: best RMSE {rmse:.4f} rad")
+            self.bar.update(iteration)
+            return
+        done = iteration - self.bar.n
+        # Move on to this chunk's stage; stages left early give back their budget.
+        while self.stage < len(self.stages) - 1 and (
+            self.stages[self.stage][0] != name
+            or self.spent >= self.stages[self.stage][1]
+        ):
+            self.bar.total -= self.stages[self.stage][1] - self.spent
+            self.stage, self.spent = self.stage + 1, 0
+        self.spent += done
+        self.bar.set_postfix_str(f"{name}: best RMSE {rmse:.4f} rad")
+        self.bar.update(done)
+
+    def close(self):
+        self.timer.cancel()
+        if self.bar is not None:
+            self.bar.total = self.bar.n  # the stages that stopped early
+            self.bar.refresh()
+            self.bar.close()
+            self.bar = None
