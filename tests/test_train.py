@@ -478,6 +478,27 @@ def test_the_compiled_stage_loop_takes_the_host_loops_steps(walk):
         np.testing.assert_array_equal(a, b)
 
 
+def test_the_ablations_are_defined_once():
+    from onn_jax.pso import PSOHyperparams
+    from onn_jax.training import ABLATIONS, ablation
+
+    config = TrainConfig(estimator="exact", fisher_samples=16)
+    hp = PSOHyperparams.paper(c3=0.7)
+    assert ablation("ng-pso", config, hp) == (config, hp)
+    plain, plain_hp = ablation("pso", config, hp)
+    assert plain.estimator == "none" and plain.fisher_samples is None
+    assert plain_hp == hp._replace(c3=0.0)  # the swarm terms as given
+    alone, alone_hp = ablation("ng-only", config, hp)
+    assert alone == config  # the whole swarm, the same estimator
+    assert alone_hp == PSOHyperparams(inertia=0.0, c1=0.0, c2=0.0, c3=1.0)
+    assert ablation("ng-only", config, None, ng_c3=0.5)[1].c3 == 0.5
+    with pytest.raises(ValueError, match="needs estimator"):
+        ablation("ng-only", dataclasses.replace(config, estimator="none"))
+    with pytest.raises(ValueError, match="ablation must be one of"):
+        ablation("sgd", config)
+    assert set(ABLATIONS) == {"ng-pso", "pso", "ng-only"}
+
+
 def test_cli_ablation_natural_gradient_only(tmp_path):
     out = tmp_path / "ng"
     argv = [
@@ -494,6 +515,7 @@ def test_cli_ablation_natural_gradient_only(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["config"]["ablation"] == "ng-only"
     assert metrics["config"]["hyperparameters"]["c1"] == 0.0
+    assert metrics["config"]["particles"] == 64  # the whole swarm, as in compare
     assert (
         cli.main([*argv[:-1], "--estimator", "none"]) == 2
     )  # ng-only needs a gradient
