@@ -7,7 +7,8 @@ COMMIT``); the current tree is after. Each round runs every benchmark script of
 state of the moment; ``--rounds`` rounds take the median. The cases time the swarm
 fitness and one NG-PSO generation (``bench_generation.py``), the time to target on the
 built-in gait (``bench_time_to_target.py``, onn_jax's rows) and the MJX rollouts
-(``bench_mjx.py``). Every figure is written with its ratio ``after / before``, to
+(``bench_mjx.py``). Every figure is written with its ratio ``after / before``, each
+round's figures and their spread (the largest over the smallest, the worse side), to
 ``benchmarks/results/before_after_<backend>_<device>.json``.
 """
 
@@ -90,11 +91,16 @@ def main(argv=None) -> None:
             *(set(x) for x in seen[case, "before"] + seen[case, "after"])
         )
         for key in sorted(keys):
-            before = statistics.median(x[key] for x in seen[case, "before"])
-            after = statistics.median(x[key] for x in seen[case, "after"])
+            runs = {side: [x[key] for x in seen[case, side]] for side in trees}
+            before = statistics.median(runs["before"])
+            after = statistics.median(runs["after"])
+            # The machine's own noise beside the ratio: each side's largest figure over
+            # its smallest across rounds (a ratio inside it is not a measured change).
+            spread = max(max(r) / min(r) for r in runs.values())
             rows.append(
                 {"case": case, "figure": key, "before_s": before, "after_s": after,
-                 "ratio": after / before}
+                 "ratio": after / before, "spread": spread,
+                 "before_rounds_s": runs["before"], "after_rounds_s": runs["after"]}
             )  # fmt: skip
             print(rows[-1], flush=True)
     payload = {"before": args.before_label, "rounds": args.rounds, "rows": rows}
