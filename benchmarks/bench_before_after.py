@@ -69,6 +69,14 @@ def run(tree: str, case: str) -> dict:
             return read(json.load(f))
 
 
+def _commit(tree: str) -> str | None:
+    """The checked-out commit of ``tree`` (None if it is not a git checkout)."""
+    done = subprocess.run(
+        ["git", "-C", tree, "rev-parse", "HEAD"], capture_output=True, text=True
+    )
+    return done.stdout.strip() or None
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before", required=True, help="checkout of the old code")
@@ -103,7 +111,9 @@ def main(argv=None) -> None:
                  "before_rounds_s": runs["before"], "after_rounds_s": runs["after"]}
             )  # fmt: skip
             print(rows[-1], flush=True)
-    payload = {"before": args.before_label, "rounds": args.rounds, "rows": rows}
+    commits = {side: _commit(tree) for side, tree in trees.items()}
+    payload = {"before": args.before_label, "commits": commits, "rounds": args.rounds,
+               "rows": rows}  # fmt: skip
     print(write_result("before_after", payload, args.out))
 
 

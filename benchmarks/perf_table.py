@@ -32,6 +32,7 @@ SCRIPTS = {
     "mjx": "bench_mjx.py",
     "walker": "eval_walker.py",
     "real_gait": "bench_real_gait.py",
+    "before_after": "bench_before_after.py",
 }
 
 
@@ -263,6 +264,32 @@ def real_gait_rows():
     return out
 
 
+def before_after_rows():
+    """One row a case of a refactor's before/after run: the range of its ratios
+    against the machine's own spread between rounds."""
+    out = []
+    for card, path, data in _files("before_after"):
+        cases = {}
+        for r in data["rows"]:
+            cases.setdefault(r["case"], []).append(r)
+        for case, rows in cases.items():
+            ratios = sorted(r["ratio"] for r in rows)
+            spread = max(r.get("spread", float("nan")) for r in rows)
+            out.append(
+                (
+                    f"after / before a refactor ({data['before']}): {case}",
+                    card,
+                    f"{len(rows)} figures, {data['rounds']} rounds",
+                    f"{ratios[0]:.2f} to {ratios[-1]:.2f} "
+                    f"(median {ratios[len(ratios) // 2]:.2f})",
+                    f"rounds spread up to {spread:.2f}x",
+                    *_provenance("before_after", data),
+                    path,
+                )
+            )
+    return out
+
+
 def table() -> str:
     rows = (
         throughput_rows()
@@ -271,6 +298,7 @@ def table() -> str:
         + time_to_target_rows()
         + mjx_rows()
         + walker_rows()
+        + before_after_rows()
     )
     lines = [
         "| measure | card | size | figure | against | date | command | JSON |",

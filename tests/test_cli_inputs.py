@@ -162,25 +162,44 @@ def test_every_option_has_help_and_shows_its_default():
     assert "onn_ngpso" in methods.help and "cds_ods" in methods.help
 
 
-def test_ctrl_c_during_the_compile_saves_and_exits_130(tmp_path):
-    """SIGINT while XLA compiles the first chunk: the state is saved, the exit is 130
-    (not a crash of the interpreter's teardown under XLA's threads)."""
-    out = tmp_path / "run"
+def _interrupted_train(out, wait_for: str, stages: str) -> tuple[int, str]:
+    """``onn-jax train`` in a subprocess, sent SIGINT once its stderr says
+    ``wait_for``: ``(exit status, what it wrote after the signal)``."""
     argv = [sys.executable, "-c", "from onn_jax.cli import run; run()", "train",
-            "--out", str(out), "--particles", "4", "--stages", "bias:5,neurons:40",
+            "--out", str(out), "--particles", "4", "--stages", stages,
             "--checkpoint-every", "5"]  # fmt: skip
-    # No compilation cache: the second chunk's compile must really happen.
+    # No compilation cache: the chunk's compile must really happen.
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     env["ONN_JAX_CACHE"] = "0"
     with subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, env=env) as proc:
         seen = ""
-        while "compiled and ran the first chunk" not in seen:  # then the next compiles
+        while wait_for not in seen:
             line = proc.stderr.readline()
             assert line, seen
             seen += line
         proc.send_signal(signal.SIGINT)
         rest = proc.stderr.read()
-        assert proc.wait(timeout=120) == 130, seen + rest
-    assert "state saved" in rest and "Traceback" not in rest, rest
+        return proc.wait(timeout=120), rest
+
+
+def test_ctrl_c_during_the_compile_or_the_run_exits_130(tmp_path):
+    """SIGINT while XLA compiles the training step (the command says so a second
+    after the start; the compile takes several): exit 130 and one line, not a crash
+    of the interpreter's teardown under XLA's threads. SIGINT during the
+    iterations: the state is saved and the exit is 130."""
+    code, rest = _interrupted_train(
+        tmp_path / "compile", "compiling the training step", "bias:5,neurons:40"
+    )
+    assert code == 130 and "Traceback" not in rest, rest
+    # Nothing ran yet, unless a fast machine finished the compile within the signal's
+    # flight: either way the command says which in one line.
+    assert "nothing to resume" in rest or "state saved" in rest, rest
+    # 100000 iterations: minutes, so the signal comes in the middle of them.
+    out = tmp_path / "run"
+    code, rest = _interrupted_train(
+        out, "compiled and ran the first chunk", "bias:5,neurons:100000"
+    )
+    assert code == 130 and "Traceback" not in rest, rest
+    assert "state saved" in rest, rest
     assert (out / "checkpoint.npz").stat().st_size > 0
