@@ -165,9 +165,16 @@ def test_every_option_has_help_and_shows_its_default():
 def _interrupted_train(out, wait_for: str, stages: str) -> tuple[int, str]:
     """``onn-jax train`` in a subprocess, sent SIGINT once its stderr says
     ``wait_for``: ``(exit status, what it wrote after the signal)``."""
-    argv = [sys.executable, "-c", "from onn_jax.cli import run; run()", "train",
-            "--out", str(out), "--particles", "4", "--stages", stages,
-            "--checkpoint-every", "5"]  # fmt: skip
+    # As from a terminal, whatever the test runner's workers pass on: a child started
+    # with SIGINT ignored would never see the signal (seen once in a full suite run).
+    start = (
+        "import signal, sys; "
+        "print('inherited SIGINT:', signal.getsignal(signal.SIGINT), file=sys.stderr); "
+        "signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from onn_jax.cli import run; run()"
+    )
+    argv = [sys.executable, "-c", start, "train", "--out", str(out), "--particles",
+            "4", "--stages", stages, "--checkpoint-every", "5"]  # fmt: skip
     # No compilation cache: the chunk's compile must really happen.
     env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
