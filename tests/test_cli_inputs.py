@@ -165,8 +165,9 @@ def test_every_option_has_help_and_shows_its_default():
 def _interrupted_train(out, wait_for: str, stages: str) -> tuple[int, str]:
     """``onn-jax train`` in a subprocess, sent SIGINT once its stderr says
     ``wait_for``: ``(exit status, what it wrote after the signal)``."""
-    # As from a terminal, whatever the test runner's workers pass on: a child started
-    # with SIGINT ignored would never see the signal (seen once in a full suite run).
+    # As from a terminal, whatever the test runner's workers pass on: in two full-suite
+    # runs the signal had no effect on the child, as if it had inherited SIGINT
+    # ignored; the child now says what it inherited and handles SIGINT itself.
     start = (
         "import signal, sys; "
         "print('inherited SIGINT:', signal.getsignal(signal.SIGINT), file=sys.stderr); "
