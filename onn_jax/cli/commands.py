@@ -219,7 +219,7 @@ def train(args: argparse.Namespace) -> int:
                 "sigma": args.sigma,
                 "pso": args.pso,
                 "ablation": args.ablation,
-                "hyperparameters": training.loop_hyperparams(config, hp)._asdict(),
+                "hyperparameters": hp._asdict(),  # never None: ablation returns one
             },
         }
         write.write_training(out, spec, result, t, y, metrics, names)
