@@ -60,6 +60,19 @@ def main(argv=None) -> None:
         "--reflex-range", type=float, default=0.0,
         help="half-width of the set-point reflex's box (0: no reflex)",
     )  # fmt: skip
+    parser.add_argument(
+        "--starts", type=int, default=0,
+        help="also score each particle from this many noisy standing starts",
+    )  # fmt: skip
+    parser.add_argument("--start-noise", type=float, default=0.01, help="+- rad, m/s")
+    parser.add_argument(
+        "--init", default=None,
+        help="a controller .npz to start NG-PSO from (no imitation step)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--init-record", default=None,
+        help="the JSON of the run that trained --init (default: beside it)",
+    )  # fmt: skip
     parser.add_argument("--model", default=None, help="the walker's MJCF file")
     parser.add_argument(
         "--export-model", default=None, help="FILE.xml (and its includes) to write"
@@ -90,16 +103,30 @@ def main(argv=None) -> None:
         print(f"wrote {args.evaluate}")
         return
     signal = teaching_signal(spec.dt, gait=walking_gait())
-    start = time.perf_counter()
-    config = oj.TrainConfig(
-        num_particles=64, stages=(("bias", 20), ("neurons", args.imitation_iterations))
-    )
-    imitation = oj.train(
-        jax.random.key(args.seed), spec, signal.t, signal.y, config,
-        period=signal.period,
-    )  # fmt: skip
-    imitation_s = time.perf_counter() - start
-    print(f"imitation: RMSE {imitation.rmse:.4f} rad in {imitation_s:.0f} s")
+    if args.init:
+        params, gains = load_controller(args.init)
+        # The earlier stages' time, from the record written beside the controller.
+        record = args.init_record or os.path.splitext(args.init)[0] + ".json"
+        imitation_s = 0.0
+        if os.path.exists(record):
+            with open(record) as f:
+                imitation_s = float(json.load(f).get("training_wall_s", 0.0))
+        imitation = {"from": args.init, "earlier_training_wall_s": imitation_s}
+    else:
+        start = time.perf_counter()
+        config = oj.TrainConfig(
+            num_particles=64,
+            stages=(("bias", 20), ("neurons", args.imitation_iterations)),
+        )
+        fit = oj.train(
+            jax.random.key(args.seed), spec, signal.t, signal.y, config,
+            period=signal.period,
+        )  # fmt: skip
+        imitation_s = time.perf_counter() - start
+        params, gains = fit.params, None
+        imitation = {"rmse_rad": float(fit.rmse), "wall_s": imitation_s,
+                     "iterations": int(fit.iterations)}  # fmt: skip
+        print(f"imitation: RMSE {fit.rmse:.4f} rad in {imitation_s:.0f} s")
 
     if args.model is None:
         model = suite.walker_model()
@@ -110,7 +137,8 @@ def main(argv=None) -> None:
     walk = WalkTrainConfig(
         num_particles=args.particles, iterations=args.iterations,
         horizon=args.horizon * spec.dt, init_spread=args.init_spread,
-        backend=args.backend, reflex_range=args.reflex_range,
+        backend=args.backend, reflex_range=args.reflex_range, starts=args.starts,
+        start_noise=args.start_noise,
     )  # fmt: skip
     began = time.perf_counter()
 
@@ -121,8 +149,8 @@ def main(argv=None) -> None:
         return args.time_limit is not None and elapsed > args.time_limit
 
     res = train_walking(
-        jax.random.key(args.seed + 1), robot, spec, imitation.params, signal.y,
-        signal.t, walk, callback=progress, task=task,
+        jax.random.key(args.seed + 1), robot, spec, params, signal.y, signal.t,
+        walk, callback=progress, task=task, gains=gains,
     )  # fmt: skip
     evaluation = None
     if not args.skip_evaluation:
@@ -148,11 +176,7 @@ def main(argv=None) -> None:
             "gains": f"{', '.join(kinds)} from {robot.map.num_sensors} signals to "
             f"each of {spec.num_joints} joints",
         },
-        "imitation": {
-            "rmse_rad": float(imitation.rmse),
-            "wall_s": imitation_s,
-            "iterations": int(imitation.iterations),
-        },
+        "imitation": imitation,
         "walking": {
             "config": dataclasses.asdict(walk),
             "kp": args.kp,

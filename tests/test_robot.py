@@ -120,7 +120,7 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     state the step starts from: here joint coordinates, read off the recorded
     trajectory (the C engine's float64 states)."""
     from onn_jax.sim.cpu import c_engine
-    from onn_jax.sim.inputs import Push
+    from onn_jax.sim.inputs import Push, Start
     from onn_jax.sim.rollout import RolloutConfig, closed_loop, prepare_rollout
 
     mapping = copy.deepcopy(MAP)
@@ -134,9 +134,11 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     n = 30
     config = RolloutConfig()
     params, gains = prepare_rollout(SPEC, config, robot, params, n, gains)
+    engine = c_engine(robot, Start.rest(robot).batched(robot, 2, True), None, None)
     _, (qpos, setpoints) = closed_loop(
         SPEC, config, robot.map, params, gains, Push(*(jnp.zeros(2),) * 3), n,
-        *reversed(c_engine(robot, 2, None, None)), record=True, scan=False,
+        *reversed(engine),
+        record=True, scan=False,
     )  # fmt: skip
     before = np.concatenate([np.broadcast_to(robot.qpos0, (2, 1, robot.model.nq)),
                              qpos[:, :-1]], axis=1)  # fmt: skip
@@ -185,6 +187,47 @@ def test_train_walking_moves_the_reflex_only_inside_its_range():
         moved = np.abs(np.asarray(res.gains.setpoint - one[1].setpoint))
         assert moved.max() <= width + 1e-6
         assert (moved.max() > 0) == (width > 0)
+
+
+def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
+    """The fitness of particle 0 (the start controller, scored before any move) is
+    the mean over one walk from rest, the pushed walks and the walks from noisy
+    starts, here rebuilt from the documented draws, plus lambda times the RMSE."""
+    from onn_jax.sim.cpu import rollout_cpu
+    from onn_jax.sim.inputs import Push, Start
+    from onn_jax.sim.learn import WalkTrainConfig, train_walking
+
+    params, gains = _controllers(1)
+    one = jax.tree.map(operator.itemgetter(0), (params, gains))
+    out0 = oj.closed_form(SPEC, one[0], jnp.zeros(1))
+    robot = make_robot(HOPPER, MAP, setpoints=np.asarray(out0[0]))
+    t = jnp.linspace(0.0, 1.0, 101)
+    y = oj.closed_form(SPEC, one[0], t) + 0.1
+    cfg = WalkTrainConfig(
+        num_particles=1, iterations=0, horizon=0.3, backend="cpu", pushes=2,
+        push_force=30.0, starts=3, start_noise=0.05, imitation_weight=2.0,
+    )  # fmt: skip
+    key = jax.random.key(4)
+    res = train_walking(key, robot, SPEC, one[0], y, t, cfg, gains=one[1])
+    _, k_push, _ = jax.random.split(key, 3)
+    pushed = Push.random(k_push, 6, 30.0, 0.3)
+    force = np.asarray(pushed.force).copy()
+    force[[0, 3, 4, 5]] = 0.0
+    noisy = Start.noisy(jax.random.fold_in(k_push, 1), robot, 6, 0.05)
+    rest = Start.rest(robot).batched(robot, 6, host=True)
+    qpos, qvel = (np.array(x) for x in rest)
+    qpos[3:], qvel[3:] = np.asarray(noisy.qpos)[3:], np.asarray(noisy.qvel)[3:]
+    # The particle's controller: gains averaged over each joint's neurons, as packed.
+    best = (res.params, res.gains)
+    many = jax.tree.map(lambda x: jnp.repeat(x[None], 6, axis=0), best)
+    m = rollout_cpu(
+        robot, SPEC, many[0], 30, many[1], pushed._replace(force=force),
+        start=Start(qpos, qvel),
+    )  # fmt: skip
+    rmse = 0.1  # the network's outputs against themselves plus 0.1
+    want = float(np.mean(m.score)) - 2.0 * rmse
+    assert res.score == pytest.approx(want, abs=1e-5)
+    assert len(set(np.round(np.asarray(m.score), 6))) > 1  # the episodes differ
 
 
 def test_forward_through_a_sensor_is_mujocos_framepos_a_physics_step_behind():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax.sim import FeedbackGains, Push, make_biped, rollout
+from onn_jax.sim import FeedbackGains, Push, Start, make_biped, rollout
 from onn_jax.sim.cpu import rollout_cpu
 from onn_jax.sim.model import biped_model, standing_qpos, total_mass
 from onn_jax.sim.walker import walker_params
@@ -165,6 +165,59 @@ def test_rollouts_in_chunks_are_the_rollouts_of_one_call(case):
         rollout(case["biped"], SPEC, case["p"], 5, chunk=0)
 
 
+def test_both_engines_start_where_they_are_told(case):
+    """A :class:`Start` per rollout: MJX (the fixture's compiled call, same shapes)
+    and the C engine agree from the same noisy starts as they do from rest, and the
+    trajectories part from the rest ones by more than that agreement."""
+    biped = case["biped"]
+    start = Start.noisy(jax.random.key(3), biped, 8, 0.02)
+    _, (qpos, _) = rollout(
+        biped, SPEC, case["p"], STEPS, case["g"], case["push"], record=True,
+        start=start,
+    )  # fmt: skip
+    n = 50
+    sub = jax.tree.map(lambda x: x[:2], (case["p"], case["g"], start))
+    _, c_qpos = rollout_cpu(biped, SPEC, sub[0], n, sub[1], record=True, start=sub[2])
+    # As test_mjx_and_the_c_engine_agree_on_a_short_horizon.
+    np.testing.assert_allclose(qpos[:2, :n, 3:], c_qpos[:, :, 3:], atol=1e-2)
+    np.testing.assert_allclose(qpos[:2, :n, :3], c_qpos[:, :, :3], atol=5e-3)
+    assert np.max(np.abs(qpos[:2, :n] - case["qpos"][:2, :n])) > 2e-2
+    # The rest start given explicitly is the default, exactly.
+    rest = Start.rest(biped)
+    a = rollout_cpu(biped, SPEC, sub[0], 20, sub[1])
+    b = rollout_cpu(biped, SPEC, sub[0], 20, sub[1], start=rest)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match=r"start.qvel must have shape \(9,\)"):
+        rollout_cpu(biped, SPEC, sub[0], 5, start=Start(rest.qpos, np.zeros(4)))
+
+
+def test_noisy_starts_stay_in_their_box_and_leave_quaternions_unit():
+    """Uniform noise of +-noise on every position coordinate but a free joint's
+    quaternion, and on every velocity; the same key gives the same starts."""
+    import types
+
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='.1'/>"
+        "<body><joint type='hinge'/><geom size='.1'/></body></body>"
+        "</worldbody></mujoco>"
+    )
+    robot = types.SimpleNamespace(model=model, qpos0=model.qpos0.copy())
+    start = Start.noisy(jax.random.key(0), robot, 2000, 0.1)
+    dq = np.asarray(start.qpos) - model.qpos0
+    assert start.qpos.shape == (2000, 8) and start.qvel.shape == (2000, 7)
+    np.testing.assert_array_equal(dq[:, 3:7], 0.0)  # the quaternion, as it was
+    for d in (dq[:, [0, 1, 2, 7]], np.asarray(start.qvel)):
+        assert np.abs(d).max() <= 0.1
+        # Uniform on +-0.1: mean 0 and std 0.1 / sqrt(3), 5 standard errors.
+        np.testing.assert_allclose(d.mean(0), 0.0, atol=5 * 0.0577 / np.sqrt(2000))
+        np.testing.assert_allclose(d.std(0), 0.1 / np.sqrt(3), rtol=0.1)
+    again = Start.noisy(jax.random.key(0), robot, 2000, 0.1)
+    np.testing.assert_array_equal(again.qpos, start.qpos)
+    with pytest.raises(ValueError, match="noise"):
+        Start.noisy(jax.random.key(0), robot, 2, -0.1)
+
+
 def test_random_pushes_are_uniform_or_of_one_size_inside_the_horizon():
     n, horizon = 4000, 20.0
     uniform = Push.random(jax.random.key(0), n, 10.0, horizon)
@@ -223,16 +276,20 @@ def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
     argv = ["train", "--out", str(out), "--particles", "8"]
     argv += ["--stages", "bias:4,neurons:12,d:4", "--quiet", "--fitness", "mjx"]
     argv += ["--walk-particles", "2", "--walk-iterations", "1"]
-    argv += ["--walk-horizon", "0.2", "--backend", "cpu"]
+    argv += ["--walk-horizon", "0.2", "--backend", "cpu", "--walk-starts", "1"]
+    argv += ["--walk-reflex-range", "0.1", "--walk-fall-weight", "2"]
     assert cli.main(argv) == 0
     info = json.loads((out / "controller.json").read_text())
     assert len(info["history"]) == 1 and np.isfinite(info["score"])
+    assert info["config"]["starts"] == 1 and info["config"]["reflex_range"] == 0.1
+    assert info["scoring"]["w_fall"] == 2.0
     ro = tmp_path / "ro"
     argv = ["rollout", "--params", str(out / "controller.npz"), "--out", str(ro)]
     argv += ["--seconds", "0.3", "--rollouts", "2", "--push", "5", "--backend", "cpu"]
-    assert cli.main(argv) == 0
+    assert cli.main(argv + ["--start-noise", "0.01"]) == 0
     summary = json.loads((ro / "rollout.json").read_text())
     assert summary["rollouts"] == 2 and 0.0 <= summary["share_walking"] <= 1.0
+    assert summary["start_noise"] == 0.01
     capsys.readouterr()
     assert cli.main(["rollout", "--params", str(tmp_path / "none.npz")]) == 2
     assert "no such file" in capsys.readouterr().err

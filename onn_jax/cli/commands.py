@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from onn_jax.cli import console, write
+from onn_jax.cli import console, robots, write
 
 # The largest seed: jax.random.key takes a 64-bit integer, and sweep adds the run.
 MAX_SEED = 2**62 - 1
@@ -141,7 +141,7 @@ def train(args: argparse.Namespace) -> int:
     with write.output_directory(args.out) as out:
         spec, signal, needed = network_and_signal(args)
         if args.fitness == "mjx":  # a bad robot or mapping fails before training
-            check_robot(args, spec)
+            robots.check_robot(args, spec)
         t, y, period = signal.t, signal.y, signal.period
         fitness = "closed_form" if args.fitness in ("rmse", "mjx") else args.fitness
         config = train_config(
@@ -238,94 +238,7 @@ def train(args: argparse.Namespace) -> int:
             f"and checkpoint.npz to {out}"
         )
         if args.fitness == "mjx":
-            return train_walking(args, spec, result.params, t, y)
-    return 0
-
-
-def load_robot(args, setpoints):
-    """The robot of ``--robot`` and ``--map`` (default: the project's biped) with its
-    outputs at ``setpoints (J,)`` (a robot's default pose where None)."""
-    from onn_jax.sim import make_biped
-    from onn_jax.sim.robot import MappingError, make_robot
-
-    if (args.robot is None) != (args.map is None):
-        raise ValueError("--robot and --map go together: the MJCF and its mapping")
-    if args.robot is None:
-        return make_biped(setpoints)
-    try:
-        return make_robot(args.robot, args.map, setpoints=setpoints)
-    except MappingError as err:
-        raise ValueError(f"--robot {args.robot} --map {args.map}: {err}") from None
-
-
-def robot_network(spec, robot):
-    """``spec`` checked against the robot's outputs and control period."""
-    from onn_jax.sim.rollout import check_network
-
-    try:
-        check_network(spec, robot)
-    except ValueError as err:
-        raise ValueError(f"--robot: {err}") from None
-
-
-def check_robot(args, spec) -> None:
-    """``--robot``/``--map`` (or the biped) checked against the network ``spec``."""
-    if args.robot is None and args.map is None:
-        if args.preset != "biped":
-            raise ValueError("--fitness mjx on the built-in biped needs --preset biped")
-        return
-    robot_network(spec, load_robot(args, None))  # no set points: any pose will do
-
-
-def train_walking(args, spec, params, t, y) -> int:
-    """Second phase of ``train --fitness mjx``: NG-PSO on the walking score."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from onn_jax.network import closed_form
-    from onn_jax.sim.learn import WalkTrainConfig, train_walking
-
-    config = WalkTrainConfig(
-        num_particles=args.walk_particles, iterations=args.walk_iterations,
-        horizon=args.walk_horizon,
-        estimator="enac" if args.estimator == "enac" else "none",
-        backend=args.backend, pushes=args.walk_pushes,
-        push_force=args.walk_push_force,
-    )  # fmt: skip
-    robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
-    if not args.quiet:
-        print(
-            f"walking NG-PSO: {config.num_particles} controllers a generation, "
-            f"{config.horizon:g} s rollouts on {config.backend} (the first "
-            "generation compiles; about a minute on a 2-core CPU)", file=sys.stderr,
-        )  # fmt: skip
-
-    def progress(iteration, best):
-        if not args.quiet:
-            print(
-                f"walking NG-PSO {iteration}/{config.iterations}: best fitness "
-                f"{best:.4f} (walking score minus imitation error; higher is better)",
-                file=sys.stderr,
-            )
-
-    res = train_walking(
-        jax.random.key(args.seed + 1), robot, spec, params, y, t, config,
-        callback=progress,
-    )  # fmt: skip
-    path = os.path.join(args.out, "controller.npz")
-    info = {
-        "score": res.score, "history": res.history.tolist(),
-        "wall_time_s": res.wall_time, "config": dataclasses.asdict(config),
-    }  # fmt: skip
-    write.write_controller(path, res.params, res.gains, info)
-    print(
-        f"walking score {res.score:.3f} (higher is better; see onn-jax rollout) "
-        f"after {config.iterations} iterations"
-    )
-    print(
-        f"wrote {path} and controller.json (evaluate: onn-jax rollout --params {path})"
-    )
+            return robots.train_walking(args, spec, result.params, t, y)
     return 0
 
 
@@ -402,123 +315,6 @@ def sweep(args: argparse.Namespace) -> int:
         columns = [(h, h, f) for h, f in zip(heads, formats, strict=True)]
         print(console.table(summary, columns))
         print(f"wrote sweep.csv and sweep.json ({len(rows)} runs) to {out}")
-    return 0
-
-
-# -- rollout ------------------------------------------------------------------------
-
-# What ``rollout`` prints and writes: unit, meaning.
-ROLLOUT_FIELDS = {
-    "rollouts": ("", "controllers rolled out (one controller, repeated)"),
-    "seconds": ("s", "simulated time of each rollout"),
-    "push_max_n": ("N", "largest random push on the torso (0: none)"),
-    "backend": ("", "physics engine: MJX or MuJoCo's C engine"),
-    "open_loop": ("", "feedback gains set to zero"),
-    "share_walking": ("", "share of rollouts that never fell and moved forward"),
-    "mean_speed_m_s": ("m/s", "forward travel over the simulated time"),
-    "mean_distance": ("m", "torso forward travel while upright"),
-    "mean_time_alive": ("s", "time before the first fall (the whole rollout if none)"),
-    "mean_fell": ("", "share of rollouts that fell"),
-    "mean_tracking_rmse": ("rad", "joint angles against the network's set points"),
-    "mean_effort": ("J", "mechanical work of the servos, sum |torque x speed| dt"),
-    "mean_cost_of_transport": ("", "effort / (weight x distance); lower is better"),
-    "mean_score": ("", "walking score: distance, staying up, tracking, effort"),
-}
-
-
-def rollout(args: argparse.Namespace) -> int:
-    """``onn-jax rollout``: walking metrics of a controller, frames and a GIF."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from onn_jax.network import NetworkSpec, closed_form
-    from onn_jax.sim import Push, rollout
-    from onn_jax.sim.cpu import rollout_cpu
-    from onn_jax.sim.walker import load_controller, walker_params
-
-    if not args.params and args.robot is not None:
-        raise ValueError("--robot needs --params: a controller trained for that robot")
-    if not args.params:
-        params, gains = walker_params()
-    elif os.path.isdir(args.params):
-        raise ValueError(f"--params {args.params} is a directory, not an .npz file")
-    elif not os.path.exists(args.params):
-        raise ValueError(f"--params: no such file {args.params}")
-    else:
-        params, gains = load_controller(args.params)
-    spec = NetworkSpec.biped(neurons_per_joint=params.w.shape[-1])
-    if params.w.shape[0] != spec.num_joints:
-        raise ValueError(
-            f"--params: the network has {spec.num_joints} joints, the controller "
-            f"{params.w.shape[0]}"
-        )
-    robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
-    robot_network(spec, robot)
-    if gains.pa.shape[0] != robot.map.num_sensors:
-        raise ValueError(
-            f"--params: the controller's gains weigh {gains.pa.shape[0]} sensors, "
-            f"the robot's mapping has {robot.map.num_sensors}"
-        )
-    if args.open_loop:
-        gains = jax.tree.map(jnp.zeros_like, gains)
-    steps = round(args.seconds / spec.dt)
-    n = args.rollouts
-    batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), (params, gains))
-    push = None
-    if args.push > 0:
-        push = Push.random(jax.random.key(args.seed), n, args.push, args.seconds)
-    with write.output_directory(args.out) as out:
-        text = f"{n} rollout{'s' * (n > 1)} of {args.seconds:g} s on {args.backend}"
-        engine, verb = (rollout_cpu, "running") if args.backend == "cpu" else (
-            rollout, "compiling and running")  # fmt: skip
-        with console.step(f"{verb} {text}", args.quiet):
-            metrics = engine(robot, spec, batch[0], steps, batch[1], push)
-        table = {
-            k: np.asarray(v, np.float64)
-            for k, v in metrics._asdict().items()
-            if k != "task_return"  # no task here: the walking measures only
-        }
-        walking = (~table["fell"].astype(bool)) & (table["distance"] > 0)
-        summary = {
-            "rollouts": n,
-            "seconds": args.seconds,
-            "push_max_n": args.push,
-            "backend": args.backend,
-            "open_loop": bool(args.open_loop),
-            "share_walking": float(np.mean(walking)),
-            "mean_speed_m_s": float(np.mean(table["distance"] / args.seconds)),
-            **{f"mean_{k}": float(np.mean(v)) for k, v in table.items()},
-        }
-        write.write_json(
-            os.path.join(out, "rollout.json"),
-            {
-                **summary,
-                "units": {k: u for k, (u, _) in ROLLOUT_FIELDS.items()},
-                "meanings": {k: m for k, (_, m) in ROLLOUT_FIELDS.items()},
-            },
-        )
-        width = max(len(k) for k in summary)
-        for k, v in summary.items():
-            unit, meaning = ROLLOUT_FIELDS[k]
-            value = f"{v:.4g}" if isinstance(v, float) else str(v)
-            print(f"{k:{width}s}  {value:>9s} {unit:4s} {meaning}")
-        if args.gif or args.frames:
-            from onn_jax.sim.render import render_frames
-
-            one = jax.tree.map(lambda x: x[:1], batch)
-            every = 4
-            with console.step(
-                "rendering the first rollout on the C engine", args.quiet
-            ):
-                _, qpos = rollout_cpu(robot, spec, one[0], steps, one[1], record=True)
-                frames = render_frames(robot.model, qpos[0], every=every)
-            times = np.arange(len(frames)) * every * spec.dt
-            for path in write.write_frames(
-                out, robot.model, frames, times, gif=args.gif, strip=args.frames
-            ):
-                print(f"wrote {path}")
-        print(f"wrote {os.path.join(out, 'rollout.json')}")
     return 0
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from onn_jax.cli import commands
+from onn_jax.cli import commands, robots
 
 PRESETS = ("biped", "biped_master", "single_joint")
 
@@ -365,6 +365,30 @@ def build_parser() -> argparse.ArgumentParser:
         help="--fitness mjx: largest push on the torso (N)",
     )
     tr.add_argument(
+        "--walk-starts",
+        type=COUNT,
+        default=0,
+        help="--fitness mjx: rollouts a controller from noisy standing starts",
+    )
+    tr.add_argument(
+        "--walk-start-noise",
+        type=NON_NEGATIVE,
+        default=0.01,
+        help="--fitness mjx: uniform noise of those starts (+- rad or m, and /s)",
+    )
+    tr.add_argument(
+        "--walk-reflex-range",
+        type=NON_NEGATIVE,
+        default=0.0,
+        help="--fitness mjx: box half-width of the set-point reflex (0: not trained)",
+    )
+    tr.add_argument(
+        "--walk-fall-weight",
+        type=NON_NEGATIVE,
+        default=1.0,
+        help="--fitness mjx: what a fall costs in the walking score (m)",
+    )
+    tr.add_argument(
         "--backend",
         choices=("mjx", "cpu"),
         default="mjx",
@@ -401,6 +425,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="largest random push on the torso, 0.1 s long (N; 0: none)",
     )
+    ro.add_argument(
+        "--start-noise",
+        type=NON_NEGATIVE,
+        default=0.0,
+        help="uniform noise on every joint coordinate and velocity at the start "
+        "(+- rad or m, and /s; 0: the robot's pose at rest)",
+    )
     ro.add_argument("--open-loop", action="store_true", help="feedback gains to zero")
     ro.add_argument(
         "--backend",
@@ -408,12 +439,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="mjx",
         help="physics engine: MJX or MuJoCo's C engine",
     )
-    ro.add_argument("--seed", type=SEED, default=0, help="PRNG seed of the pushes")
+    ro.add_argument(
+        "--seed", type=SEED, default=0, help="PRNG seed of the pushes and starts"
+    )
     ro.add_argument("--frames", action="store_true", help="write frames.png")
     ro.add_argument("--gif", action="store_true", help="write walk.gif")
     ro.add_argument("--quiet", action="store_true", help="no progress output")
     add_robot_arguments(ro)
-    ro.set_defaults(func=commands.rollout)
+    ro.set_defaults(func=robots.rollout)
 
     sw = command(
         "sweep",

@@ -32,7 +32,7 @@ except ImportError:
 else:
     warp.config.log_level = warp.LOG_WARNING
 
-from onn_jax.sim.inputs import FeedbackGains, Push
+from onn_jax.sim.inputs import FeedbackGains, Push, Start
 from onn_jax.sim.model import BipedConfig, biped_mapping, biped_model, biped_xml
 from onn_jax.sim.robot import MappingError, Robot, RobotMap, make_robot, robot_map
 from onn_jax.sim.rollout import (
@@ -52,6 +52,7 @@ __all__ = [
     "Robot",
     "RobotMap",
     "RolloutConfig",
+    "Start",
     "WalkMetrics",
     "biped_mapping",
     "biped_model",

@@ -19,7 +19,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from onn_jax.network import NetworkSpec, ONNParams
-from onn_jax.sim.inputs import FeedbackGains, Push
+from onn_jax.sim.inputs import FeedbackGains, Push, Start
 from onn_jax.sim.robot import Robot, holding
 from onn_jax.sim.rollout import (
     Observation,
@@ -40,21 +40,26 @@ def _offset(model: mujoco.MjModel, part: int) -> int:
     return sum(mujoco.mj_stateSize(model, b) for b in before)
 
 
-def c_engine(robot: Robot, batch: int, num_threads: int | None = None, task=None):
+def c_engine(robot: Robot, start: Start, num_threads: int | None = None, task=None):
     """MuJoCo's C engine as an engine of :func:`closed_loop`: the full-physics states
-    ``(B, n)`` (float64, on the host) at the robot's initial pose, and the control
-    step. ``task`` as in :func:`onn_jax.sim.rollout.mjx_engine`: each state's
-    kinematics and sensors are brought up to date (``mj_forward``) for its reward."""
+    ``(B, n)`` (float64, on the host) at ``start`` (:class:`Start`, fields ``(B,
+    n)``), and the control step. ``task`` as in
+    :func:`onn_jax.sim.rollout.mjx_engine`: each state's kinematics and sensors are
+    brought up to date (``mj_forward``) for its reward."""
     m, rmap = robot.model, robot.map
+    batch = start.qpos.shape[0]
     nthread = num_threads or max(1, min(batch, os.cpu_count() or 1))
     datas = [mujoco.MjData(m) for _ in range(nthread)]
     d0 = mujoco.MjData(m)
-    d0.qpos[:] = robot.qpos0
     actuators, joints = holding(rmap)
-    d0.ctrl[actuators] = robot.qpos0[joints]
-    mujoco.mj_forward(m, d0)
-    state0 = np.empty(mujoco.mj_stateSize(m, _FULL))
-    mujoco.mj_getState(m, d0, state0, _FULL)
+    state = np.empty((batch, mujoco.mj_stateSize(m, _FULL)))
+    sens0 = np.empty((batch, m.nsensordata))
+    for b, (qpos, qvel) in enumerate(zip(*start, strict=True)):
+        d0.qpos[:], d0.qvel[:] = qpos, qvel
+        d0.ctrl[actuators] = qpos[joints]  # a position actuator holds its joint
+        mujoco.mj_forward(m, d0)
+        mujoco.mj_getState(m, d0, state[b], _FULL)
+        sens0[b] = d0.sensordata
     iq, iv = _offset(m, int(_STATE.mjSTATE_QPOS)), _offset(m, int(_STATE.mjSTATE_QVEL))
     push = m.nu + 6 * rmap.push_body + np.arange(3)
     direction = np.asarray(rmap.push_direction, np.float64)
@@ -85,8 +90,7 @@ def c_engine(robot: Robot, batch: int, num_threads: int | None = None, task=None
         reward = np.asarray(rewards(xpos, xmat.reshape(batch, -1, 3, 3), sens))
         return state, observe(state, sens)._replace(reward=reward)
 
-    state = np.tile(state0, (batch, 1))
-    return (state, observe(state, np.tile(d0.sensordata, (batch, 1)))), physics
+    return (state, observe(state, sens0)), physics
 
 
 def rollout_cpu(
@@ -101,10 +105,12 @@ def rollout_cpu(
     record: bool = False,
     num_threads: int | None = None,
     task=None,
+    start: Start | None = None,
 ):
     """Closed-loop rollouts of ``params`` (one batch axis ``(B, ...)``) on the C engine.
 
-    Arguments as :func:`onn_jax.sim.rollout.rollout` (``task`` included). With
+    Arguments as :func:`onn_jax.sim.rollout.rollout` (``task`` and ``start``
+    included). With
     ``record``, also returns the ``qpos`` of every control step, ``(B, num_steps,
     nq)``, for rendering.
     Returns :class:`WalkMetrics` of NumPy arrays ``(B,)``.
@@ -116,7 +122,9 @@ def rollout_cpu(
     push = Push(
         *(jnp.broadcast_to(jnp.asarray(x, jnp.float32), (batch,)) for x in push)
     )
-    start, physics = c_engine(robot, batch, num_threads, task)
+    start = Start.rest(robot) if start is None else Start(*start)
+    start = start.batched(robot, batch, host=True)
+    start, physics = c_engine(robot, start, num_threads, task)
     metrics, trace = closed_loop(
         spec, config, robot.map, params, gains, push, int(num_steps), physics, start,
         record=record, scan=False,

@@ -1,4 +1,5 @@
-"""What a rollout takes besides the network: the feedback gains and the pushes.
+"""What a rollout takes besides the network: the feedback gains, the pushes and the
+initial states.
 
 The robot's ``S`` mapped signals ``s`` (sensors' values, joints' coordinates or
 velocities, scaled: :mod:`onn_jax.sim.robot`) reach the controller two ways:
@@ -8,7 +9,10 @@ velocities, scaled: :mod:`onn_jax.sim.robot`) reach the controller two ways:
 
 with ``K_x`` of shape ``(S, J, N)`` and ``K_q`` of ``(S, J)`` (:class:`FeedbackGains`;
 zero gains are the open loop exactly). A :class:`Push` is a force on the mapping's
-push body along its direction, from ``start`` for ``duration``.
+push body along its direction, from ``start`` for ``duration``. A :class:`Start` is
+each rollout's initial ``(qpos, qvel)``; :meth:`Start.noisy` draws the robot's pose
+with uniform noise ``+-noise`` on every joint coordinate (quaternions left unit) and
+velocity, the control suite's "upright start".
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
+import numpy as np
 from jax import Array
 
 from onn_jax.network import NetworkSpec, NeuronInputs
@@ -83,6 +89,57 @@ class Push(NamedTuple):
             )
         start = jax.random.uniform(kt, (batch,), minval=lo, maxval=hi)
         return Push(force, start, jnp.full((batch,), duration))
+
+
+class Start(NamedTuple):
+    """Each rollout's initial state: ``qpos (B, nq)`` and ``qvel (B, nv)`` (or
+    unbatched, ``(nq,)`` and ``(nv,)``, shared by all)."""
+
+    qpos: Array
+    qvel: Array
+
+    @staticmethod
+    def rest(robot):
+        """The robot's own initial pose (``robot.qpos0``), at rest."""
+        return Start(np.asarray(robot.qpos0), np.zeros(robot.model.nv))
+
+    @staticmethod
+    def noisy(key: Array, robot, batch: int, noise: float):
+        """``batch`` starts: ``robot.qpos0`` plus uniform noise in ``+-noise`` on every
+        coordinate of a hinge, slide or free joint's position (a quaternion is left
+        as it is: noise there would not be a rotation), and velocities uniform in
+        ``+-noise``."""
+        if noise < 0 or batch < 1:
+            raise ValueError(f"noise must be >= 0 and batch >= 1, got {noise}, {batch}")
+        model = robot.model
+        free = np.ones(model.nq, bool)
+        for j in range(model.njnt):
+            adr, kind = model.jnt_qposadr[j], model.jnt_type[j]
+            if kind == mujoco.mjtJoint.mjJNT_FREE:
+                free[adr + 3 : adr + 7] = False
+            elif kind == mujoco.mjtJoint.mjJNT_BALL:
+                free[adr : adr + 4] = False
+        kq, kv = jax.random.split(key)
+        dq = jax.random.uniform(kq, (batch, model.nq), minval=-noise, maxval=noise)
+        dv = jax.random.uniform(kv, (batch, model.nv), minval=-noise, maxval=noise)
+        qpos = jnp.asarray(robot.qpos0, jnp.float32) + dq * jnp.asarray(free)
+        return Start(qpos, dv)
+
+    def batched(self, robot, batch: int, host: bool = False):
+        """Both fields broadcast to ``(batch, nq)`` and ``(batch, nv)``: float32 JAX
+        arrays, or float64 NumPy ones with ``host`` (the C engine's); a clear error
+        where a shape is not the robot's."""
+        sizes = (robot.model.nq, robot.model.nv)
+        out = []
+        for name, x, n in zip(self._fields, self, sizes, strict=True):
+            x = np.asarray(x, np.float64) if host else jnp.asarray(x, jnp.float32)
+            if x.shape not in ((n,), (batch, n)):
+                raise ValueError(
+                    f"start.{name} must have shape ({n},) or ({batch}, {n}), "
+                    f"got {x.shape}"
+                )
+            out.append((np if host else jnp).broadcast_to(x, (batch, n)))
+        return Start(*out)
 
 
 def feedback_inputs(gains: FeedbackGains, signals: Array) -> NeuronInputs:

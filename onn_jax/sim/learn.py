@@ -40,7 +40,7 @@ from onn_jax.network import (
     unravel_params,
 )
 from onn_jax.pso import CLIP, Bounds, PSOHyperparams
-from onn_jax.sim.inputs import FeedbackGains, Push
+from onn_jax.sim.inputs import FeedbackGains, Push, Start
 from onn_jax.sim.robot import Robot
 from onn_jax.sim.rollout import RolloutConfig, rollout
 
@@ -65,6 +65,10 @@ class WalkTrainConfig:
         rollout and ``pushes`` rollouts with random pushes up to ``push_force`` (N,
         0.1 s), one fixed set for the whole run (common random numbers, so that
         personal bests stay comparable); 0 pushes: a single unpushed rollout.
+      starts, start_noise: and ``starts`` unpushed rollouts from the robot's pose
+        with uniform noise ``+-start_noise`` on every joint coordinate and velocity
+        (:meth:`onn_jax.sim.inputs.Start.noisy`), also one fixed set: a controller
+        tuned to the one trajectory from the exact pose is not rewarded.
     """
 
     num_particles: int = 16
@@ -79,6 +83,8 @@ class WalkTrainConfig:
     pushes: int = 0
     push_force: float = 10.0
     reflex_range: float = 0.0
+    starts: int = 0
+    start_noise: float = 0.01
 
     def __post_init__(self):
         if self.num_particles < 1 or self.iterations < 0:
@@ -91,8 +97,9 @@ class WalkTrainConfig:
             )
         if self.backend not in ("mjx", "cpu"):
             raise ValueError(f"backend must be 'mjx' or 'cpu', got {self.backend!r}")
-        if self.pushes < 0 or self.push_force < 0 or self.reflex_range < 0:
-            raise ValueError("pushes, push_force and reflex_range must be >= 0")
+        for name in ("pushes", "push_force", "reflex_range", "starts", "start_noise"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.estimator == "enac" and self.num_episodes < 2:
             raise ValueError("eNAC needs num_episodes >= 2")
 
@@ -197,23 +204,28 @@ def train_walking(
     r = half_widths(spec, params, num_sensors, config.reflex_range)
     fixed = gains.setpoint  # the reflex where the swarm does not move it
     bounds = Bounds.box(centre - r, centre + r, CLIP)
-    start = time.perf_counter()
+    began = time.perf_counter()
     k_init, k_push, key = jax.random.split(key, 3)
-    reps = config.pushes + 1
+    k_start = jax.random.fold_in(k_push, 1)  # the pushes stay those of earlier runs
+    reps = 1 + config.pushes + config.starts
     push = Push.random(k_push, reps, config.push_force, config.horizon)
-    push = push._replace(force=push.force.at[0].set(0.0))
+    pushed = (jnp.arange(reps) >= 1) & (jnp.arange(reps) <= config.pushes)
+    push = push._replace(force=jnp.where(pushed, push.force, 0.0))
+    noisy = Start.noisy(k_start, robot, reps, config.start_noise)
+    keep = (jnp.arange(reps) > config.pushes)[:, None]
+    rest = Start.rest(robot).batched(robot, reps)
+    start = Start(*(jnp.where(keep, a, b) for a, b in zip(noisy, rest, strict=True)))
 
     def fitness(theta) -> jnp.ndarray:
         num = theta.shape[0]
         p1, g1 = unpack(spec, theta, num_sensors, fixed)
         p, g = jax.tree.map(lambda x: jnp.repeat(x, reps, axis=0), (p1, g1))
         pushes = Push(*(jnp.tile(x, num) for x in push))
-        if config.backend == "mjx":
-            m = rollout(robot, spec, p, steps, g, pushes, config=rcfg, task=task)
-        else:
-            from onn_jax.sim.cpu import rollout_cpu
-
-            m = rollout_cpu(robot, spec, p, steps, g, pushes, config=rcfg, task=task)
+        starts = Start(*(jnp.tile(x, (num, 1)) for x in start))
+        run = rollout
+        if config.backend == "cpu":
+            from onn_jax.sim.cpu import rollout_cpu as run
+        m = run(robot, spec, p, steps, g, pushes, config=rcfg, task=task, start=starts)
         measure = m.score if task is None else m.task_return
         score = jnp.mean(jnp.asarray(measure).reshape(num, reps), axis=1)
         imit = jnp.sqrt(jnp.mean((closed_form(spec, p1, t) - y_teach) ** 2, (-2, -1)))
@@ -240,7 +252,7 @@ def train_walking(
         best_g,
         -float(state.gbest_fitness),
         np.asarray(history),
-        time.perf_counter() - start,
+        time.perf_counter() - began,
     )
 
 

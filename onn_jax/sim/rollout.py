@@ -55,7 +55,7 @@ from mujoco import mjx
 
 from onn_jax.dynamics import network_init, network_output, network_step
 from onn_jax.network import NetworkSpec, ONNParams
-from onn_jax.sim.inputs import FeedbackGains, Push, feedback_inputs
+from onn_jax.sim.inputs import FeedbackGains, Push, Start, feedback_inputs
 from onn_jax.sim.model import (
     BipedConfig,
     biped_mapping,
@@ -420,8 +420,9 @@ _WARP_CONTACTS_PER_WORLD = 16
 _WARP_CONSTRAINTS_PER_WORLD = 128
 
 
-def mjx_engine(mjx_model, rmap: RobotMap, qpos0, batch: int, c_model=None, task=None):
-    """MJX as an engine of :func:`closed_loop`: its reset and its control step.
+def mjx_engine(mjx_model, rmap: RobotMap, start: Start, c_model=None, task=None):
+    """MJX as an engine of :func:`closed_loop`: its reset of ``B`` rollouts at
+    ``start`` (:class:`Start`, fields ``(B, n)``) and its control step.
 
     ``c_model``: the ``mujoco.MjModel``, needed for the Warp implementation, whose
     data MJX makes from the C model with room for ``batch`` worlds' contacts.
@@ -430,6 +431,7 @@ def mjx_engine(mjx_model, rmap: RobotMap, qpos0, batch: int, c_model=None, task=
     (``mjx.forward``; a step's own sensors describe the state before its last
     physics step) and the task's reward is part of the observation.
     """
+    batch = start.qpos.shape[0]
     if c_model is None:
         data = mjx.make_data(mjx_model)
     else:
@@ -439,15 +441,15 @@ def mjx_engine(mjx_model, rmap: RobotMap, qpos0, batch: int, c_model=None, task=
             njmax=_WARP_CONSTRAINTS_PER_WORLD,
         )  # fmt: skip
     actuators, joints = holding(rmap)
-    qpos0 = jnp.asarray(qpos0, jnp.float32)
-    data = data.replace(
-        qpos=qpos0,
-        ctrl=data.ctrl.at[np.asarray(actuators, int)].set(
-            qpos0[np.asarray(joints, int)]
-        ),
-    )
-    data = mjx.forward(mjx_model, data)
-    data = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), data)
+
+    def reset(qpos, qvel):
+        """A position actuator holds its joint where the rollout starts."""
+        ctrl = data.ctrl.at[np.asarray(actuators, int)].set(
+            qpos[np.asarray(joints, int)]
+        )
+        return mjx.forward(mjx_model, data.replace(qpos=qpos, qvel=qvel, ctrl=ctrl))
+
+    data = jax.vmap(reset)(start.qpos, start.qvel)
     direction = jnp.asarray(rmap.push_direction, jnp.float32)
 
     def one(d, ctrl, force):
@@ -473,12 +475,12 @@ def mjx_engine(mjx_model, rmap: RobotMap, qpos0, batch: int, c_model=None, task=
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5, 6))
 def _rollout_jit(
-    spec, config, num_steps, record, rmap, c_model, task, mjx_model, qpos0, params,
-    gains, push,
+    spec, config, num_steps, record, rmap, c_model, task, mjx_model, params, gains,
+    push, start,
 ):  # fmt: skip
-    """One compiled call of :func:`rollout`: ``push`` fields already ``(B,)``."""
-    batch = params.w.shape[0]
-    start, physics = mjx_engine(mjx_model, rmap, qpos0, batch, c_model, task)
+    """One compiled call of :func:`rollout`: ``push`` and ``start`` already ``(B,
+    ...)``."""
+    start, physics = mjx_engine(mjx_model, rmap, start, c_model, task)
     metrics, trace = closed_loop(
         spec, config, rmap, params, gains, push, num_steps, physics, start,
         record=record, scan=True,
@@ -498,6 +500,7 @@ def rollout(
     record: bool = False,
     task=None,
     chunk: int | None = None,
+    start: Start | None = None,
 ):
     """Closed-loop MJX rollouts of a batch of controllers on a robot.
 
@@ -519,6 +522,8 @@ def rollout(
         :class:`onn_jax.sim.suite.WalkerTask`); see :func:`mjx_engine`.
       chunk: at most this many rollouts a compiled call (None: all of them, or
         :data:`CPU_CHUNK` on a CPU); the results are the same, concatenated.
+      start: each rollout's initial state (:class:`Start`, fields ``(B, n)`` or
+        shared ``(n,)``); None: ``robot.qpos0`` at rest.
 
     Returns:
       :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
@@ -527,6 +532,9 @@ def rollout(
     batch = params.w.shape[0]
     push = Push.none() if push is None else push
     push = Push(*(jnp.broadcast_to(jnp.asarray(x), (batch,)) for x in push))
+    start = (Start.rest(robot) if start is None else Start(*start)).batched(
+        robot, batch
+    )
     if chunk is None:
         chunk = CPU_CHUNK if jax.default_backend() == "cpu" else batch
     if isinstance(chunk, bool) or int(chunk) != chunk or chunk < 1:
@@ -534,16 +542,16 @@ def rollout(
     warp = robot.mjx_model.impl == mjx.Impl.WARP
     static = (spec, config, int(num_steps), bool(record), robot.map)
     model = (robot.model if warp else None, task, robot.mjx_model)
-    qpos0 = jnp.asarray(robot.qpos0, jnp.float32)
     if batch <= chunk:
-        return _rollout_jit(*static, *model, qpos0, params, gains, push)
+        return _rollout_jit(*static, *model, params, gains, push, start)
     parts = []
-    for start in range(0, batch, int(chunk)):
+    for first in range(0, batch, int(chunk)):
         # The last chunk is padded with copies of the last rollout: one shape, one
         # compile.
-        rows = np.minimum(np.arange(start, start + int(chunk)), batch - 1)
-        inputs = jax.tree.map(lambda x, rows=rows: x[rows], (params, gains, push))
-        parts.append(_rollout_jit(*static, *model, qpos0, *inputs))
+        rows = np.minimum(np.arange(first, first + int(chunk)), batch - 1)
+        inputs = (params, gains, push, start)
+        inputs = jax.tree.map(lambda x, rows=rows: x[rows], inputs)
+        parts.append(_rollout_jit(*static, *model, *inputs))
     return jax.tree.map(lambda *x: jnp.concatenate(x, axis=0)[:batch], *parts)
 
 
