@@ -50,6 +50,10 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", choices=sorted(suite.MOVE_SPEED), default="walk")
     parser.add_argument("--imitation-iterations", type=int, default=300)
+    parser.add_argument(
+        "--gait-scale", type=float, default=1.0,
+        help="imitate the walking gait's angles times this (small: a stance)",
+    )  # fmt: skip
     parser.add_argument("--particles", type=int, default=16)
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--horizon", type=int, default=400, help="control steps")
@@ -102,7 +106,9 @@ def main(argv=None) -> None:
             json.dump(info, f, indent=2)
         print(f"wrote {args.evaluate}")
         return
-    signal = teaching_signal(spec.dt, gait=walking_gait())
+    gait = walking_gait()
+    gait = dataclasses.replace(gait, joints=args.gait_scale * gait.joints)
+    signal = teaching_signal(spec.dt, gait=gait)
     if args.init:
         params, gains = load_controller(args.init)
         # The earlier stages' time, from the record written beside the controller.
@@ -125,7 +131,8 @@ def main(argv=None) -> None:
         imitation_s = time.perf_counter() - start
         params, gains = fit.params, None
         imitation = {"rmse_rad": float(fit.rmse), "wall_s": imitation_s,
-                     "iterations": int(fit.iterations)}  # fmt: skip
+                     "iterations": int(fit.iterations),
+                     "gait_scale": args.gait_scale}  # fmt: skip
         print(f"imitation: RMSE {fit.rmse:.4f} rad in {imitation_s:.0f} s")
 
     if args.model is None:
