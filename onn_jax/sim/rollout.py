@@ -521,7 +521,8 @@ def rollout(
         ``task_return`` (the control suite's walker:
         :class:`onn_jax.sim.suite.WalkerTask`); see :func:`mjx_engine`.
       chunk: at most this many rollouts a compiled call (None: all of them, or
-        :data:`CPU_CHUNK` on a CPU); the results are the same, concatenated.
+        :data:`CPU_CHUNK` where the parameters are on a CPU); the results are the
+        same, concatenated.
       start: each rollout's initial state (:class:`Start`, fields ``(B, n)`` or
         shared ``(n,)``); None: ``robot.qpos0`` at rest.
 
@@ -536,7 +537,7 @@ def rollout(
         robot, batch
     )
     if chunk is None:
-        chunk = CPU_CHUNK if jax.default_backend() == "cpu" else batch
+        chunk = CPU_CHUNK if _on_cpu(params.w) else batch
     if isinstance(chunk, bool) or int(chunk) != chunk or chunk < 1:
         raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
     warp = robot.mjx_model.impl == mjx.Impl.WARP
@@ -553,6 +554,15 @@ def rollout(
         inputs = jax.tree.map(lambda x, rows=rows: x[rows], inputs)
         parts.append(_rollout_jit(*static, *model, *inputs))
     return jax.tree.map(lambda *x: jnp.concatenate(x, axis=0)[:batch], *parts)
+
+
+def _on_cpu(x) -> bool:
+    """Whether the rollout runs on a CPU: where its parameters live, or where JAX puts
+    arrays that live nowhere yet (NumPy)."""
+    devices = getattr(x, "devices", None)
+    if devices is None:
+        return jax.default_backend() == "cpu"
+    return all(d.platform == "cpu" for d in devices())
 
 
 # jaxlib's CPU LAPACK kernels (0.10.2) deadlock in MJX's batched Cholesky from about
