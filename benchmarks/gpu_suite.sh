@@ -57,16 +57,19 @@ elif [ "$part" = d ]; then
     --largest 2 4 6 8 10 12 15 20 25 30
 elif [ "$part" = e ]; then
   # The control suite's walker on MJX, from its MJCF (WALKER_XML, written by
-  # bench_walker_suite.py --export-model where dm_control is installed): NG-PSO from
-  # the CPU-trained controllers, each particle scored from rest and from 7 noisy
-  # standing starts; dm_control's evaluation runs later on that machine. The tasks
-  # are WALKER_TASKS (default: walk, then stand), about 270 s each.
+  # bench_walker_suite.py --export-model where dm_control is installed), each particle
+  # scored from rest and from 7 noisy standing starts, with a wide reflex (the
+  # balance that the walker needs: held joints alone topple it within seconds): stand
+  # imitates a stance (the gait at a tenth of its size), walk the gait at half size.
+  # dm_control's evaluation runs later on that machine. The tasks are WALKER_TASKS
+  # (default: walk, then stand), about 270 s each.
   for task in ${WALKER_TASKS:-walk stand}; do
+    scale=0.1
+    [ "$task" = walk ] && scale=0.5
     step 270 "suite_$task" benchmarks/bench_walker_suite.py --model "${WALKER_XML:?}" \
-      --task $task --backend mjx --particles 512 --iterations 400 --horizon 1000 \
-      --starts 7 --time-limit 180 --reflex-range 1 --skip-evaluation \
-      --init "benchmarks/results/suite_walker_${task}_controller.npz" \
-      --init-record "benchmarks/results/suite_walker_${task}_cpu_cpu.json" \
+      --task "$task" --backend mjx --particles 512 --iterations 400 --horizon 1000 \
+      --starts 7 --time-limit 170 --skip-evaluation --reflex-range 3 \
+      --gait-scale "$scale" \
       --controller "$out/suite_${task}_controller.npz"
   done
 elif [ "$part" = w ]; then
