@@ -61,6 +61,10 @@ def main(argv=None) -> None:
     parser.add_argument("--kp", type=float, default=2.0, help="PD, control units/rad")
     parser.add_argument("--kd", type=float, default=0.1)
     parser.add_argument(
+        "--fall-height", type=float, default=None,
+        help="training only: the return stops once the torso is below this (m)",
+    )  # fmt: skip
+    parser.add_argument(
         "--reflex-range", type=float, default=0.0,
         help="half-width of the set-point reflex's box (0: no reflex)",
     )  # fmt: skip
@@ -139,7 +143,7 @@ def main(argv=None) -> None:
         model = suite.walker_model()
     else:
         model = mujoco.MjModel.from_xml_path(args.model)
-    robot = make_robot(model, suite.walker_mapping(args.kp, args.kd))
+    robot = make_robot(model, suite.walker_mapping(args.kp, args.kd, args.fall_height))
     task = suite.WalkerTask.of(model, args.task)
     walk = WalkTrainConfig(
         num_particles=args.particles, iterations=args.iterations,
@@ -188,6 +192,7 @@ def main(argv=None) -> None:
             "config": dataclasses.asdict(walk),
             "kp": args.kp,
             "kd": args.kd,
+            "fall_height_m": args.fall_height,
             "train_return": res.score,
             "history": (-res.history).tolist(),
             "iterations_run": len(res.history),

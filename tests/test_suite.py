@@ -55,6 +55,37 @@ def test_the_walker_loads_as_a_six_output_robot(walker):
     assert robot.map.fall == ()  # the suite's episodes never end early
 
 
+def test_a_training_fall_height_stops_the_return_where_the_torso_drops(walker):
+    """With ``fall_height`` the walker has fallen at the first step whose torso
+    (MuJoCo's ``xpos``, not the mapping's ``rootz``) is below it or whose pitch
+    passes 1 rad; the task's return counts only the steps before."""
+    import mujoco
+
+    model, _ = walker
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    torso = model.body("torso").id
+    assert data.xpos[torso, 2] == pytest.approx(suite.TORSO_Z)
+    robot = make_robot(model, suite.walker_mapping(fall_height=1.1))
+    params, _ = walker_params()
+    # The biped's controller topples the walker within a second.
+    p = jax.tree.map(lambda x: x[None], params)
+    task = suite.WalkerTask.of(model, "stand")
+    n = 60
+    m, qpos = rollout_cpu(robot, SPEC, p, n, task=task, record=True)
+    height, pitch = [], []
+    for q in qpos[0]:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        height.append(data.xpos[torso, 2])
+        pitch.append(q[2])
+    down = np.nonzero((np.asarray(height) <= 1.1) | (np.abs(pitch) >= 1.0))[0]
+    assert bool(m.fell[0]) and len(down) > 0
+    assert float(m.time_alive[0]) == pytest.approx(down[0] * SPEC.dt)
+    free = rollout_cpu(walker[1], SPEC, p, n, task=task)
+    assert float(free.task_return[0]) > float(m.task_return[0])
+
+
 def test_tolerance_equals_dm_controls():
     x = np.linspace(-3, 4, 701)
     for args in ((1.2, np.inf, 0.6, "gaussian", 0.1), (1.0, np.inf, 0.5, "linear", 0.5),

@@ -46,6 +46,7 @@ MOVE_SPEED = {"stand": 0.0, "walk": 1.0, "run": 8.0}
 CONTROL_DT = 0.025
 EPISODE_STEPS = 1000
 PHYSICS_STEPS = 10  # a control step's
+TORSO_Z = 1.3  # the torso's height where rootz = 0, the model's standing pose
 
 
 def _suite():
@@ -78,12 +79,19 @@ def walker_spec(neurons_per_joint: int = 3) -> NetworkSpec:
     )
 
 
-def walker_mapping(kp: float = 2.0, kd: float = 0.1) -> dict:
+def walker_mapping(
+    kp: float = 2.0, kd: float = 0.1, fall_height: float | None = None
+) -> dict:
     """The walker's robot mapping: the six motors in the biped's joint order with a
     PD law (``kp`` per rad and ``kd`` per rad/s, in control units, which the gears
     turn into 100, 50 and 20 N m), the torso's pitch, its pitch rate and the forward
     velocity of its subtree as sensors, no fall (the suite's episodes never end
-    early), forward along ``rootx``."""
+    early), forward along ``rootx``.
+
+    ``fall_height`` (m), for training only: the walker has fallen once its torso is
+    below this height or tilted more than 1 rad, so that a task's return stops there
+    (sitting upright on the floor earns a third of the standing reward, a broad
+    optimum that a swarm finds before the narrow one of balance)."""
     outputs = []
     for name in BIPED_JOINTS:
         side, part, _ = name.split("_")
@@ -96,6 +104,13 @@ def walker_mapping(kp: float = 2.0, kd: float = 0.1) -> dict:
                 "scale": -1.0,
             }
         )
+    fall = []
+    if fall_height is not None:
+        # rootz is the torso's height above its standing 1.3 m; rooty its pitch.
+        fall = [
+            {"joint": "rootz", "range": [fall_height - TORSO_Z, 10.0]},
+            {"joint": "rooty", "range": [-1.0, 1.0]},
+        ]
     return {
         "outputs": outputs,
         "sensors": [
@@ -103,7 +118,7 @@ def walker_mapping(kp: float = 2.0, kd: float = 0.1) -> dict:
             {"joint": "rooty", "velocity": True},
             {"sensor": "torso_subtreelinvel", "component": 0},
         ],
-        "fall": [],
+        "fall": fall,
         "forward": {"joint": "rootx"},
         "push": {"body": "torso"},
         "substeps": PHYSICS_STEPS,
