@@ -60,7 +60,8 @@ elif [ "$part" = e ]; then
   # bench_walker_suite.py --export-model where dm_control is installed), each particle
   # scored from rest and from 7 noisy standing starts, with a wide reflex (the
   # balance that the walker needs: held joints alone topple it within seconds): stand
-  # imitates a stance (the gait at a tenth of its size), walk the gait at half size.
+  # imitates a stance (the gait at a tenth of its size), walk the gait at half size;
+  # the return stops once the torso drops below 1 m.
   # dm_control's evaluation runs later on that machine. The tasks are WALKER_TASKS
   # (default: walk, then stand), about 270 s each.
   for task in ${WALKER_TASKS:-walk stand}; do
@@ -69,7 +70,7 @@ elif [ "$part" = e ]; then
     step 270 "suite_$task" benchmarks/bench_walker_suite.py --model "${WALKER_XML:?}" \
       --task "$task" --backend mjx --particles 512 --iterations 400 --horizon 1000 \
       --starts 7 --time-limit 170 --skip-evaluation --reflex-range 3 \
-      --gait-scale "$scale" \
+      --gait-scale "$scale" --fall-height 1.0 \
       --controller "$out/suite_${task}_controller.npz"
   done
 elif [ "$part" = w ]; then
