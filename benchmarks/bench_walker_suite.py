@@ -118,10 +118,16 @@ def main(argv=None) -> None:
         # The earlier stages' time, from the record written beside the controller.
         record = args.init_record or os.path.splitext(args.init)[0] + ".json"
         imitation_s = 0.0
+        earlier = {}
         if os.path.exists(record):
             with open(record) as f:
-                imitation_s = float(json.load(f).get("training_wall_s", 0.0))
-        imitation = {"from": args.init, "earlier_training_wall_s": imitation_s}
+                earlier = json.load(f)
+        imitation_s = float(earlier.get("training_wall_s", 0.0))
+        imitation = {
+            "from": args.init,
+            "earlier_training_wall_s": imitation_s,
+            "earlier_command": earlier.get("environment", {}).get("command"),
+        }
     else:
         start = time.perf_counter()
         config = oj.TrainConfig(
