@@ -117,7 +117,6 @@ def main(argv=None) -> None:
         params, gains = load_controller(args.init)
         # The earlier stages' time, from the record written beside the controller.
         record = args.init_record or os.path.splitext(args.init)[0] + ".json"
-        imitation_s = 0.0
         earlier = {}
         if os.path.exists(record):
             with open(record) as f:
@@ -127,6 +126,7 @@ def main(argv=None) -> None:
             "from": args.init,
             "earlier_training_wall_s": imitation_s,
             "earlier_command": earlier.get("environment", {}).get("command"),
+            "gait_scale": args.gait_scale,
         }
     else:
         start = time.perf_counter()

@@ -134,7 +134,7 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     n = 30
     config = RolloutConfig()
     params, gains = prepare_rollout(SPEC, config, robot, params, n, gains)
-    engine = c_engine(robot, Start.rest(robot).batched(robot, 2, True), None, None)
+    engine = c_engine(robot, Start.of(robot, None, 2, host=True), None, None)
     _, (qpos, setpoints) = closed_loop(
         SPEC, config, robot.map, params, gains, Push(*(jnp.zeros(2),) * 3), n,
         *reversed(engine),
@@ -214,7 +214,7 @@ def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
     force = np.asarray(pushed.force).copy()
     force[[0, 3, 4, 5]] = 0.0
     noisy = Start.noisy(jax.random.fold_in(k_push, 1), robot, 6, 0.05)
-    rest = Start.rest(robot).batched(robot, 6, host=True)
+    rest = Start.of(robot, None, 6, host=True)
     qpos, qvel = (np.array(x) for x in rest)
     qpos[3:], qvel[3:] = np.asarray(noisy.qpos)[3:], np.asarray(noisy.qvel)[3:]
     # The particle's controller: gains averaged over each joint's neurons, as packed.

@@ -110,9 +110,8 @@ def rollout_cpu(
     """Closed-loop rollouts of ``params`` (one batch axis ``(B, ...)``) on the C engine.
 
     Arguments as :func:`onn_jax.sim.rollout.rollout` (``task`` and ``start``
-    included). With
-    ``record``, also returns the ``qpos`` of every control step, ``(B, num_steps,
-    nq)``, for rendering.
+    included). With ``record``, also returns the ``qpos`` of every control step,
+    ``(B, num_steps, nq)``, for rendering.
     Returns :class:`WalkMetrics` of NumPy arrays ``(B,)``.
     """
     config = RolloutConfig() if config is None else config
@@ -122,8 +121,7 @@ def rollout_cpu(
     push = Push(
         *(jnp.broadcast_to(jnp.asarray(x, jnp.float32), (batch,)) for x in push)
     )
-    start = Start.rest(robot) if start is None else Start(*start)
-    start = start.batched(robot, batch, host=True)
+    start = Start.of(robot, start, batch, host=True)
     start, physics = c_engine(robot, start, num_threads, task)
     metrics, trace = closed_loop(
         spec, config, robot.map, params, gains, push, int(num_steps), physics, start,

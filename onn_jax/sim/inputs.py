@@ -125,13 +125,16 @@ class Start(NamedTuple):
         qpos = jnp.asarray(robot.qpos0, jnp.float32) + dq * jnp.asarray(free)
         return Start(qpos, dv)
 
-    def batched(self, robot, batch: int, host: bool = False):
-        """Both fields broadcast to ``(batch, nq)`` and ``(batch, nv)``: float32 JAX
-        arrays, or float64 NumPy ones with ``host`` (the C engine's); a clear error
-        where a shape is not the robot's."""
+    @staticmethod
+    def of(robot, start, batch: int, host: bool = False):
+        """``start`` (a :class:`Start` or a ``(qpos, qvel)`` pair; None: the robot
+        at rest) with both fields broadcast to ``(batch, nq)`` and ``(batch, nv)``:
+        float32 JAX arrays, or float64 NumPy ones with ``host`` (the C engine's); a
+        clear error where a shape is not the robot's."""
+        start = Start.rest(robot) if start is None else Start(*start)
         sizes = (robot.model.nq, robot.model.nv)
         out = []
-        for name, x, n in zip(self._fields, self, sizes, strict=True):
+        for name, x, n in zip(start._fields, start, sizes, strict=True):
             x = np.asarray(x, np.float64) if host else jnp.asarray(x, jnp.float32)
             if x.shape not in ((n,), (batch, n)):
                 raise ValueError(

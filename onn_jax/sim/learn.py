@@ -213,7 +213,7 @@ def train_walking(
     push = push._replace(force=jnp.where(pushed, push.force, 0.0))
     noisy = Start.noisy(k_start, robot, reps, config.start_noise)
     keep = (jnp.arange(reps) > config.pushes)[:, None]
-    rest = Start.rest(robot).batched(robot, reps)
+    rest = Start.of(robot, None, reps)
     start = Start(*(jnp.where(keep, a, b) for a, b in zip(noisy, rest, strict=True)))
 
     def fitness(theta) -> jnp.ndarray:

@@ -533,9 +533,7 @@ def rollout(
     batch = params.w.shape[0]
     push = Push.none() if push is None else push
     push = Push(*(jnp.broadcast_to(jnp.asarray(x), (batch,)) for x in push))
-    start = (Start.rest(robot) if start is None else Start(*start)).batched(
-        robot, batch
-    )
+    start = Start.of(robot, start, batch)
     if chunk is None:
         chunk = CPU_CHUNK if _on_cpu(params.w) else batch
     if isinstance(chunk, bool) or int(chunk) != chunk or chunk < 1:
