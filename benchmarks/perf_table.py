@@ -218,7 +218,9 @@ def mjx_rows():
                              rollouts=r["rollouts"])  # fmt: skip
                 name = "the C engine"
             if peer is not None:
-                ratio = f"{rate / peer['physics_steps_per_s']:.2f}x {name}, same run"
+                same = f"{rate / peer['physics_steps_per_s']:.2f}x {name}, same run"
+                # The goal is a GPU figure: GPU sizes keep it beside the peer's ratio.
+                ratio = f"{same}; {ratio}" if r["rollouts"] >= 16384 else same
             out.append(
                 (
                     f"MJX ({impl}) biped rollouts, closed loop",

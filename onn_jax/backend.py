@@ -30,7 +30,8 @@ def kernels_compiled() -> bool:
 
 
 # The libraries a result depends on, as recorded beside it.
-LIBRARIES = ("jax", "jaxlib", "numpy", "optax", "mujoco", "mujoco-mjx")
+# warp-lang: MJX's Warp implementation, where the extra is installed.
+LIBRARIES = ("jax", "jaxlib", "numpy", "optax", "mujoco", "mujoco-mjx", "warp-lang")
 
 
 def library_versions() -> dict:
