@@ -7,10 +7,12 @@ own evaluation.
    angles that the walker's joints take with their signs turned
    (:func:`onn_jax.sim.suite.walker_mapping`); ``--gains-from`` then takes an earlier
    controller's feedback gains.
-2. NG-PSO in the loop (:func:`onn_jax.sim.learn.train_walking`) on the task's return
-   computed inside the rollout (:class:`onn_jax.sim.suite.WalkerTask`), from the
-   walker's standing pose, ``--horizon`` control steps a rollout; ``--backend cpu``
-   (MuJoCo's C engine, the CPU machine) or ``mjx``.
+2. The swarm in the loop (:func:`onn_jax.sim.learn.train_walking`) on the task's
+   return computed inside the rollout (:class:`onn_jax.sim.suite.WalkerTask`), from
+   the walker's standing pose, ``--horizon`` control steps a rollout; ``--backend
+   cpu`` (MuJoCo's C engine, the CPU machine) or ``mjx``. ``--estimator enac`` adds
+   NG-PSO's natural-gradient term (eNAC from ``--ng-episodes`` perturbed rollouts a
+   particle, ``M + 1`` times the rollouts); the default ``none`` is plain PSO.
 3. :func:`onn_jax.sim.suite.evaluate`: ``--episodes`` episodes in
    ``dm_control.suite.load("walker", task)``, its physics and reward, for both
    protocols (the upright start with noise, and the suite's own random starts).
@@ -92,8 +94,13 @@ def main(argv=None) -> None:
     )  # fmt: skip
     parser.add_argument("--start-noise", type=float, default=0.01, help="+- rad, m/s")
     parser.add_argument(
+        "--estimator", choices=("none", "enac"), default="none",
+        help="enac: NG-PSO's natural-gradient term (none: plain PSO)",
+    )  # fmt: skip
+    parser.add_argument("--ng-episodes", type=int, default=8, help="eNAC's M")
+    parser.add_argument(
         "--init", default=None,
-        help="a controller .npz to start NG-PSO from (no imitation step)",
+        help="a controller .npz to start the swarm from (no imitation step)",
     )  # fmt: skip
     parser.add_argument(
         "--init-record", default=None,
@@ -109,10 +116,12 @@ def main(argv=None) -> None:
     parser.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--time-limit", type=float, default=None, help="s of NG-PSO")
+    parser.add_argument("--time-limit", type=float, default=None, help="s of the swarm")
     parser.add_argument("--controller", default=None, help=".npz to write")
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
+    if args.estimator == "enac" and args.ng_episodes < 2:
+        parser.error("--ng-episodes must be >= 2 with --estimator enac")
     if args.init and args.gains_from:
         parser.error("--gains-from goes with an imitation, not with --init")
 
@@ -131,6 +140,16 @@ def main(argv=None) -> None:
             json.dump(info, f, indent=2)
         print(f"wrote {args.evaluate}")
         return
+    try:
+        walk = WalkTrainConfig(
+            num_particles=args.particles, iterations=args.iterations,
+            horizon=args.horizon * spec.dt, init_spread=args.init_spread,
+            backend=args.backend, reflex_range=args.reflex_range, starts=args.starts,
+            start_noise=args.start_noise, estimator=args.estimator,
+            num_episodes=args.ng_episodes,
+        )  # fmt: skip
+    except ValueError as err:  # a negative --starts, say
+        parser.error(str(err))
     plan = {"step_length": args.step_length, "step_period": args.step_period,
             "com_height": args.com_height}  # fmt: skip
     plan = {k: v for k, v in plan.items() if v is not None}
@@ -185,17 +204,11 @@ def main(argv=None) -> None:
         model = mujoco.MjModel.from_xml_path(args.model)
     robot = make_robot(model, suite.walker_mapping(args.kp, args.kd, args.fall_height))
     task = suite.WalkerTask.of(model, args.task)
-    walk = WalkTrainConfig(
-        num_particles=args.particles, iterations=args.iterations,
-        horizon=args.horizon * spec.dt, init_spread=args.init_spread,
-        backend=args.backend, reflex_range=args.reflex_range, starts=args.starts,
-        start_noise=args.start_noise,
-    )  # fmt: skip
     began = time.perf_counter()
 
     def progress(iteration, best):
         elapsed = time.perf_counter() - began
-        print(f"NG-PSO {iteration}/{walk.iterations}: return {-best:.1f}, "
+        print(f"{walk.method} {iteration}/{walk.iterations}: return {-best:.1f}, "
               f"{elapsed:.0f} s", flush=True)  # fmt: skip
         return args.time_limit is not None and elapsed > args.time_limit
 

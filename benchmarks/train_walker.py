@@ -1,4 +1,4 @@
-"""Push training of the walking controller: NG-PSO on the mean score of pushed walks.
+"""Push training of the walking controller: PSO on the mean score of pushed walks.
 
 Starts from a controller (the committed walker by default) and runs
 :func:`onn_jax.sim.learn.train_walking` with ``--pushes`` pushed rollouts (plus one
@@ -6,7 +6,9 @@ unpushed) per particle, the same pushes for every particle and iteration (common
 random numbers, drawn from ``--seed``, never from the evaluation seed of
 ``eval_walker.py``). The swarm is ``--particles`` wide, so one iteration simulates
 ``particles x (pushes + 1)`` walks of ``--horizon`` seconds: sized for the GPU machine
-with ``--backend mjx``, or small on the CPU with ``--backend cpu``.
+with ``--backend mjx``, or small on the CPU with ``--backend cpu``. ``--estimator enac``
+adds NG-PSO's natural-gradient term (eNAC from ``--ng-episodes`` perturbed walks a
+particle, ``M + 1`` times the walks an iteration); the default ``none`` is plain PSO.
 
 Writes ``controller.npz`` and ``controller.json`` (configuration, score history, wall
 time, device) to ``--out``; evaluate them with ``eval_walker.py --params``.
@@ -57,27 +59,39 @@ def main(argv=None) -> None:
         help="m of score a fall costs (the walking score's weight)",
     )  # fmt: skip
     parser.add_argument("--backend", choices=("cpu", "mjx"), default="mjx")
+    parser.add_argument(
+        "--estimator", choices=("none", "enac"), default="none",
+        help="enac: NG-PSO's natural-gradient term (none: plain PSO)",
+    )  # fmt: skip
+    parser.add_argument("--ng-episodes", type=int, default=8, help="eNAC's M")
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument(
         "--time-limit", type=float, default=None, help="s; stop after the iteration"
     )
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
+    if args.estimator == "enac" and args.ng_episodes < 2:
+        parser.error("--ng-episodes must be >= 2 with --estimator enac")
 
     params, gains = load_controller(args.params) if args.params else walker_params()
     spec = oj.NetworkSpec.biped()
     biped = make_biped(np.asarray(oj.closed_form(spec, params, jnp.zeros(1)))[0])
     t, y = steady_cycles(walking_gait(), 2)
-    config = WalkTrainConfig(
-        num_particles=args.particles,
-        iterations=args.iterations,
-        horizon=args.horizon,
-        init_spread=args.init_spread,
-        backend=args.backend,
-        pushes=args.pushes,
-        push_force=args.push_force,
-        reflex_range=args.reflex_range,
-    )
+    try:
+        config = WalkTrainConfig(
+            num_particles=args.particles,
+            iterations=args.iterations,
+            horizon=args.horizon,
+            init_spread=args.init_spread,
+            backend=args.backend,
+            pushes=args.pushes,
+            push_force=args.push_force,
+            reflex_range=args.reflex_range,
+            estimator=args.estimator,
+            num_episodes=args.ng_episodes,
+        )
+    except ValueError as err:  # a negative --pushes, say
+        parser.error(str(err))
     scoring = RolloutConfig(w_fall=args.w_fall)
 
     start = time.perf_counter()
@@ -85,7 +99,7 @@ def main(argv=None) -> None:
     def progress(iteration, best):
         elapsed = time.perf_counter() - start
         n = config.iterations
-        print(f"iteration {iteration}/{n}: fitness {best:.4f}, {elapsed:.0f} s")
+        print(f"{config.method} {iteration}/{n}: fitness {best:.4f}, {elapsed:.0f} s")
         sys.stdout.flush()
         return args.time_limit is not None and elapsed > args.time_limit
 

@@ -169,6 +169,27 @@ def test_every_benchmark_script_imports(name):
     load(name)
 
 
+@pytest.mark.parametrize("name", ["bench_walker_suite", "train_walker"])
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--estimator", "enac", "--ng-episodes", "1"], "--ng-episodes must be >= 2"),
+        (["--estimator", "sgd"], "invalid choice: 'sgd'"),
+    ],
+)
+def test_walking_benchmarks_refuse_a_bad_swarm_setting_in_one_line(
+    name, argv, says, capsys
+):
+    if name == "bench_walker_suite":
+        pytest.importorskip("dm_control")
+    else:
+        argv = [*argv, "--out", "unused"]
+    with pytest.raises(SystemExit) as stop:
+        load(name).main(argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and says in err and "Traceback" not in err
+
+
 def test_the_shared_gait_problem_runs_through_the_public_training_api():
     import jax
     import numpy as np

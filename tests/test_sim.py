@@ -310,6 +310,41 @@ def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
     assert cli.main(["rollout", "--seconds", "-1"]) == 2
 
 
+@pytest.mark.parametrize("estimator", ["none", "enac"])
+def test_walk_training_scores_the_enac_episodes_only_with_the_ng_term(
+    estimator, monkeypatch
+):
+    """Plain PSO scores the swarm once an iteration; NG-PSO (``"enac"``) scores ``M``
+    perturbed copies of every particle first. The best only improves either way."""
+    from onn_jax.sim import cpu
+    from onn_jax.sim.learn import WalkTrainConfig, train_walking
+    from onn_jax.sim.walker import walking_gait
+
+    batches = []
+
+    def counting(robot, spec, params, *args, **kwargs):
+        batches.append(params.w.shape[0])
+        return rollout_cpu(robot, spec, params, *args, **kwargs)
+
+    monkeypatch.setattr(cpu, "rollout_cpu", counting)
+    params, gains = walker_params()
+    biped = make_biped(np.asarray(oj.closed_form(SPEC, params, jnp.zeros(1)))[0])
+    gait = walking_gait()
+    t = jnp.asarray(gait.t[:20])
+    config = WalkTrainConfig(
+        num_particles=3, iterations=2, horizon=0.1, estimator=estimator,
+        num_episodes=2, backend="cpu",
+    )  # fmt: skip
+    assert config.method == ("NG-PSO" if estimator == "enac" else "PSO")
+    y = jnp.asarray(gait.joints[:20])
+    res = train_walking(
+        jax.random.key(0), biped, SPEC, params, y, t, config, gains=gains
+    )
+    per_iteration = [3] if estimator == "none" else [3 * 2, 3]
+    assert batches == [3] + 2 * per_iteration
+    assert np.isfinite(res.history).all() and np.all(np.diff(res.history) <= 0)
+
+
 def test_parameter_noise_enac_recovers_the_natural_gradient_of_a_linear_return():
     """R(theta) = -a . theta: with psi = eps / s the regression gives exactly
     -s^2 a, the natural gradient under the parameter noise N(theta, s^2)."""

@@ -166,7 +166,8 @@ def train(args: argparse.Namespace) -> int:
             )  # fmt: skip
         training.validate_inputs(spec, t, y, config, period)  # before "compiling"
         say_signal(args, spec, signal, needed)
-        progress = console.TrainProgress(config.stages, args.quiet)
+        label = "PSO" if config.estimator == "none" else "NG-PSO"  # c3 = 0 or not
+        progress = console.TrainProgress(config.stages, args.quiet, label)
         began = time.time()
         try:
             result = training.train(

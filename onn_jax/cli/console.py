@@ -112,13 +112,15 @@ class TrainProgress:
     """``train``'s callback on the console: a "compiling" line if the first chunk
     has not returned within a second (checks that fail fail sooner, so a bad input
     stays one line), then a bar whose total is the iterations still planned (a stage
-    that stops early gives its unused budget back), ending at 100%."""
+    that stops early gives its unused budget back), ending at 100%. ``label``
+    names the method on the bar."""
 
-    def __init__(self, stages, quiet: bool):
+    def __init__(self, stages, quiet: bool, label: str = "NG-PSO"):
         import threading
 
         self.stages = [(n, b) for n, b in stages if b > 0]
         self.quiet = quiet
+        self.label = label
         self.bar = None
         self.stage = 0  # index into self.stages
         self.spent = 0  # iterations of the current stage
@@ -152,7 +154,7 @@ class TrainProgress:
                     file=sys.stderr,
                 )
             total = sum(b for _, b in self.stages)
-            self.bar = tqdm(total=total, desc="NG-PSO", unit="it", file=sys.stderr)
+            self.bar = tqdm(total=total, desc=self.label, unit="it", file=sys.stderr)
             # A resumed run starts part way: the stages before this one count as
             # spent, and this one's share of the iterations so far as its own.
             names = [n for n, _ in self.stages]

@@ -127,7 +127,8 @@ def add_training_arguments(parser, *, out: str, particles: int, stages: str) -> 
         "--estimator",
         choices=("exact", "enac", "none"),
         default="exact",
-        help="natural-gradient term: exact, sampled eNAC, or none (plain PSO)",
+        help="natural-gradient term: exact, sampled eNAC, or none (plain PSO); the "
+        "walking stage of --fitness mjx has eNAC with enac, else none",
     )
     parser.add_argument(
         "--sigma",

@@ -49,7 +49,8 @@ def check_robot(args, spec) -> None:
 
 
 def train_walking(args, spec, params, t, y) -> int:
-    """Second phase of ``train --fitness mjx``: NG-PSO on the walking score."""
+    """Second phase of ``train --fitness mjx``: PSO on the walking score (NG-PSO,
+    the eNAC term, with ``--estimator enac``)."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -70,16 +71,16 @@ def train_walking(args, spec, params, t, y) -> int:
     robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
     if not args.quiet:
         print(
-            f"walking NG-PSO: {config.num_particles} controllers a generation, "
-            f"{config.horizon:g} s rollouts on {config.backend} (the first "
+            f"walking {config.method}: {config.num_particles} controllers a "
+            f"generation, {config.horizon:g} s rollouts on {config.backend} (the first "
             "generation compiles; about a minute on a 2-core CPU)", file=sys.stderr,
         )  # fmt: skip
 
     def progress(iteration, best):
         if not args.quiet:
             print(
-                f"walking NG-PSO {iteration}/{config.iterations}: best fitness "
-                f"{best:.4f} (walking score minus imitation error; higher is better)",
+                f"walking {config.method} {iteration}/{config.iterations}: best "
+                f"{-best:.4f} (walking score minus imitation error; higher is better)",
                 file=sys.stderr,
             )
 

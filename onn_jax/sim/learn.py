@@ -1,4 +1,4 @@
-"""NG-PSO in the loop: train the controller on the walking score in simulation.
+"""PSO or NG-PSO in the loop: train the controller on the walking score in simulation.
 
 A particle is ``theta = [ravel_params(onn), k_a (S x J), k_c (S x J)]`` (63 + 36
 for the biped), and ``k_q (S x J)`` after them where the reflex is trained: the
@@ -17,7 +17,9 @@ against the reference gait (``lambda = imitation_weight``), the two fitnesses
 combined. The natural-gradient term of Eq. 8 comes from sampled episodes in
 simulation: eNAC with parameter noise, ``M`` rollouts at ``theta + sigma r eps`` a
 particle, ``psi_m = eps_m / (sigma r)``, ``R_m`` the negated fitness, and the
-regression of :func:`onn_jax.natural_gradient.enac_regression`.
+regression of :func:`onn_jax.natural_gradient.enac_regression`. That term is
+``estimator="enac"``; the default ``"none"`` leaves it out (plain PSO: Eq. 8 with
+``c3 = 0``), which scores each particle once an iteration instead of ``M + 1`` times.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ class WalkTrainConfig:
 
     Attributes:
       num_particles: swarm size.
-      iterations: NG-PSO iterations.
+      iterations: swarm iterations.
       horizon: rollout length (s).
       init_spread: initial particles uniform in ``theta* +- init_spread r``.
       estimator: ``"enac"`` (parameter-noise eNAC, ``num_episodes`` rollouts a
@@ -102,6 +104,11 @@ class WalkTrainConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.estimator == "enac" and self.num_episodes < 2:
             raise ValueError("eNAC needs num_episodes >= 2")
+
+    @property
+    def method(self) -> str:
+        """``"NG-PSO"`` with the natural-gradient term (eNAC), else ``"PSO"``."""
+        return "NG-PSO" if self.estimator == "enac" else "PSO"
 
 
 class WalkTrainResult(NamedTuple):
@@ -179,7 +186,8 @@ def train_walking(
     callback=None,
     task=None,
 ) -> WalkTrainResult:
-    """NG-PSO on the walking fitness, from the controller ``params`` (and ``gains``).
+    """PSO, or NG-PSO (``config.estimator``), on the walking fitness, from the
+    controller ``params`` (and ``gains``).
 
     ``robot``: the biped of :func:`onn_jax.sim.make_biped` or any
     :func:`onn_jax.sim.robot.make_robot`. ``y_teach (T, J)`` at times ``t (T,)``
@@ -187,10 +195,11 @@ def train_walking(
     ``hp`` as in :func:`onn_jax.pso.ask` (default the constriction preset with ``c3 =
     0.5``): ``c3`` weighs the direction, here the eNAC natural gradient of the
     parameter-noise policy (:func:`parameter_noise_enac`), which is already a step in
-    the box's units. ``callback(iteration, best_fitness)`` after every iteration; a
-    true return value stops the run there (a time budget, say), with the best found
-    so far. ``task``: a reward of the state (:class:`onn_jax.sim.suite.WalkerTask`);
-    with one, the task's return replaces the walking score in the fitness.
+    the box's units; with ``estimator="none"`` there is no direction.
+    ``callback(iteration, best_fitness)`` after every iteration; a true return value
+    stops the run there (a time budget, say), with the best found so far. ``task``:
+    a reward of the state (:class:`onn_jax.sim.suite.WalkerTask`); with one, the
+    task's return replaces the walking score in the fitness.
     """
     rcfg = RolloutConfig() if rollout_config is None else rollout_config
     hp = PSOHyperparams.constriction(c3=0.5) if hp is None else hp

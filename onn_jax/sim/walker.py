@@ -2,7 +2,7 @@
 
 ``data/walker.npz`` holds the result of ``onn-jax train --fitness mjx`` (command and
 measures in ``data/walker.json``): imitation of :func:`walking_gait` by NG-PSO, then
-NG-PSO on the walking score in simulation.
+PSO on the walking score in simulation.
 """
 
 from __future__ import annotations
