@@ -204,6 +204,11 @@ def main(argv=None) -> None:
         model = mujoco.MjModel.from_xml_path(args.model)
     robot = make_robot(model, suite.walker_mapping(args.kp, args.kd, args.fall_height))
     task = suite.WalkerTask.of(model, args.task)
+    copies = walk.estimator == "enac"
+    copies = f" and {walk.num_episodes} perturbed copies of each" if copies else ""
+    print(f"{walk.method}: {walk.num_particles} controllers{copies}, each scored over "
+          f"{1 + walk.starts} rollouts of {args.horizon} control steps on "
+          f"{walk.backend}; the first iteration compiles", flush=True)  # fmt: skip
     began = time.perf_counter()
 
     def progress(iteration, best):
