@@ -107,6 +107,14 @@ def main(argv=None) -> None:
         help="the JSON of the run that trained --init or --gains-from (default: "
         "beside it)",
     )  # fmt: skip
+    parser.add_argument(
+        "--solver-iterations", type=int, default=None,
+        help="training physics: the constraint solver's iterations (the model's)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--ls-iterations", type=int, default=None,
+        help="training physics: line-search iterations (the model's)",
+    )  # fmt: skip
     parser.add_argument("--model", default=None, help="the walker's MJCF file")
     parser.add_argument(
         "--export-model", default=None, help="FILE.xml (and its includes) to write"
@@ -124,6 +132,9 @@ def main(argv=None) -> None:
         parser.error("--ng-episodes must be >= 2 with --estimator enac")
     if args.init and args.gains_from:
         parser.error("--gains-from goes with an imitation, not with --init")
+    for name in ("solver_iterations", "ls_iterations"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
 
     spec = suite.walker_spec()
     if args.export_model:
@@ -202,13 +213,20 @@ def main(argv=None) -> None:
         model = suite.walker_model()
     else:
         model = mujoco.MjModel.from_xml_path(args.model)
+    # A lower cap bounds the cost of MJX's batched solver loop; tests/test_suite.py
+    # holds 10 (20 line-search) to dm_control's physics as it does the model's own.
+    if args.solver_iterations is not None:
+        model.opt.iterations = args.solver_iterations
+    if args.ls_iterations is not None:
+        model.opt.ls_iterations = args.ls_iterations
     robot = make_robot(model, suite.walker_mapping(args.kp, args.kd, args.fall_height))
     task = suite.WalkerTask.of(model, args.task)
     copies = walk.estimator == "enac"
     copies = f" and {walk.num_episodes} perturbed copies of each" if copies else ""
-    print(f"{walk.method}: {walk.num_particles} controllers{copies}, each scored over "
-          f"{1 + walk.starts} rollouts of {args.horizon} control steps on "
-          f"{walk.backend}; the first iteration compiles", flush=True)  # fmt: skip
+    if walk.iterations:
+        print(f"{walk.method}: {walk.num_particles} controllers{copies}, each scored "
+              f"over {1 + walk.starts} rollouts of {args.horizon} control steps on "
+              f"{walk.backend}; the first iteration compiles", flush=True)  # fmt: skip
     began = time.perf_counter()
 
     def progress(iteration, best):
@@ -251,6 +269,10 @@ def main(argv=None) -> None:
             "kp": args.kp,
             "kd": args.kd,
             "fall_height_m": args.fall_height,
+            "solver": {
+                "iterations": int(model.opt.iterations),
+                "ls_iterations": int(model.opt.ls_iterations),
+            },
             "train_return": res.score,
             "history": (-res.history).tolist(),
             "iterations_run": len(res.history),

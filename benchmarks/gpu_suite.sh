@@ -68,6 +68,8 @@ elif [ "$part" = e ]; then
   # runs' suite_walker_<task>_controller.npz and _cpu_cpu.json (benchmarks/results),
   # starts from those controllers instead of an imitation. WALKER_PARTICLES: default 512;
   # WALKER_SCALE: the gait's size for every task run.
+  # The solver is capped at 10 iterations (20 line-search), which follow dm_control's
+  # physics as its own 100 (50) do (tests/test_suite.py) and bound MJX's batched loop.
   # dm_control's evaluation runs afterwards where it is installed. WALKER_TASKS:
   # the tasks (default: walk, then stand), about 270 s each.
   for task in ${WALKER_TASKS:-walk stand}; do
@@ -83,6 +85,7 @@ elif [ "$part" = e ]; then
       --iterations 400 --horizon 1000 --starts "${WALKER_STARTS:-7}" \
       --start-noise "${WALKER_NOISE:-0.03}" --time-limit 170 --skip-evaluation \
       --reflex-range 3 --gait-scale "$scale" "${plan[@]}" --fall-height 1.0 \
+      --solver-iterations 10 --ls-iterations 20 \
       "${init[@]}" \
       --controller "$out/suite_${task}_controller.npz"
   done

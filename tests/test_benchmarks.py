@@ -190,6 +190,14 @@ def test_walking_benchmarks_refuse_a_bad_swarm_setting_in_one_line(
     assert stop.value.code == 2 and says in err and "Traceback" not in err
 
 
+def test_the_walker_benchmark_refuses_a_solver_cap_below_one(capsys):
+    pytest.importorskip("dm_control")
+    with pytest.raises(SystemExit) as stop:
+        load("bench_walker_suite").main(["--ls-iterations", "0"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "--ls-iterations must be >= 1" in err
+
+
 def test_the_shared_gait_problem_runs_through_the_public_training_api():
     import jax
     import numpy as np

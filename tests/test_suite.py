@@ -1,6 +1,8 @@
 """The control suite's walker: loaded from dm_control, run through the robot path, its
 reward and physics checked against dm_control's own."""
 
+import copy
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -126,9 +128,17 @@ def test_the_reward_in_jax_and_in_mjx_equals_dm_controls(walker, trajectory):
     np.testing.assert_allclose(got, reward, atol=1e-5)
 
 
-def test_mjx_physics_follows_dm_controls_on_the_same_actions(walker, trajectory):
+@pytest.mark.parametrize("solver", [None, (10, 20)], ids=["model", "capped"])
+def test_mjx_physics_follows_dm_controls_on_the_same_actions(
+    walker, trajectory, solver
+):
+    """The model's solver (100 iterations, 50 line-search) and the cap that
+    ``bench_walker_suite.py --solver-iterations 10 --ls-iterations 20`` trains with."""
     model, _ = walker
     (q0, v0), (actions, qpos, *_) = trajectory
+    if solver is not None:
+        model = copy.deepcopy(model)  # the module's walker stays as loaded
+        model.opt.iterations, model.opt.ls_iterations = solver
     m = mjx.put_model(model)
 
     def control_step(d, action):
