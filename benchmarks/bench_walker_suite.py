@@ -221,8 +221,8 @@ def main(argv=None) -> None:
         model.opt.ls_iterations = args.ls_iterations
     robot = make_robot(model, suite.walker_mapping(args.kp, args.kd, args.fall_height))
     task = suite.WalkerTask.of(model, args.task)
-    copies = walk.estimator == "enac"
-    copies = f" and {walk.num_episodes} perturbed copies of each" if copies else ""
+    enac = walk.estimator == "enac"
+    copies = f" and {walk.num_episodes} perturbed copies of each" if enac else ""
     if walk.iterations:
         print(f"{walk.method}: {walk.num_particles} controllers{copies}, each scored "
               f"over {1 + walk.starts} rollouts of {args.horizon} control steps on "
