@@ -115,6 +115,10 @@ def main(argv=None) -> None:
         "--ls-iterations", type=int, default=None,
         help="training physics: line-search iterations (the model's)",
     )  # fmt: skip
+    parser.add_argument(
+        "--impl", choices=("jax", "warp"), default="jax",
+        help="MJX's implementation for --backend mjx (warp: the warp extra)",
+    )  # fmt: skip
     parser.add_argument("--model", default=None, help="the walker's MJCF file")
     parser.add_argument(
         "--export-model", default=None, help="FILE.xml (and its includes) to write"
@@ -219,7 +223,11 @@ def main(argv=None) -> None:
         model.opt.iterations = args.solver_iterations
     if args.ls_iterations is not None:
         model.opt.ls_iterations = args.ls_iterations
-    robot = make_robot(model, suite.walker_mapping(args.kp, args.kd, args.fall_height))
+    mapping = suite.walker_mapping(args.kp, args.kd, args.fall_height)
+    try:
+        robot = make_robot(model, mapping, impl=args.impl)
+    except ValueError as err:  # Warp absent
+        parser.error(f"--impl {args.impl}: {err}")
     task = suite.WalkerTask.of(model, args.task)
     enac = walk.estimator == "enac"
     copies = f" and {walk.num_episodes} perturbed copies of each" if enac else ""
@@ -270,6 +278,7 @@ def main(argv=None) -> None:
             "kd": args.kd,
             "fall_height_m": args.fall_height,
             "solver": {
+                "impl": args.impl,
                 "iterations": int(model.opt.iterations),
                 "ls_iterations": int(model.opt.ls_iterations),
             },

@@ -6,10 +6,11 @@
 # the walker's goals, and the multi-device scaling run (all the host's GPUs; on a multi-GPU
 # kind run it alone, with --mode distributed as a second call). Part d: the biped's
 # push training and pushes on MJX; part e: the control suite's walker on MJX; part w:
-# MJX's JAX against its Warp implementation. Each step is time-boxed, so
-# that one slow step cannot take the others' results with it; the JSON lands in OUT_DIR
-# (commit it to benchmarks/results/). At most eight files come back from one call, gpu.txt
-# and suite.log included: a part writes no more than six JSON files. MuJoCo needs no GL.
+# MJX's JAX against its Warp implementation, for the biped and the walker. Each step is
+# time-boxed, so that one slow step cannot take the others' results with it; the JSON
+# lands in OUT_DIR (commit it to benchmarks/results/). At most eight files come back
+# from one call, gpu.txt and suite.log included: a part writes no more than six JSON
+# files. MuJoCo needs no GL.
 set -u
 out=${1:?usage: gpu_suite.sh OUT_DIR a|b|c|d|e|w}
 part=${2:?usage: gpu_suite.sh OUT_DIR a|b|c|d|e|w}
@@ -70,6 +71,10 @@ elif [ "$part" = e ]; then
   # WALKER_SCALE: the gait's size for every task run.
   # The solver is capped at 10 iterations (20 line-search), which follow dm_control's
   # physics as its own 100 (50) do (tests/test_suite.py) and bound MJX's batched loop.
+  # MJX's Warp implementation (WALKER_IMPL, default warp: the warp extra) is the one
+  # that gets a swarm through its iterations: bench_walker_mjx.py measured JAX's
+  # rollouts of the walker on an H200 at a fifth of Warp's rate at 256 worlds, and
+  # they did not finish at 4096 within the time box.
   # dm_control's evaluation runs afterwards where it is installed. WALKER_TASKS:
   # the tasks (default: walk, then stand), about 270 s each.
   for task in ${WALKER_TASKS:-walk stand}; do
@@ -85,13 +90,17 @@ elif [ "$part" = e ]; then
       --iterations 400 --horizon 1000 --starts "${WALKER_STARTS:-7}" \
       --start-noise "${WALKER_NOISE:-0.03}" --time-limit 170 --skip-evaluation \
       --reflex-range 3 --gait-scale "$scale" "${plan[@]}" --fall-height 1.0 \
-      --solver-iterations 10 --ls-iterations 20 \
+      --solver-iterations 10 --ls-iterations 20 --impl "${WALKER_IMPL:-warp}" \
       "${init[@]}" \
       --controller "$out/suite_${task}_controller.npz"
   done
 elif [ "$part" = w ]; then
-  # MJX's JAX and Warp implementations in one run (the warp extra installed).
+  # MJX's JAX and Warp implementations in one run (the warp extra installed): the
+  # biped, then the control suite's walker (WALKER_XML, as for part e) at a swarm
+  # iteration's sizes.
   step 300 mjx_warp benchmarks/bench_mjx.py --sizes 16384 65536 --impl jax warp
+  step 240 mjx_walker benchmarks/bench_walker_mjx.py --model "${WALKER_XML:?}" \
+    --sizes 256 4096 --steps 1000 --impl warp jax --solvers 10/20
 else
   # The swarm fitness's compile, whole against blocked over T: a case a process, each
   # boxed (the whole form at 65536 x 1000 did not compile in 190 s on an H200).

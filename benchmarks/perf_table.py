@@ -30,6 +30,7 @@ SCRIPTS = {
     "generation": "bench_generation.py",
     "time_to_target": "bench_time_to_target.py",
     "mjx": "bench_mjx.py",
+    "mjx_walker": "bench_walker_mjx.py",
     "walker": "eval_walker.py",
     "real_gait": "bench_real_gait.py",
     "before_after": "bench_before_after.py",
@@ -197,6 +198,8 @@ def time_to_target_rows():
 def mjx_rows():
     out = []
     for card, path, data in _files("mjx"):
+        if data["benchmark"] != "mjx":  # mjx_walker_*.json: mjx_walker_rows
+            continue
         rows = [
             r
             for r in data["results"]
@@ -229,6 +232,47 @@ def mjx_rows():
                     f"{_sci(rate)} physics steps/s",
                     ratio,
                     *_provenance("mjx", data),
+                    path,
+                )
+            )
+    return out
+
+
+def mjx_walker_rows():
+    """The control suite walker's rollouts on MJX: a swarm iteration's cost, each
+    implementation and solver setting, Warp against JAX where both ran."""
+    out = []
+    for card, path, data in _files("mjx_walker"):
+        rows = [r for r in data["results"] if "error" not in r]
+        done = [r for r in rows if not r.get("unfinished")]
+        for r in rows:
+            solver = f"{r['solver_iterations']}/{r['ls_iterations']}"
+            what = (f"MJX ({r['impl']}) control suite walker rollouts with the walk "
+                    f"reward, solver {solver}")  # fmt: skip
+            size = f"{r['rollouts']} rollouts of {r['control_steps']} steps"
+            if r.get("unfinished"):
+                out.append((what, card, size, "did not finish",
+                            "cut by the run's time box",
+                            *_provenance("mjx_walker", data), path))  # fmt: skip
+                continue
+            rate = r["physics_steps_per_s"]
+            ratio = ""
+            if r["impl"] == "warp":
+                peer = _find(done, impl="jax", rollouts=r["rollouts"],
+                             solver_iterations=r["solver_iterations"],
+                             ls_iterations=r["ls_iterations"])  # fmt: skip
+                ratio = "no JAX run at this size and solver"
+                if peer is not None:
+                    ratio = f"{rate / peer['physics_steps_per_s']:.2f}x JAX, same run"
+            out.append(
+                (
+                    what,
+                    card,
+                    f"{size}; compile and first run "
+                    f"{r['compile_plus_first_run_s']:.0f} s",
+                    f"{_sci(rate)} physics steps/s",
+                    ratio,
+                    *_provenance("mjx_walker", data),
                     path,
                 )
             )
@@ -291,6 +335,8 @@ def suite_rows():
         earlier = data["imitation"].get("earlier_task")
         if data["walking"]["iterations_run"] == 0 and earlier:  # --iterations 0
             trained = f"the {earlier} controller ({trained}), untrained here"
+        elif earlier:  # --init: the earlier stages ran elsewhere, maybe on a CPU
+            trained += f", the last {data['walking']['wall_s'] / 60:.1f} min here"
         for r in data["evaluation"] or []:  # trained elsewhere, not evaluated yet
             out.append(
                 (
@@ -371,6 +417,7 @@ def table() -> str:
         + real_gait_rows()
         + time_to_target_rows()
         + mjx_rows()
+        + mjx_walker_rows()
         + walker_rows()
         + suite_rows()
         + before_after_rows()

@@ -215,3 +215,56 @@ def test_the_shared_gait_problem_runs_through_the_public_training_api():
     # A global best never gets worse.
     assert np.all(np.diff(best, axis=0) <= 0)
     assert np.all(best[0] <= np.asarray(states.gbest_fitness))
+
+
+@pytest.mark.parametrize(
+    "value, says",
+    [("10", "expected ITERATIONS/LS_ITERATIONS"), ("0/4", "must be >= 1")],
+)
+def test_the_walker_throughput_benchmark_refuses_a_bad_solver_setting(
+    value, says, capsys
+):
+    with pytest.raises(SystemExit) as stop:
+        load("bench_walker_mjx").main(["--solvers", value, "--out", "unused"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and says in err and "Traceback" not in err
+
+
+def test_the_walker_throughput_benchmark_times_a_rollout_and_its_return(tmp_path):
+    """Two rollouts of three control steps on MJX: one row, its rate counted from
+    the sizes, a return of at most one a step (the walk reward is in [0, 1])."""
+    pytest.importorskip("dm_control")
+    load("bench_walker_mjx").main(
+        ["--sizes", "2", "--steps", "3", "--solvers", "10/20", "--out", str(tmp_path)]
+    )
+    (path,) = tmp_path.glob("mjx_walker_*.json")
+    (row,) = json.loads(path.read_text())["results"]
+    assert "unfinished" not in row and row["rollouts"] == 2
+    steps = 2 * 3 * 10  # ten physics steps a control step
+    assert row["physics_steps_per_s"] == pytest.approx(steps / min(row["run_s"]))
+    assert 0.0 < row["mean_return"] <= 3.0
+
+
+def test_the_walker_throughput_table_marks_a_cut_row_and_pairs_warp_with_jax(
+    tmp_path, monkeypatch
+):
+    perf = load("perf_table")
+    monkeypatch.setattr(perf, "RESULTS", str(tmp_path))
+    case = {"control_steps": 10, "solver_iterations": 10, "ls_iterations": 20}
+    done = {"compile_plus_first_run_s": 1.0, "run_s": [1.0], "mean_return": 5.0}
+    results = [
+        {**case, **done, "impl": "jax", "rollouts": 8, "physics_steps_per_s": 2e3},
+        {**case, **done, "impl": "warp", "rollouts": 8, "physics_steps_per_s": 6e3},
+        {**case, "impl": "jax", "rollouts": 64, "unfinished": True},
+    ]
+    env = {"backend": "gpu", "device_kind": "Card", "date": "2026-01-01"}
+    data = {"benchmark": "mjx_walker", "environment": env, "results": results}
+    (tmp_path / "mjx_walker_gpu_card.json").write_text(json.dumps(data))
+    rows = perf.mjx_walker_rows()
+    assert [r[3] for r in rows] == [
+        "2.00e3 physics steps/s",
+        "6.00e3 physics steps/s",
+        "did not finish",
+    ]
+    assert rows[1][4] == "3.00x JAX, same run"
+    assert perf.mjx_rows() == []  # the biped's table reads mjx_*.json of its own kind
