@@ -14,6 +14,9 @@ on one machine. Physics steps per second = ``B * steps * 10 / run time``; the fi
 before and after every row, so a time box that cuts the run keeps what it measured
 and marks the row it cut (``"unfinished": true``).
 
+On a CPU machine each JAX row up to ``--cpu-max`` rollouts has the C engine's beside
+it (``mujoco.rollout`` on all host threads, the same solver setting), its peer.
+
 ``--model FILE.xml`` (from ``bench_walker_suite.py --export-model``) where
 ``dm-control`` is not installed. Writes
 ``benchmarks/results/mjx_walker_<backend>_<device>.json``.
@@ -36,6 +39,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
 from onn_jax.sim import suite
+from onn_jax.sim.cpu import rollout_cpu
 from onn_jax.sim.robot import make_robot
 from onn_jax.sim.rollout import rollout
 from onn_jax.sim.walker import load_controller
@@ -61,6 +65,10 @@ def main(argv=None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64])
     parser.add_argument("--steps", type=int, default=200, help="control steps")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument(
+        "--cpu-max", type=int, default=64,
+        help="on a CPU machine, also the C engine up to this many rollouts",
+    )  # fmt: skip
     parser.add_argument(
         "--solvers", type=solver_setting, nargs="+", default=[(100, 50), (10, 20)],
         help="ITERATIONS/LS_ITERATIONS, each timed at every size",
@@ -152,7 +160,36 @@ def main(argv=None) -> None:
             rows[-1] = row
             print(row, flush=True)
             save(rows)
+            if jax.default_backend() == "cpu" and size <= args.cpu_max:
+                rows.append(c_engine_row(robot, spec, batch_p, batch_g, task, case))
+                print(rows[-1], flush=True)
+                save(rows)
     print(f"wrote {save(rows)}")
+
+
+def c_engine_row(robot, spec, params, gains, task, case) -> dict:
+    """The same rollouts on MuJoCo's C engine (all host threads, the same solver
+    setting), the peer of a CPU machine's MJX rows. Its controller step is jitted for
+    the batch on the first call, so the second is timed."""
+    run = functools.partial(
+        rollout_cpu, robot, spec, params, case["control_steps"], gains, task=task
+    )
+    start = time.perf_counter()
+    run()
+    first = time.perf_counter() - start
+    start = time.perf_counter()
+    metrics = run()
+    run_s = time.perf_counter() - start
+    steps = case["rollouts"] * case["control_steps"] * suite.PHYSICS_STEPS
+    return {
+        **case,
+        "impl": "mujoco_c",
+        "physics_steps_per_s": steps / run_s,
+        "compile_plus_first_run_s": first,
+        "run_s": [run_s],
+        "threads": os.cpu_count(),
+        "mean_return": float(metrics.task_return.mean()),
+    }
 
 
 if __name__ == "__main__":

@@ -238,6 +238,10 @@ def mjx_rows():
     return out
 
 
+# Each walker row's peer in the same run: (its implementation, its name).
+WALKER_PEERS = {"jax": ("mujoco_c", "the C engine"), "warp": ("jax", "JAX")}
+
+
 def mjx_walker_rows():
     """The control suite walker's rollouts on MJX: a swarm iteration's cost, each
     implementation and solver setting, Warp against JAX where both ran."""
@@ -256,14 +260,22 @@ def mjx_walker_rows():
                             *_provenance("mjx_walker", data), path))  # fmt: skip
                 continue
             rate = r["physics_steps_per_s"]
-            ratio = ""
-            if r["impl"] == "warp":
-                peer = _find(done, impl="jax", rollouts=r["rollouts"],
-                             solver_iterations=r["solver_iterations"],
-                             ls_iterations=r["ls_iterations"])  # fmt: skip
-                ratio = "no JAX run at this size and solver"
-                if peer is not None:
-                    ratio = f"{rate / peer['physics_steps_per_s']:.2f}x JAX, same run"
+            if r["impl"] == "mujoco_c":
+                what = f"MuJoCo C engine control suite walker rollouts, solver {solver}"
+                size = f"{size}, {r['threads']} threads (the controller jitted first)"
+                out.append((what, card, size, f"{_sci(rate)} physics steps/s", "",
+                            *_provenance("mjx_walker", data), path))  # fmt: skip
+                continue
+            other, name = WALKER_PEERS[r["impl"]]
+            peer = _find(done, impl=other, rollouts=r["rollouts"],
+                         solver_iterations=r["solver_iterations"],
+                         ls_iterations=r["ls_iterations"])  # fmt: skip
+            # The JAX rows' peer, the C engine, runs on CPU machines only.
+            ratio = (
+                "" if r["impl"] == "jax" else f"no {name} run at this size and solver"
+            )
+            if peer is not None:
+                ratio = f"{rate / peer['physics_steps_per_s']:.2f}x {name}, same run"
             out.append(
                 (
                     what,
