@@ -231,18 +231,24 @@ def test_the_walker_throughput_benchmark_refuses_a_bad_solver_setting(
 
 
 def test_the_walker_throughput_benchmark_times_a_rollout_and_its_return(tmp_path):
-    """Two rollouts of three control steps on MJX: one row, its rate counted from
-    the sizes, a return of at most one a step (the walk reward is in [0, 1])."""
+    """Two rollouts of three control steps on MJX, and on a CPU machine the C engine's
+    beside them: rates counted from the sizes, returns of at most one a step (the walk
+    reward is in [0, 1])."""
     pytest.importorskip("dm_control")
+    import jax
+
     load("bench_walker_mjx").main(
         ["--sizes", "2", "--steps", "3", "--solvers", "10/20", "--out", str(tmp_path)]
     )
     (path,) = tmp_path.glob("mjx_walker_*.json")
-    (row,) = json.loads(path.read_text())["results"]
-    assert "unfinished" not in row and row["rollouts"] == 2
+    rows = json.loads(path.read_text())["results"]
+    on_cpu = jax.default_backend() == "cpu"
+    assert [r["impl"] for r in rows] == (["jax", "mujoco_c"] if on_cpu else ["jax"])
     steps = 2 * 3 * 10  # ten physics steps a control step
-    assert row["physics_steps_per_s"] == pytest.approx(steps / min(row["run_s"]))
-    assert 0.0 < row["mean_return"] <= 3.0
+    for row in rows:
+        assert "unfinished" not in row and row["rollouts"] == 2
+        assert row["physics_steps_per_s"] == pytest.approx(steps / min(row["run_s"]))
+        assert 0.0 < row["mean_return"] <= 3.0
 
 
 def test_the_walker_throughput_table_marks_a_cut_row_and_pairs_warp_with_jax(
