@@ -134,6 +134,8 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.estimator == "enac" and args.ng_episodes < 2:
         parser.error("--ng-episodes must be >= 2 with --estimator enac")
+    if args.impl == "warp" and args.backend != "mjx":
+        parser.error("--impl warp goes with --backend mjx")
     if args.init and args.gains_from:
         parser.error("--gains-from goes with an imitation, not with --init")
     for name in ("solver_iterations", "ls_iterations"):
@@ -278,7 +280,7 @@ def main(argv=None) -> None:
             "kd": args.kd,
             "fall_height_m": args.fall_height,
             "solver": {
-                "impl": args.impl,
+                "impl": args.impl if args.backend == "mjx" else None,
                 "iterations": int(model.opt.iterations),
                 "ls_iterations": int(model.opt.ls_iterations),
             },

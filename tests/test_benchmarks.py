@@ -190,12 +190,19 @@ def test_walking_benchmarks_refuse_a_bad_swarm_setting_in_one_line(
     assert stop.value.code == 2 and says in err and "Traceback" not in err
 
 
-def test_the_walker_benchmark_refuses_a_solver_cap_below_one(capsys):
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--ls-iterations", "0"], "--ls-iterations must be >= 1"),
+        (["--impl", "warp", "--backend", "cpu"], "--impl warp goes with --backend mjx"),
+    ],
+)
+def test_the_walker_benchmark_refuses_a_bad_physics_setting(argv, says, capsys):
     pytest.importorskip("dm_control")
     with pytest.raises(SystemExit) as stop:
-        load("bench_walker_suite").main(["--ls-iterations", "0"])
+        load("bench_walker_suite").main(argv)
     err = capsys.readouterr().err
-    assert stop.value.code == 2 and "--ls-iterations must be >= 1" in err
+    assert stop.value.code == 2 and says in err
 
 
 def test_the_shared_gait_problem_runs_through_the_public_training_api():
