@@ -226,3 +226,34 @@ def test_a_ctrl_c_that_python_dropped_stops_training_at_the_next_chunk():
             progress("bias", 5, 0.1)
     progress.close()
     assert signal.getsignal(signal.SIGINT) is before
+
+
+class _DropsAnError:
+    """An object whose finaliser raises: Python drops that error as unraisable, as it
+    does one raised in JAX's garbage-collector callback."""
+
+    def __init__(self, error):
+        self.error = error
+
+    def __del__(self):
+        raise self.error
+
+
+def test_a_dropped_ctrl_c_is_not_reported_and_other_dropped_errors_still_are(
+    monkeypatch,
+):
+    """Python's report of a dropped exception is a traceback on stderr: for a Ctrl-C
+    that the command remembers there is none; any other still goes to the hook."""
+    from onn_jax.cli import console
+
+    seen = []
+
+    def report(info):
+        seen.append(type(info.exc_value))
+
+    monkeypatch.setattr(sys, "unraisablehook", report)
+    with console.interrupts():
+        _DropsAnError(KeyboardInterrupt())
+        _DropsAnError(ValueError("a real bug"))
+    assert seen == [ValueError]
+    assert sys.unraisablehook is report

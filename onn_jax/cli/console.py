@@ -95,7 +95,9 @@ def interrupts():
     """Ctrl-C raises KeyboardInterrupt as usual, and is remembered: Python drops an
     exception raised inside a garbage-collector callback (JAX runs one), so a signal
     landing there would be lost; :class:`TrainProgress` raises it again at the next
-    chunk. Outside the main thread (no signal handlers there) nothing changes."""
+    chunk. Python reports such a dropped exception with its traceback
+    (``sys.unraisablehook``); a dropped KeyboardInterrupt is not reported, since it is
+    not lost. Outside the main thread (no signal handlers there) nothing changes."""
     from onn_jax.training.checkpoint import sigint_handler  # jax: not at import
 
     INTERRUPTED.clear()
@@ -104,8 +106,18 @@ def interrupts():
         INTERRUPTED.set()
         raise KeyboardInterrupt
 
-    with sigint_handler(handler):
-        yield
+    report = sys.unraisablehook
+
+    def unraisable(info):
+        if not isinstance(info.exc_value, KeyboardInterrupt):
+            report(info)
+
+    sys.unraisablehook = unraisable
+    try:
+        with sigint_handler(handler):
+            yield
+    finally:
+        sys.unraisablehook = report
 
 
 class TrainProgress:
