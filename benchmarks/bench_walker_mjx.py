@@ -25,6 +25,7 @@ it (``mujoco.rollout`` on all host threads, the same solver setting), its peer.
 from __future__ import annotations
 
 import argparse
+import copy
 import functools
 import json
 import os
@@ -98,8 +99,19 @@ def main(argv=None) -> None:
     except (OSError, ValueError) as err:
         parser.error(f"--controller: {err}")
     record = args.record or os.path.join(RESULTS, "suite_walker_walk_cpu_cpu.json")
-    with open(record) as f:
-        walking = json.load(f)["walking"]
+    try:
+        with open(record) as f:
+            walking = json.load(f)["walking"]
+        kp, kd = walking["kp"], walking["kd"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        parser.error(f"--record {record}: not a bench_walker_suite.py result ({err!r})")
+    try:
+        if args.model is None:
+            base = suite.walker_model()
+        else:
+            base = mujoco.MjModel.from_xml_path(args.model)
+    except ValueError as err:  # a missing or malformed MJCF
+        parser.error(f"--model: {err}")
     spec = suite.walker_spec()
     about = {
         "model": "dm_control walker (planar, 9 dof), the walk task's reward",
@@ -113,12 +125,9 @@ def main(argv=None) -> None:
     rows = []
     cases = [(impl, its, ls) for impl in args.impl for its, ls in args.solvers]
     for impl, its, ls in cases:
-        if args.model is None:
-            model = suite.walker_model()
-        else:
-            model = mujoco.MjModel.from_xml_path(args.model)
+        model = copy.deepcopy(base)
         model.opt.iterations, model.opt.ls_iterations = its, ls
-        mapping = suite.walker_mapping(walking["kp"], walking["kd"])
+        mapping = suite.walker_mapping(kp, kd)
         try:
             robot = make_robot(model, mapping, impl=impl)
         except ValueError as err:  # Warp absent

@@ -225,14 +225,19 @@ def test_the_shared_gait_problem_runs_through_the_public_training_api():
 
 
 @pytest.mark.parametrize(
-    "value, says",
-    [("10", "expected ITERATIONS/LS_ITERATIONS"), ("0/4", "must be >= 1")],
+    "argv, says",
+    [
+        (["--solvers", "10"], "expected ITERATIONS/LS_ITERATIONS"),
+        (["--solvers", "0/4"], "must be >= 1"),
+        (["--record", "no-such.json"], "--record no-such.json: not a"),
+        (["--model", "no-such.xml"], "--model: "),
+    ],
 )
-def test_the_walker_throughput_benchmark_refuses_a_bad_solver_setting(
-    value, says, capsys
+def test_the_walker_throughput_benchmark_refuses_a_bad_input_in_one_line(
+    argv, says, capsys
 ):
     with pytest.raises(SystemExit) as stop:
-        load("bench_walker_mjx").main(["--solvers", value, "--out", "unused"])
+        load("bench_walker_mjx").main([*argv, "--out", "unused"])
     err = capsys.readouterr().err
     assert stop.value.code == 2 and says in err and "Traceback" not in err
 
