@@ -42,9 +42,9 @@ from onn_jax.fitness import harmonic_fit
 from onn_jax.gaits import RECORDINGS, Trajectory, recorded_walk, resample
 from onn_jax.gaits.period import estimate_period
 from onn_jax.gaits.synthetic import gait_like
+from onn_jax.network import joints_to_params
 from onn_jax.training import (
     TrainConfig,
-    assemble_params,
     frequency_bands,
     harmonic_start,
     joint_bounds,
@@ -192,7 +192,7 @@ def main(argv=None) -> None:
         )
         box = tuple(tuple(map(float, b)) for b in flat_box(spec, bounds))
         start = harmonic_start(spec, t, y, period, bounds)
-        first = tuple(map(float, oj.ravel_params(assemble_params(spec, start))))
+        first = tuple(map(float, oj.ravel_params(joints_to_params(spec, start))))
         t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
 
         @jax.jit

@@ -49,10 +49,6 @@ from onn_jax.pso import (
     Bounds,
     PSOHyperparams,
     SwarmState,
-    swarm_init,
-    swarm_move,
-    swarm_step,
-    swarm_tell,
 )
 from onn_jax.training import (
     CheckpointError,
@@ -105,10 +101,6 @@ __all__ = [
     "psi",
     "ravel_params",
     "simulate",
-    "swarm_init",
-    "swarm_move",
-    "swarm_step",
-    "swarm_tell",
     "sweep",
     "time_grid",
     "train",

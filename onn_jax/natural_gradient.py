@@ -61,7 +61,6 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from onn_jax.deprecation import moved
 from onn_jax.dynamics import time_grid
 from onn_jax.linalg import matmul as _mm
 from onn_jax.linalg import psd_solve
@@ -557,13 +556,3 @@ def network_natural_gradient(
         float(sigma),
         check_damping(damping),
     )
-
-
-# These moved in 0.2.
-_MOVED = {
-    "AscentResult": "onn_jax.ascent",
-    "natural_gradient_ascent": "onn_jax.ascent",
-    "natural_gradient_preconditioner": "onn_jax.ascent",
-    "psd_solve_entries": "onn_jax.linalg",
-}
-__getattr__ = moved(__name__, _MOVED)

@@ -60,7 +60,6 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from onn_jax.deprecation import moved
 from onn_jax.neuron import o_function
 from onn_jax.spec import BIPED_JOINTS, MIN_FREQ, NetworkSpec
 
@@ -437,18 +436,3 @@ def joints_to_params(spec: NetworkSpec, z: Array) -> ONNParams:
         bias=z[:, lay.bias],
         d=d.reshape(spec.num_edges),
     )
-
-
-# The simulation moved to onn_jax.dynamics in 0.2.
-_MOVED = {
-    name: "onn_jax.dynamics"
-    for name in (
-        "network_init",
-        "network_phase",
-        "network_output",
-        "network_step",
-        "simulate",
-        "time_grid",
-    )
-}
-__getattr__ = moved(__name__, _MOVED)

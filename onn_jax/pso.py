@@ -33,7 +33,6 @@ over seeds and settings; the key comes first and is split by the caller.
 
 from __future__ import annotations
 
-import warnings
 from typing import NamedTuple
 
 import jax
@@ -233,51 +232,3 @@ def frozen(hp: PSOHyperparams, mask: Array) -> PSOHyperparams:
     """``hp`` with the dimensions where ``mask (d,)`` is 0 held still (``v_max`` 0
     there)."""
     return hp._replace(v_max=hp.v_max * mask)
-
-
-# -- the 0.1 names, kept for a release (CHANGELOG)
-
-
-def _deprecated(old: str, new: str) -> None:
-    warnings.warn(
-        f"onn_jax.pso.{old} is deprecated: use {new}", DeprecationWarning, stacklevel=3
-    )
-
-
-def swarm_init(
-    key: Array, num_particles: int, bounds: Bounds, fitness_fn, mask=None
-) -> SwarmState:
-    """Deprecated: ``init(p, fitness_fn(p))`` with ``p = draw(key, S, bounds)``, and
-    velocities uniform in ``+-0.1 (upper - lower)`` (zero where ``mask`` is 0)."""
-    _deprecated("swarm_init", "init(positions, fitness) with draw(key, S, bounds)")
-    k1, k2 = jax.random.split(key)
-    position = draw(k1, num_particles, bounds)
-    span = bounds.upper - bounds.lower
-    velocity = 0.1 * span * jax.random.uniform(k2, position.shape, minval=-1.0)
-    if mask is not None:
-        velocity = velocity * mask
-    return init(position, fitness_fn(position))._replace(velocity=velocity)
-
-
-def swarm_move(key, state, hp, bounds, ng_fn=None, mask=None):
-    """Deprecated: :func:`ask`, returning ``(positions, velocities)``."""
-    _deprecated("swarm_move", "ask(key, state, hp, bounds, direction)")
-    hp = hp if mask is None else frozen(hp, mask)
-    direction = None if ng_fn is None else ng_fn(state.position)
-    position, moved = ask(key, state, hp, bounds, direction)
-    return position, moved.velocity
-
-
-def swarm_tell(state, position, velocity, fitness) -> SwarmState:
-    """Deprecated: :func:`tell` (the velocities ride in the state from :func:`ask`)."""
-    _deprecated("swarm_tell", "tell(state, positions, fitness)")
-    return tell(state._replace(velocity=velocity), position, fitness)
-
-
-def swarm_step(key, state, hp, bounds, fitness_fn, ng_fn=None, mask=None):
-    """Deprecated: :func:`ask` then :func:`tell`."""
-    _deprecated("swarm_step", "ask then tell")
-    hp = hp if mask is None else frozen(hp, mask)
-    direction = None if ng_fn is None else ng_fn(state.position)
-    position, moved = ask(key, state, hp, bounds, direction)
-    return tell(moved, position, fitness_fn(position))

@@ -14,6 +14,7 @@ from onn_jax.fitness import (
     overall_rmse,
     simulate_fitness,
 )
+from onn_jax.network import joints_to_params
 
 from numerics import output_tolerance, rmse_tolerance
 
@@ -96,7 +97,7 @@ def test_training_swarm_fitness_equals_the_assembled_networks_rmse(
     positions = jnp.concatenate([neurons, bias, d], -1)
     has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
     t = oj.time_grid(spec, 300)
-    params = jax.vmap(lambda p: tr.assemble_params(spec, p), in_axes=1)(positions)
+    params = jax.vmap(lambda p: joints_to_params(spec, p), in_axes=1)(positions)
     y = oj.closed_form(spec, jax.tree.map(lambda x: x[2], params), t) + 0.03
     problem = tr.Problem(None, t, y, has_edge, None, None, None)
     got = tr.swarm_fitness(spec, tr.TrainConfig().settings(), problem, positions)

@@ -82,27 +82,6 @@ def test_no_module_imports_another_modules_private_names(path):
     assert not uses, f"{path}: " + "; ".join(f"line {n}: {u}" for n, u in uses)
 
 
-@pytest.mark.parametrize(
-    "module, name, home",
-    [
-        ("onn_jax.network", "simulate", "onn_jax.dynamics"),
-        ("onn_jax.network", "network_step", "onn_jax.dynamics"),
-        ("onn_jax.natural_gradient", "natural_gradient_ascent", "onn_jax.ascent"),
-        ("onn_jax.natural_gradient", "psd_solve_entries", "onn_jax.linalg"),
-        ("onn_jax.experiments.compare", "write_outputs", "onn_jax.experiments.table"),
-    ],
-)
-def test_moved_names_still_resolve_with_a_warning(module, name, home):
-    import importlib
-
-    old = importlib.import_module(module)
-    with pytest.warns(DeprecationWarning, match=f"moved to {home}.{name}"):
-        found = getattr(old, name)
-    assert found is getattr(importlib.import_module(home), name)
-    with pytest.raises(AttributeError, match="no attribute"):
-        old.no_such_name  # noqa: B018 - the lookup is the test
-
-
 # A module a reader can hold at once: none of the library's is longer.
 MAX_LINES = 600
 

@@ -1,5 +1,5 @@
-"""NG-PSO: convergence on test functions, presets, NaN handling, bounds, and the
-ask/tell strategy against the 0.1 swarm step it replaced."""
+"""NG-PSO: convergence on test functions, presets, NaN handling, bounds, and one
+ask/tell step against Eq. 8-9 and Algorithm 1's bookkeeping written out in NumPy."""
 
 import jax
 import jax.numpy as jnp
@@ -16,8 +16,6 @@ from onn_jax.pso import (
     poli_stable,
     pso_coefficients,
 )
-
-import pso_reference
 
 
 def start(key, particles, bounds, fitness):
@@ -194,54 +192,67 @@ def test_bad_bounds_raise():
         Bounds.box([0.0, 1.0], [1.0])
 
 
-def reference_run(fitness, bounds, hp, iterations, key, particles, ng_fn, mask):
-    """The 0.1 swarm step from the same start as :func:`run` (velocities at rest)."""
-    k_init, k_run = jax.random.split(jax.random.key(key))
-    positions = pso.draw(k_init, particles, bounds)
-    state = pso_reference.swarm_from_positions(
-        positions, jnp.zeros_like(positions), fitness
+def numpy_step(state, r1, r2, hp, lower, upper, direction, fitness):
+    """Eq. 8-9, the clamp, reflection at the walls and Algorithm 1's bookkeeping, in
+    float64 NumPy from the same ``r1, r2``."""
+    p, v = np.asarray(state.position, np.float64), np.asarray(state.velocity)
+    pbest, gbest = np.asarray(state.pbest, np.float64), np.asarray(state.gbest)
+    v = (
+        hp.inertia * v
+        + hp.c1 * r1 * (pbest - p)
+        + hp.c2 * r2 * (gbest - p)
+        + hp.c3 * direction
     )
+    limit = np.asarray(hp.v_max) * (upper - lower)
+    v = np.clip(v, -limit, limit)
+    new = p + v
+    below, above = new < lower, new > upper
+    new = np.where(below, 2 * lower - new, np.where(above, 2 * upper - new, new))
+    v = np.where(below | above, -v, v)
+    f = fitness(new)
+    better = f < np.asarray(state.pbest_fitness)
+    pbest = np.where(better[:, None], new, pbest)
+    pbest_f = np.where(better, f, np.asarray(state.pbest_fitness))
+    return new, v, pbest, pbest_f, pbest[np.argmin(pbest_f)], pbest_f.min()
 
-    @jax.jit
-    def loop(state, keys):
-        def body(s, k):
-            s = pso_reference.swarm_step(k, s, hp, bounds, fitness, ng_fn, mask)
-            return s, s.gbest_fitness
 
-        return jax.lax.scan(body, state, keys)
-
-    return loop(state, jax.random.split(k_run, iterations))
-
-
-@pytest.mark.parametrize("mode", [CLIP, REFLECT, PERIODIC])
 @pytest.mark.parametrize("with_mask", [False, True])
-@pytest.mark.parametrize("with_direction", [False, True])
-def test_ask_tell_reproduce_the_old_swarm_step(mode, with_mask, with_direction):
-    # The same keys, the same arithmetic: bit for bit, over iterations that hit the
-    # walls (v_max 0.9, optimum outside the box) with frozen dimensions and an NG term.
-    box = Bounds.box(np.full(5, -1.0), np.full(5, 1.0), mode)
-    mask = jnp.array([1.0, 0.0, 1.0, 1.0, 0.0]) if with_mask else None
-    ng_fn = (lambda p: 2.0 - p) if with_direction else None
-    hp = PSOHyperparams(v_max=0.9, c3=0.3)
+def test_one_ask_tell_step_is_eq_8_9_and_algorithm_1(with_mask):
+    # Velocities large enough to reach the walls (reflected, one fold), a frozen
+    # dimension and an NG term: each coordinate is a handful of float32 operations on
+    # values of order 1, so float32 agrees with float64 to a few ulps of 4.
+    box = Bounds.box(np.full(5, -1.0), np.full(5, 1.0), REFLECT)
+    mask = np.array([1.0, 0.0, 1.0, 1.0, 0.0]) if with_mask else np.ones(5)
+    hp = pso.frozen(PSOHyperparams(v_max=0.4, c3=0.3), jnp.asarray(mask))
+    target = np.array([3.0, 0.2, -0.4, 0.9, -3.0])
 
-    def far_away(p):
-        return jnp.sum((p - jnp.array([3.0, 0.2, -0.4, 0.9, -3.0])) ** 2, axis=-1)
+    def fitness(p):
+        return ((p - target) ** 2).sum(-1)
 
-    args = (far_away, box, hp, 40, 5, 12, ng_fn, mask)
-    new, new_hist = run(*args)
-    old, old_hist = reference_run(*args)
-    np.testing.assert_array_equal(new_hist, old_hist)
-    for name in pso.SwarmState._fields:
-        np.testing.assert_array_equal(getattr(new, name), getattr(old, name), name)
-    assert float(new_hist[-1]) < float(far_away(new.position).max())  # it moved
-
-
-def test_deprecated_names_warn_and_still_step():
-    hp = PSOHyperparams()
-    with pytest.warns(DeprecationWarning, match="swarm_init"):
-        state = pso.swarm_init(jax.random.key(0), 8, BOX5, sphere)
-    with pytest.warns(DeprecationWarning, match="swarm_step"):
-        stepped = pso.swarm_step(jax.random.key(1), state, hp, BOX5, sphere)
-    old = pso_reference.swarm_step(jax.random.key(1), state, hp, BOX5, sphere)
-    for name in pso.SwarmState._fields:
-        np.testing.assert_array_equal(getattr(stepped, name), getattr(old, name), name)
+    k1, k2, k3 = jax.random.split(jax.random.key(7), 3)
+    state = start(k1, 12, box, lambda p: jnp.sum((p - target) ** 2, axis=-1))
+    state = state._replace(velocity=jax.random.uniform(k2, (12, 5), minval=-0.8))
+    direction = 2.0 - state.position
+    positions, moved = pso.ask(k3, state, hp, box, direction)
+    told = pso.tell(moved, positions, jnp.sum((positions - target) ** 2, axis=-1))
+    r1, r2 = (np.asarray(r, np.float64) for r in pso_coefficients(k3, (12, 5)))
+    want = numpy_step(
+        state, r1, r2, hp, -np.ones(5), np.ones(5), np.asarray(direction), fitness
+    )
+    got = (told.position, told.velocity, told.pbest, told.pbest_fitness)
+    got += (told.gbest, told.gbest_fitness)
+    eps = 4 * 16 * np.finfo(np.float32).eps
+    for name, g, w in zip(
+        ("position", "velocity", "pbest", "pbest_fitness", "gbest", "gbest_fitness"),
+        got,
+        want,
+        strict=True,
+    ):
+        np.testing.assert_allclose(g, w, rtol=eps, atol=eps, err_msg=name)
+    assert np.all(np.abs(np.asarray(told.position)) <= 1.0)
+    frozen_dims = mask == 0
+    np.testing.assert_array_equal(
+        np.asarray(told.position)[:, frozen_dims],
+        np.asarray(state.position)[:, frozen_dims],
+    )
+    assert int(told.iteration) == 1

@@ -13,6 +13,7 @@ from onn_jax.gaits import recorded_walk, resample
 from onn_jax.gaits.period import estimate_period
 from onn_jax.gaits.recorded import source_of
 from onn_jax.gaits.synthetic import gait_like
+from onn_jax.network import joints_to_params
 from onn_jax.training import (
     TrainConfig,
     frequency_bands,
@@ -77,7 +78,7 @@ def test_zero_iterations_return_the_start_or_better():
     seeded = train(jax.random.key(0), spec, t, y, none, period=period)
     bands = frequency_bands(spec, none, t, y, period)
     start = harmonic_start(spec, t, y, period, joint_bounds(spec, y, bands))
-    params = oj.training.assemble_params(spec, start)
+    params = joints_to_params(spec, start)
     own = np.sqrt(np.mean((np.asarray(oj.closed_form(spec, params, t)) - y) ** 2))
     assert seeded.rmse <= own * (1 + len(t) * 2**-24)
     _, opt = harmonic_fit(t, y, period, 3)

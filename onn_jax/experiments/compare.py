@@ -61,7 +61,6 @@ import numpy as np
 from onn_jax.baselines.cds_ods import CDSODSConfig, cds_ods_init, cds_ods_learn
 from onn_jax.baselines.online import PeriodicTable, periodic_table, teach
 from onn_jax.baselines.pcpg import PCPGConfig, pcpg_init, pcpg_learn
-from onn_jax.deprecation import moved
 
 METHODS = (
     "onn_ngpso",
@@ -452,12 +451,3 @@ def compare(
             if progress is not None:
                 progress(method, s, run)
     return Comparison(runs, batch, config)
-
-
-# Table II's criteria and files live in onn_jax.experiments.table.
-__getattr__ = moved(
-    __name__,
-    {name: "onn_jax.experiments.table"
-     for name in ("criteria", "summary", "harmonic_reach", "markdown_table",
-                  "write_outputs")},
-)  # fmt: skip

@@ -36,7 +36,6 @@ from onn_jax.sim.inputs import FeedbackGains, Push, Start
 from onn_jax.sim.model import BipedConfig, biped_mapping, biped_model, biped_xml
 from onn_jax.sim.robot import MappingError, Robot, RobotMap, make_robot, robot_map
 from onn_jax.sim.rollout import (
-    Biped,
     RolloutConfig,
     WalkMetrics,
     make_biped,
@@ -44,7 +43,6 @@ from onn_jax.sim.rollout import (
 )
 
 __all__ = [
-    "Biped",
     "BipedConfig",
     "FeedbackGains",
     "MappingError",

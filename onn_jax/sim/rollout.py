@@ -101,9 +101,6 @@ class RolloutConfig:
     w_cot: float = 0.01
 
 
-Biped = Robot  # the biped is a robot like any other (its mapping: biped_mapping)
-
-
 def make_biped(
     initial_joints, config: RolloutConfig = RolloutConfig(), impl: str = "jax"
 ) -> Robot:

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from onn_jax.memory import compile_checked
-from onn_jax.network import NetworkSpec, ONNParams, joints_to_params
+from onn_jax.network import NetworkSpec, ONNParams
 from onn_jax.pso import Bounds, PSOHyperparams
 from onn_jax.training.checkpoint import (
     CheckpointError,
@@ -77,7 +77,6 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "ablation",
-    "assemble_params",
     "chunk",
     "final_fit",
     "fingerprint",
@@ -103,8 +102,6 @@ __all__ = [
     "train",
     "validate_inputs",
 ]
-
-assemble_params = joints_to_params  # the 0.1 name
 
 
 class TrainResult(NamedTuple):
