@@ -12,7 +12,21 @@ import jax.numpy as jnp
 import numpy as np
 
 import onn_jax as oj
-from onn_jax import training as tr
+from onn_jax._src.network import closed_form_tj
+from onn_jax._src.pso import Bounds
+from onn_jax._src.training.config import TrainConfig, loop_hyperparams
+from onn_jax._src.training.problem import (
+    Problem,
+    frequency_bands,
+    joint_bounds,
+    stage_mask,
+)
+from onn_jax._src.training.step import (
+    init_swarms,
+    iteration,
+    iteration_keys,
+    swarm_fitness,
+)
 from onn_jax.gaits import nao_walk, steady_cycles
 
 TARGET = 0.05  # rad: the time-to-target runs stop at this overall RMSE
@@ -27,7 +41,7 @@ def run_to_target_config(
     box (``init="random"``), as the peers' do."""
     # Joint targets at TARGET are a sufficient condition: the overall RMSE is their
     # quadratic mean.
-    return tr.TrainConfig(
+    return TrainConfig(
         num_particles=size,
         stages=(("bias", 10), ("neurons", max_iters)),
         target_rmse=TARGET,
@@ -44,17 +58,17 @@ def run_to_target_config(
 def _generations(spec, settings, length, key, states, hp, problem):
     """``length`` iterations of :func:`onn_jax.training.iteration` under the problem's
     first mask, in a scan; the per-joint best RMSE after each ``(length, J)``."""
-    keys = tr.iteration_keys(spec.num_joints, jax.random.split(key, length))
+    keys = iteration_keys(spec.num_joints, jax.random.split(key, length))
 
     def body(s, k):
-        s = tr.iteration(spec, settings, hp, problem, problem.masks[0], s, k)
+        s = iteration(spec, settings, hp, problem, problem.masks[0], s, k)
         return s, s.gbest_fitness
 
     return jax.lax.scan(body, states, keys)
 
 
 _init = jax.jit(
-    lambda spec, settings, key, problem: tr.init_swarms(key, spec, settings, problem),
+    lambda spec, settings, key, problem: init_swarms(key, spec, settings, problem),
     static_argnums=(0, 1),
 )
 
@@ -67,16 +81,16 @@ class GaitProblem(NamedTuple):
     spec: oj.NetworkSpec
     t: jax.Array
     y: jax.Array
-    bounds: tr.Bounds
+    bounds: Bounds
     has_edge: jax.Array
     mask: jax.Array
     period: float
 
     @property
-    def problem(self) -> tr.Problem:
+    def problem(self) -> Problem:
         """As :class:`onn_jax.training.Problem`: every coordinate free, uniform
         starts (no harmonic start, as the peers get none)."""
-        return tr.Problem(
+        return Problem(
             self.bounds, self.t, self.y, self.has_edge,
             jnp.full(self.bounds.lower.shape, jnp.nan), self.mask[None],
             jnp.zeros(1, jnp.int32),
@@ -88,7 +102,7 @@ class GaitProblem(NamedTuple):
     def fitness(self, config, positions):
         """``train``'s swarm fitness ``(J, S)`` of ``positions (J, S, 3 N + 2)``."""
         settings = self.settings(config, positions.shape[1])
-        return tr.swarm_fitness(self.spec, settings, self.problem, positions)
+        return swarm_fitness(self.spec, settings, self.problem, positions)
 
     def init(self, config, size, key):
         """A swarm of ``size`` particles a joint, all drawn uniformly and scored."""
@@ -97,7 +111,7 @@ class GaitProblem(NamedTuple):
     def chunk(self, config, length, key, states, hp=None):
         """``length`` generations of ``train``'s iteration (``hp`` as there)."""
         settings = self.settings(config, states.position.shape[1])
-        hp = tr.loop_hyperparams(config, hp)
+        hp = loop_hyperparams(config, hp)
         return _generations(self.spec, settings, length, key, states, hp, self.problem)
 
 
@@ -106,14 +120,14 @@ def gait_problem(cycles: int) -> GaitProblem:
     gait = nao_walk(num_cycles=cycles + 2)  # steady cycles between the transients
     t, y = (np.asarray(a, np.float64) for a in steady_cycles(gait, cycles))
     spec = oj.NetworkSpec.biped()
-    bands = tr.frequency_bands(spec, tr.TrainConfig(), t, y, gait.period)
+    bands = frequency_bands(spec, TrainConfig(), t, y, gait.period)
     return GaitProblem(
         spec,
         jnp.asarray(t, jnp.float32),
         jnp.asarray(y, jnp.float32),
-        tr.joint_bounds(spec, y, bands),
+        joint_bounds(spec, y, bands),
         jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32),
-        jnp.asarray(tr.stage_mask(spec, "all")),
+        jnp.asarray(stage_mask(spec, "all")),
         gait.period,
     )
 
@@ -145,7 +159,7 @@ def _evosax_setup(spec, t, y, box, size, first=None, clip=False):
         if clip:
             pop = jnp.clip(pop, lower, upper)
         out = jax.vmap(
-            lambda th: oj.network.closed_form_tj(spec, oj.unravel_params(spec, th), t32)
+            lambda th: closed_form_tj(spec, oj.unravel_params(spec, th), t32)
         )(pop)
         return jnp.sqrt(jnp.mean((out - y32) ** 2, axis=(1, 2)))
 

@@ -15,7 +15,7 @@ import time
 
 import jax
 
-from onn_jax import backend
+from onn_jax._src import backend
 
 
 def environment() -> dict:

@@ -2,7 +2,7 @@
 mean over T as one reduction (``whole``) and in blocks (``blocked``).
 
 Off the CPU :func:`onn_jax.fitness.closed_form_fitness` and training's swarm fitness
-(``training.swarm_fitness``) lay out the outputs ``(T, J, P)`` and take the mean of the
+(``swarm_fitness``) lay out the outputs ``(T, J, P)`` and take the mean of the
 squared error over T. On an H200, XLA compiled that one reduction at 65536 particles in
 0.83 s for 250 steps and not within two minutes for 1000; the library now sums it
 :data:`onn_jax.fitness.TIME_BLOCK` steps a kernel (:func:`onn_jax.fitness.
@@ -45,15 +45,19 @@ def run_case(kernel: str, variant: str, particles: int, steps: int) -> dict:
     from _timing import time_jitted
 
     import onn_jax as oj
-    from onn_jax import fitness, training
+    from onn_jax._src import fitness
+    from onn_jax._src.training import step
+    from onn_jax._src.training.config import TrainConfig
+    from onn_jax._src.training.problem import Problem
+    from onn_jax._src.training.step import swarm_fitness
 
     if variant == "whole":  # one reduction over T, however long
         fitness.time_blocked_mean_square = functools.partial(
             fitness.time_blocked_mean_square, block=steps
         )
-        training.time_blocked_mean_square = fitness.time_blocked_mean_square
+        step.time_blocked_mean_square = fitness.time_blocked_mean_square
     spec = oj.NetworkSpec.biped()
-    t = oj.time_grid(spec, steps)
+    t = oj.network.time_grid(spec, steps)
     y = oj.closed_form(spec, oj.init_params(jax.random.key(1), spec), t)
     params = oj.init_params(jax.random.key(0), spec, (particles,))
     if kernel == "fitness":
@@ -64,11 +68,11 @@ def run_case(kernel: str, variant: str, particles: int, steps: int) -> dict:
         arg = params
     else:
         has_edge = jnp.asarray([float(e >= 0) for e in spec.incoming_edge()])
-        settings = training.TrainConfig(num_particles=particles).settings()
-        problem = training.Problem(None, t, y, has_edge, None, None, None)
+        settings = TrainConfig(num_particles=particles).settings()
+        problem = Problem(None, t, y, has_edge, None, None, None)
 
         def fn(p):
-            return training.swarm_fitness(spec, settings, problem, p)
+            return swarm_fitness(spec, settings, problem, p)
 
         b = 3 * spec.neurons_per_joint + 2
         arg = jax.random.uniform(jax.random.key(2), (spec.num_joints, particles, b))

@@ -25,9 +25,14 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
 import onn_jax as oj
-from onn_jax.sim import BipedConfig, RolloutConfig, make_biped, rollout
-from onn_jax.sim.cpu import rollout_cpu
-from onn_jax.sim.walker import walker_params
+from onn_jax.sim import (
+    BipedConfig,
+    RolloutConfig,
+    make_biped,
+    rollout,
+    rollout_cpu,
+    walker_params,
+)
 
 
 def main(argv=None) -> None:

@@ -185,8 +185,7 @@ class Workloads:
         from jax.sharding import PartitionSpec as P
 
         import onn_jax as oj
-        from onn_jax.sim import RolloutConfig, make_biped, rollout
-        from onn_jax.sim.walker import walker_params
+        from onn_jax.sim import RolloutConfig, make_biped, rollout, walker_params
 
         spec, steps, config = self.problem.spec, self.args.steps, RolloutConfig()
         if self._walker is None:

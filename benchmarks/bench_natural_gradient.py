@@ -55,7 +55,7 @@ def main(argv=None) -> None:
     max_size = {k: int(v) for k, v in (item.split("=") for item in args.max_size)}
 
     spec = oj.NetworkSpec.biped()
-    t = oj.time_grid(spec, args.steps)
+    t = oj.network.time_grid(spec, args.steps)
     target = oj.closed_form(spec, oj.init_params(jax.random.key(1), spec), t)
     d = spec.num_params
 
@@ -65,7 +65,7 @@ def main(argv=None) -> None:
     bs = args.batch_size
     kernels = {
         "fitness": lambda th: jnp.sqrt(jnp.mean((mean(th) - target) ** 2, (-2, -1))),
-        "exact_structured": lambda th: oj.network_natural_gradient(
+        "exact_structured": lambda th: oj.natural_gradient.network_natural_gradient(
             spec, th, target, SIGMA, DAMPING, t=t, batch_size=bs
         ),
         "exact_dense": lambda th: oj.exact_natural_gradient(

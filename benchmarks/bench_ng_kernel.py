@@ -32,9 +32,10 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _problem import gait_problem
 from _timing import time_jitted, write_result
 
-from onn_jax import natural_gradient as ng
-from onn_jax import training as tr
-from onn_jax.fused import joint_natural_gradient_fused
+from onn_jax._src import natural_gradient as ng
+from onn_jax._src.fused import joint_natural_gradient_fused
+from onn_jax._src.training.config import TrainConfig
+from onn_jax._src.training.problem import stage_mask
 
 JOINT = 3  # right hip pitch: an edge into it, so the d coordinate is live
 
@@ -55,7 +56,7 @@ def main(argv=None) -> None:
     if not args.interpret and jax.default_backend() != "gpu":
         parser.error("the kernel runs only on a GPU; pass --interpret elsewhere")
 
-    config = tr.TrainConfig()
+    config = TrainConfig()
     sigma, damping = config.sigma, config.damping
     rows = []
     for cycles in args.cycles:
@@ -68,7 +69,7 @@ def main(argv=None) -> None:
             name: (
                 problem.y[:, JOINT],
                 t,
-                jnp.asarray(tr.stage_mask(spec, name)[JOINT]),
+                jnp.asarray(stage_mask(spec, name)[JOINT]),
             )
             for name in args.stages
         }

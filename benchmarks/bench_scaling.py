@@ -38,11 +38,12 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import memory_bytes, time_jitted, write_result
 
 import onn_jax as oj
+from onn_jax._src.network import closed_form_tj
 from onn_jax.fitness import closed_form_fitness, overall_rmse, simulate_fitness
 
 
 def swarm_kernels(spec, steps):
-    t = oj.time_grid(spec, steps)
+    t = oj.network.time_grid(spec, steps)
     target = oj.closed_form(spec, oj.init_params(jax.random.key(1), spec), t)
 
     def fitness(p):
@@ -100,20 +101,22 @@ def ng_rows(neurons, steps, size, repeats):
     rows = []
     for n in neurons:
         spec = oj.NetworkSpec.biped(neurons_per_joint=n)
-        t = oj.time_grid(spec, steps)
+        t = oj.network.time_grid(spec, steps)
         y = oj.closed_form(spec, oj.init_params(jax.random.key(1), spec), t)
         theta = oj.ravel_params(oj.init_params(jax.random.key(0), spec, (size,)))
         d = spec.num_params
 
         def mean(th, spec=spec, t=t):
-            return oj.network.closed_form_tj(spec, oj.unravel_params(spec, th), t)
+            return closed_form_tj(spec, oj.unravel_params(spec, th), t)
 
         kernels = {
             "ng_dense": lambda th, mean=mean, y=y: oj.exact_natural_gradient(
                 mean, th, y, 0.1, 1e-4, batch_size=min(size, 64)
             ),
-            "ng_structured": lambda th, spec=spec, y=y: oj.network_natural_gradient(
-                spec, th, y, 0.1, 1e-4, batch_size=min(size, 64)
+            "ng_structured": lambda th, spec=spec, y=y: (
+                oj.natural_gradient.network_natural_gradient(
+                    spec, th, y, 0.1, 1e-4, batch_size=min(size, 64)
+                )
             ),
         }
         for name, fn in kernels.items():

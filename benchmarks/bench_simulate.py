@@ -47,7 +47,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
 
     spec = oj.NetworkSpec.biped()
-    t = oj.time_grid(spec, args.steps)
+    t = oj.network.time_grid(spec, args.steps)
     target = oj.closed_form(spec, oj.init_params(jax.random.key(1), spec), t)
 
     def sim_full(p):
@@ -78,7 +78,7 @@ def main(argv=None) -> None:
         "fitness": fitness,
     }
     if jax.default_backend() == "gpu":  # interpreted elsewhere: a check, not a speed
-        from onn_jax.fused import simulate_fitness_fused
+        from onn_jax._src.fused import simulate_fitness_fused
 
         for block in (128, 256):
             kernels[f"simulate_fitness_pallas_b{block}"] = lambda p, block=block: (

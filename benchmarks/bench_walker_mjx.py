@@ -39,11 +39,8 @@ import mujoco
 sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
-from onn_jax.sim import suite
-from onn_jax.sim.cpu import rollout_cpu
-from onn_jax.sim.robot import make_robot
-from onn_jax.sim.rollout import rollout
-from onn_jax.sim.walker import load_controller
+from onn_jax._src.sim import suite
+from onn_jax.sim import load_controller, make_robot, rollout, rollout_cpu
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 

@@ -44,11 +44,16 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import environment, write_result
 
 import onn_jax as oj
+from onn_jax._src.sim import suite
 from onn_jax.gaits import teaching_signal
-from onn_jax.sim import suite
-from onn_jax.sim.learn import WalkTrainConfig, train_walking
-from onn_jax.sim.robot import make_robot
-from onn_jax.sim.walker import load_controller, save_controller, walking_gait
+from onn_jax.sim import (
+    WalkTrainConfig,
+    load_controller,
+    make_robot,
+    save_controller,
+    train_walking,
+    walking_gait,
+)
 
 
 def main(argv=None) -> None:

@@ -30,9 +30,14 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
 import onn_jax as oj
-from onn_jax.sim import Push, make_biped, rollout
-from onn_jax.sim.cpu import rollout_cpu
-from onn_jax.sim.walker import load_controller, walker_params
+from onn_jax.sim import (
+    Push,
+    load_controller,
+    make_biped,
+    rollout,
+    rollout_cpu,
+    walker_params,
+)
 
 
 def main(argv=None) -> None:
@@ -112,7 +117,7 @@ def main(argv=None) -> None:
     path = write_result(
         "walker",
         {
-            "controller": args.params or "onn_jax/sim/data/walker.npz",
+            "controller": args.params or "onn_jax/_src/sim/data/walker.npz",
             "backend_engine": args.backend,
             "seed": args.seed,
             "largest_push_90": largest if args.largest else None,

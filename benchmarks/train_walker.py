@@ -31,11 +31,13 @@ from _timing import environment
 
 import onn_jax as oj
 from onn_jax.gaits import steady_cycles
-from onn_jax.sim import RolloutConfig, make_biped
-from onn_jax.sim.learn import WalkTrainConfig, train_walking
-from onn_jax.sim.walker import (
+from onn_jax.sim import (
+    RolloutConfig,
+    WalkTrainConfig,
     load_controller,
+    make_biped,
     save_controller,
+    train_walking,
     walker_params,
     walking_gait,
 )
@@ -117,7 +119,7 @@ def main(argv=None) -> None:
     )
     os.makedirs(args.out, exist_ok=True)
     info = {
-        "started_from": args.params or "onn_jax/sim/data/walker.npz",
+        "started_from": args.params or "onn_jax/_src/sim/data/walker.npz",
         "seed": args.seed,
         "score": res.score,
         "iterations_run": len(res.history),

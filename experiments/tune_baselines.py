@@ -17,10 +17,8 @@ import os
 
 import jax
 
-from onn_jax.baselines.cds_ods import CDSODSConfig
-from onn_jax.baselines.pcpg import PCPGConfig
-from onn_jax.experiments.compare import CompareConfig, compare
-from onn_jax.experiments.table import summary
+from onn_jax.baselines import CDSODSConfig, PCPGConfig
+from onn_jax.experiments import CompareConfig, compare, summary
 from onn_jax.gaits import pattern_suite
 
 CRITERIA = (

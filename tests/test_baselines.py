@@ -4,14 +4,14 @@ import jax
 import numpy as np
 import pytest
 
-from onn_jax.baselines.cds_ods import (
+from onn_jax._src.baselines.cds_ods import (
     CDSODSConfig,
     cds_ods_init,
     cds_ods_learn,
     fundamental,
 )
-from onn_jax.baselines.online import periodic_table, rk4_step, teach
-from onn_jax.baselines.pcpg import PCPGConfig, pcpg_init, pcpg_learn
+from onn_jax._src.baselines.online import periodic_table, rk4_step, teach
+from onn_jax.baselines import PCPGConfig, pcpg_init, pcpg_learn
 
 
 def test_rk4_is_fourth_order():

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from onn_jax import cli
+from onn_jax._src import cli
 from onn_jax.figures import pulse_response
 
 
@@ -44,17 +44,27 @@ def test_fig2_pulse_responses_show_the_papers_phenomena():
     assert np.abs(pc.output[late] - pc.unperturbed[late]).max() > 0.3
 
 
-def test_the_progress_bar_ends_at_100_percent_when_a_stage_stops_early(capsys):
+def test_the_progress_bar_keeps_its_total_and_ends_at_100_percent(capsys):
     stages = (("bias", 20), ("neurons", 300), ("d", 20))
     bar = cli.TrainProgress(stages, quiet=False)
     bar.timer.cancel()  # no "compiling" line: the calls below are instant
     bar("bias", 20, 0.1)
     for k in range(1, 8):  # the neurons stage stalls after 140 of its 300
         bar("neurons", 20 + 20 * k, 0.05)
-    assert bar.bar.total == 340
-    bar("d", 180, 0.04)  # its unused 160 are given back
-    assert bar.bar.total == 180
-    bar("d", 180, 0.04)
-    assert (bar.bar.n, bar.bar.total) == (180, 180)
+    assert (bar.bar.n, bar.bar.total) == (160, 340)
+    bar("d", 170, 0.04)  # its unused 160 are passed over, then 10 of d's 20
+    assert (bar.bar.n, bar.bar.total) == (330, 340)
+    assert "170 iterations" in str(bar.bar.postfix)
+    bar.close(finished=True)  # d met the target: done
+    last = capsys.readouterr().err.replace("\r", "\n").splitlines()[-1]
+    assert "100%" in last and "340/340" in last
+
+
+def test_an_interrupted_progress_bar_stays_where_it_was(capsys):
+    bar = cli.TrainProgress((("bias", 20), ("neurons", 300)), quiet=False)
+    bar.timer.cancel()
+    bar("bias", 20, 0.1)
+    bar("neurons", 50, 0.05)
     bar.close()
-    assert "100%" in capsys.readouterr().err.replace("\r", "\n").splitlines()[-1]
+    last = capsys.readouterr().err.replace("\r", "\n").splitlines()[-1]
+    assert "50/320" in last

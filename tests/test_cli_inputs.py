@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from onn_jax import cli
+from onn_jax._src import cli
 
 
 def _csv(path, text):
@@ -212,7 +212,7 @@ def test_ctrl_c_during_the_compile_or_the_run_exits_130(tmp_path):
 
 
 def test_a_ctrl_c_that_python_dropped_stops_training_at_the_next_chunk():
-    from onn_jax.cli import console
+    from onn_jax._src.cli import console
 
     progress = console.TrainProgress([("bias", 5)], quiet=True)
     before = signal.getsignal(signal.SIGINT)
@@ -244,7 +244,7 @@ def test_a_dropped_ctrl_c_is_not_reported_and_other_dropped_errors_still_are(
 ):
     """Python's report of a dropped exception is a traceback on stderr: for a Ctrl-C
     that the command remembers there is none; any other still goes to the hook."""
-    from onn_jax.cli import console
+    from onn_jax._src.cli import console
 
     seen = []
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from onn_jax import cli
-from onn_jax.experiments.compare import METHODS, CompareConfig, LearnerRun, compare
-from onn_jax.experiments.table import criteria, summary
+from onn_jax._src.experiments.compare import METHODS, CompareConfig, LearnerRun, compare
+from onn_jax.experiments import criteria, summary
 from onn_jax.gaits import pattern_suite
 
 # One worker runs the whole module, so its module fixture is computed once.
@@ -115,8 +115,8 @@ def test_compare_cli_writes_the_table(tmp_path, capsys):
 
 
 def test_harmonic_reach_marks_patterns_beyond_three_harmonics():
-    from onn_jax.experiments.compare import pattern_batch
-    from onn_jax.experiments.table import harmonic_reach
+    from onn_jax._src.experiments.compare import pattern_batch
+    from onn_jax.experiments import harmonic_reach
     from onn_jax.gaits import Pattern
 
     t = np.arange(0, 2.0, 0.01)
@@ -133,7 +133,7 @@ def test_each_row_states_its_parameters_and_the_auto_row_its_size(result, patter
     the bias), 3 N for PCPG, 2 N + 1 + kernels for CDS-ODS; the auto-sized network
     has as many neurons as the patterns' harmonics need (the suite's random patterns
     have up to 4)."""
-    from onn_jax.experiments.compare import pattern_batch, sized_neurons
+    from onn_jax._src.experiments.compare import pattern_batch, sized_neurons
 
     rows = summary(result)
     n = TINY.num_oscillators

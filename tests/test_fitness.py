@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax import fitness
+from onn_jax._src import fitness
 from onn_jax.fitness import (
     closed_form_fitness,
     joint_rmse,
@@ -26,7 +26,7 @@ def test_swarm_fitness_equals_the_rmse_of_closed_form(backend, steps, monkeypatc
     monkeypatch.setattr(jax, "default_backend", lambda: backend)
     spec = oj.NetworkSpec.biped()
     params = oj.init_params(jax.random.key(0), spec, (5, 3))  # two batch axes
-    t = oj.time_grid(spec, steps)
+    t = oj.network.time_grid(spec, steps)
     y = oj.closed_form(spec, jax.tree.map(lambda x: x[0, 0], params), t) + 0.05
     fast = closed_form_fitness(spec, params, t, y)
     plain = joint_rmse(oj.closed_form(spec, params, t), y)
@@ -61,9 +61,9 @@ def test_training_joint_output_equals_the_closed_form():
     spec = oj.NetworkSpec.biped()
     params = oj.init_params(jax.random.key(1), spec)
     params = params._replace(d=jnp.linspace(0.3, 2.0, spec.num_edges))
-    t = oj.time_grid(spec, 200)
+    t = oj.network.time_grid(spec, 200)
     full = oj.closed_form(spec, params, t)
-    shifts = oj.phase_offsets(spec, params)[:, 0] - params.v2[:, 0]
+    shifts = oj.network.phase_offsets(spec, params)[:, 0] - params.v2[:, 0]
     for j in range(spec.num_joints):
         block = jnp.concatenate(
             [
@@ -71,7 +71,7 @@ def test_training_joint_output_equals_the_closed_form():
                 params.bias[j : j + 1],
             ]
         )
-        out = oj.joint_output(spec, block, t, shift=shifts[j])
+        out = oj.network.joint_output(spec, block, t, shift=shifts[j])
         np.testing.assert_allclose(out, full[:, j], atol=output_tolerance(params, 2.0))
 
 
@@ -81,7 +81,9 @@ def test_training_swarm_fitness_equals_the_assembled_networks_rmse(
 ):
     # Training scores per-joint positions (J, S, 3 N + 2), time minor on the CPU and
     # time major elsewhere; both are the RMSE of the assembled networks' Eq. 11.
-    from onn_jax import training as tr
+    from onn_jax._src.training.config import TrainConfig
+    from onn_jax._src.training.problem import Problem
+    from onn_jax._src.training.step import swarm_fitness
 
     monkeypatch.setattr(jax, "default_backend", lambda: backend)
     spec = oj.NetworkSpec.biped()
@@ -96,11 +98,11 @@ def test_training_swarm_fitness_equals_the_assembled_networks_rmse(
     d = jax.random.uniform(k[4], shape + (1,), minval=0.0, maxval=2.0)
     positions = jnp.concatenate([neurons, bias, d], -1)
     has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
-    t = oj.time_grid(spec, 300)
+    t = oj.network.time_grid(spec, 300)
     params = jax.vmap(lambda p: joints_to_params(spec, p), in_axes=1)(positions)
     y = oj.closed_form(spec, jax.tree.map(lambda x: x[2], params), t) + 0.03
-    problem = tr.Problem(None, t, y, has_edge, None, None, None)
-    got = tr.swarm_fitness(spec, tr.TrainConfig().settings(), problem, positions)
+    problem = Problem(None, t, y, has_edge, None, None, None)
+    got = swarm_fitness(spec, TrainConfig().settings(), problem, positions)
     want = closed_form_fitness(spec, params, t, y).T  # (J, S)
     assert got.shape == (spec.num_joints, size)
     rtol, atol = rmse_tolerance(params, 300, float(t[-1]))
@@ -113,13 +115,13 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
     params = oj.init_params(jax.random.key(2), spec, (4, 2))
     steps = 300
     y = oj.closed_form(
-        spec, jax.tree.map(lambda x: x[0, 0], params), oj.time_grid(spec, steps)
+        spec, jax.tree.map(lambda x: x[0, 0], params), oj.network.time_grid(spec, steps)
     )
     # Inputs shared by the batch, and per network on one field, so coupling and
     # perturbations both enter the scan.
     pa = 0.3 * jax.random.normal(jax.random.key(3), (steps, 6, 3))
     pc = 0.1 * jax.random.normal(jax.random.key(4), (4, 2, steps, 6, 3))
-    inputs = oj.NeuronInputs(pa=pa, pc=pc)
+    inputs = oj.network.NeuronInputs(pa=pa, pc=pc)
     summed = simulate_fitness(spec, params, y, inputs)
     stored = joint_rmse(oj.simulate(spec, params, steps, inputs), y)
     assert summed.shape == (4, 2, spec.num_joints)
@@ -130,7 +132,7 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
     free = simulate_fitness(spec, params, y)
     np.testing.assert_allclose(
         free,
-        closed_form_fitness(spec, params, oj.time_grid(spec, steps), y),
+        closed_form_fitness(spec, params, oj.network.time_grid(spec, steps), y),
         rtol=1e-3,
         atol=1e-5,
     )
@@ -143,13 +145,13 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
 @pytest.mark.parametrize("preset", ["biped", "biped_master"])
 def test_fused_pallas_fitness_equals_the_scan_in_interpret_mode(preset):
     """The Pallas kernel (interpreted on the CPU) against the XLA scan: same sums."""
-    from onn_jax.fused import simulate_fitness_fused
+    from onn_jax._src.fused import simulate_fitness_fused
 
     spec = getattr(oj.NetworkSpec, preset)()
     params = oj.init_params(jax.random.key(5), spec, (3, 5))  # 15: padded to 16
     steps = 40
     y = oj.closed_form(
-        spec, jax.tree.map(lambda x: x[0, 0], params), oj.time_grid(spec, steps)
+        spec, jax.tree.map(lambda x: x[0, 0], params), oj.network.time_grid(spec, steps)
     )
     y = y + 0.05 * jnp.sin(jnp.arange(steps))[:, None]
     fused = simulate_fitness_fused(spec, params, y, block=8, interpret=True)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from onn_jax import cli
-from onn_jax.figures import support_polygon
-from onn_jax.gaits import (
+from onn_jax._src.figures import support_polygon
+from onn_jax._src.gaits import (
     GaitLimitError,
     JointLimitError,
     ReachError,
@@ -25,7 +25,7 @@ from onn_jax.gaits import (
     save_trajectory,
     steady_cycles,
 )
-from onn_jax.gaits.preview import GRAVITY, preview_controller, track_zmp
+from onn_jax._src.gaits.preview import GRAVITY, preview_controller, track_zmp
 
 
 @pytest.fixture(scope="module")
@@ -289,7 +289,7 @@ def test_walking_speed_is_step_length_over_period():
 
 
 def test_the_imitated_walking_gait_takes_another_plan():
-    from onn_jax.sim.walker import walking_gait
+    from onn_jax.sim import walking_gait
 
     default = walking_gait(num_cycles=1)
     assert (default.step_length, default.step_period) == (0.05, 0.5)

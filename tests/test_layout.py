@@ -95,3 +95,151 @@ def test_no_library_module_is_longer_than_a_reader_can_hold():
             if lines > MAX_LINES:
                 long[path] = lines
     assert not long, f"over {MAX_LINES} lines: {long}"
+
+
+# -- the public boundary: onn_jax and its public modules re-export onn_jax._src
+
+TOP_LEVEL = [
+    "CheckpointError",
+    "NetworkSpec",
+    "ONNParams",
+    "PSOHyperparams",
+    "SweepResult",
+    "TrainConfig",
+    "TrainResult",
+    "closed_form",
+    "enac_natural_gradient",
+    "exact_natural_gradient",
+    "init_params",
+    "natural_gradient_ascent",
+    "ravel_params",
+    "simulate",
+    "sweep",
+    "train",
+    "unravel_params",
+]
+
+# Benchmarks that still reach into onn_jax._src (each to move onto the public API);
+# the list may only shrink.
+BENCHMARKS_ON_INTERNALS = {
+    "_problem.py",
+    "_timing.py",
+    "bench_fitness_compile.py",
+    "bench_ng_kernel.py",
+    "bench_real_gait.py",
+    "bench_scaling.py",
+    "bench_simulate.py",
+    "bench_time_to_target.py",
+    "bench_walker_mjx.py",
+    "bench_walker_suite.py",
+}
+
+
+def test_the_top_level_is_the_main_path_and_nothing_else():
+    import onn_jax as oj
+
+    assert sorted(oj.__all__) == sorted(TOP_LEVEL)
+    assert set(oj.MODULES) == {
+        name[: -len(".py")] if name.endswith(".py") else name
+        for name in os.listdir(os.path.join(ROOT, "onn_jax"))
+        if not name.startswith("_") and name != "__pycache__"
+    }
+
+
+def _public_modules():
+    import onn_jax as oj
+
+    return ["onn_jax", *(f"onn_jax.{name}" for name in oj.MODULES)]
+
+
+@pytest.mark.parametrize("module", _public_modules())
+def test_each_public_name_is_documented_and_lives_in_src(module):
+    import importlib
+    import inspect
+
+    mod = importlib.import_module(module)
+    assert mod.__doc__, f"{module} has no docstring"
+    assert len(set(mod.__all__)) == len(mod.__all__), f"{module}: a name twice"
+    for name in mod.__all__:
+        assert not name.startswith("_"), f"{module}.{name}"
+        value = getattr(mod, name)
+        if inspect.isfunction(value) or inspect.isclass(value):
+            assert value.__module__.startswith("onn_jax._src"), f"{module}.{name}"
+            assert inspect.getdoc(value), f"{module}.{name} has no docstring"
+
+
+@pytest.mark.parametrize("module", _public_modules()[1:])
+def test_public_modules_only_re_export(module):
+    # A public module is its docstring, imports from onn_jax._src and __all__: the
+    # code lives in one place.
+    path = os.path.join(ROOT, *module.split("."))
+    path = path + ".py" if os.path.exists(path + ".py") else f"{path}/__init__.py"
+    with open(path, encoding="utf-8") as f:
+        tree = ast.parse(f.read())
+    for node in tree.body[1:]:
+        if isinstance(node, ast.ImportFrom):
+            assert node.module.startswith("onn_jax._src"), f"{module}: {node.module}"
+        else:
+            assert isinstance(node, ast.Assign), f"{module}: line {node.lineno}"
+            assert [t.id for t in node.targets] == ["__all__"], f"{module}"
+
+
+def _imports_src(path: str) -> bool:
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    if path.endswith(".ipynb"):
+        import json
+
+        text = "\n".join("".join(cell["source"]) for cell in json.loads(text)["cells"])
+    return "onn_jax._src" in text
+
+
+def test_only_the_library_and_its_tests_reach_into_src():
+    reaching = set()
+    for folder in ("benchmarks", "notebooks", "docs", "experiments"):
+        for here, _, files in os.walk(os.path.join(ROOT, folder)):
+            for name in files:
+                if name.endswith((".py", ".ipynb", ".md")):
+                    path = os.path.join(here, name)
+                    if _imports_src(path):
+                        reaching.add(os.path.relpath(path, ROOT))
+    for name in ("README.md", "DEVELOPERS.md"):
+        if _imports_src(os.path.join(ROOT, name)):
+            reaching.add(name)
+    allowed = {os.path.join("benchmarks", name) for name in BENCHMARKS_ON_INTERNALS}
+    assert reaching <= allowed, sorted(reaching - allowed)
+    assert allowed <= reaching, f"no longer on internals: {sorted(allowed - reaching)}"
+
+
+def test_importing_onn_jax_loads_neither_mujoco_nor_matplotlib():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, onn_jax; "
+        "print(sorted({'mujoco', 'matplotlib'} & set(sys.modules)))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_command_line_answers_help_and_bad_options_without_jax():
+    import subprocess
+    import sys
+
+    code = (
+        "import contextlib, io, sys\n"
+        "from onn_jax.cli import main\n"
+        "for argv in (['--help'], ['train', '--help'], ['train', '--bogus']):\n"
+        "    with contextlib.redirect_stdout(io.StringIO()), "
+        "contextlib.redirect_stderr(io.StringIO()):\n"
+        "        code = main(argv)\n"
+        "    assert code == (2 if '--bogus' in argv else 0), (argv, code)\n"
+        "print(sorted({'jax', 'mujoco'} & set(sys.modules)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"

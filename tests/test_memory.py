@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax import memory
+from onn_jax._src import memory
 
 
 def test_a_program_larger_than_the_free_memory_is_refused(monkeypatch):

@@ -10,8 +10,9 @@ import pytest
 import scipy.linalg
 
 import onn_jax as oj
-from onn_jax import natural_gradient as ng
-from onn_jax import policy
+from onn_jax._src import natural_gradient as ng
+from onn_jax._src import policy
+from onn_jax._src.network import closed_form_tj
 
 from compiles import count_compiles
 from numerics import (
@@ -49,12 +50,12 @@ def exact_linear(a, theta, y, sigma):
 
 # One joint of 3 O-neurons, Eq. 11 as a function of the flat parameters (d = 10).
 SPEC = oj.NetworkSpec.single_joint(3, M1=10.0)
-T_GRID = oj.time_grid(SPEC, 200)
+T_GRID = oj.network.time_grid(SPEC, 200)
 
 
 def onn_mean(theta):
     params = oj.unravel_params(SPEC, theta)
-    return oj.network.closed_form_tj(SPEC, params, T_GRID)[:, 0]
+    return closed_form_tj(SPEC, params, T_GRID)[:, 0]
 
 
 def onn_target():
@@ -93,10 +94,10 @@ def test_mean_gradient_matches_eq15_analytic_form():
     keep = np.all(np.abs(np.mod(c, np.pi) - np.pi / 2) < np.pi / 2 - 1e-3, axis=1)
     jac = np.asarray(jax.jacfwd(onn_mean)(theta))[keep]
     w = np.asarray(p.w[0])
-    do_dc = np.asarray(oj.o_function_dc(1.0, c))[keep]
+    do_dc = np.asarray(oj.neuron.o_function_dc(1.0, c))[keep]
     for k in range(3):
         np.testing.assert_allclose(
-            jac[:, 3 * k], oj.o_function(1.0, c[keep, k]), atol=1e-5
+            jac[:, 3 * k], oj.neuron.o_function(1.0, c[keep, k]), atol=1e-5
         )
         np.testing.assert_allclose(
             jac[:, 3 * k + 1], t[keep] * w[k] * do_dc[:, k], rtol=1e-3, atol=1e-4
@@ -239,7 +240,8 @@ def test_optax_preconditioner_composes_to_a_natural_gradient_step(linear):
     mean_fn, a, theta, y = linear
     lr = 0.1
     opt = optax.chain(
-        oj.natural_gradient_preconditioner(mean_fn, SIGMA), optax.scale(-lr)
+        oj.natural_gradient.natural_gradient_preconditioner(mean_fn, SIGMA),
+        optax.scale(-lr),
     )
     state = opt.init(jnp.asarray(theta))
     grads = jax.grad(lambda th: jnp.sum((mean_fn(th) - y) ** 2))(jnp.asarray(theta))
@@ -292,7 +294,7 @@ def test_structured_network_gradient_equals_dense_solve(specs, name):
         swarm = oj.ravel_params(
             oj.init_params(jax.random.key(0), spec, (3,), dtype=jnp.float64)
         )
-        t = oj.time_grid(spec, 200, jnp.float64)
+        t = oj.network.time_grid(spec, 200, jnp.float64)
         target = oj.init_params(jax.random.key(1), spec, dtype=jnp.float64)
         y = oj.closed_form(spec, target, t)
 
@@ -300,8 +302,12 @@ def test_structured_network_gradient_equals_dense_solve(specs, name):
             return oj.closed_form(spec, oj.unravel_params(spec, th), t)
 
         dense = oj.exact_natural_gradient(mean, swarm, y, SIGMA, 1e-4)
-        structured = oj.network_natural_gradient(spec, swarm, y, SIGMA, 1e-4)
-        chunked = oj.network_natural_gradient(spec, swarm, y, SIGMA, 1e-4, batch_size=2)
+        structured = oj.natural_gradient.network_natural_gradient(
+            spec, swarm, y, SIGMA, 1e-4
+        )
+        chunked = oj.natural_gradient.network_natural_gradient(
+            spec, swarm, y, SIGMA, 1e-4, batch_size=2
+        )
         scale = float(jnp.max(jnp.abs(dense)))
         np.testing.assert_allclose(structured, dense, atol=1e-8 * scale)
         np.testing.assert_allclose(chunked, structured, atol=1e-12 * scale)
@@ -343,13 +349,15 @@ def test_network_gradient_bad_input(biped):
     theta = oj.ravel_params(oj.init_params(jax.random.key(0), biped))
     y = jnp.zeros((50, 6))
     with pytest.raises(ValueError, match=r"theta must have shape \(\.\.\., 63\)"):
-        oj.network_natural_gradient(biped, theta[:-1], y, SIGMA)
+        oj.natural_gradient.network_natural_gradient(biped, theta[:-1], y, SIGMA)
     with pytest.raises(ValueError, match=r"y_teach must have shape \(T, 6\)"):
-        oj.network_natural_gradient(biped, theta, y[:, :5], SIGMA)
+        oj.natural_gradient.network_natural_gradient(biped, theta, y[:, :5], SIGMA)
     with pytest.raises(ValueError, match="sigma"):
-        oj.network_natural_gradient(biped, theta, y, -1.0)
+        oj.natural_gradient.network_natural_gradient(biped, theta, y, -1.0)
     with pytest.raises(ValueError, match="batch_size"):
-        oj.network_natural_gradient(biped, theta, y, SIGMA, batch_size=0)
+        oj.natural_gradient.network_natural_gradient(
+            biped, theta, y, SIGMA, batch_size=0
+        )
     with pytest.raises(ValueError, match="solver"):
         oj.exact_natural_gradient(lambda th: th, theta, theta, SIGMA, solver="lu")
 
@@ -387,11 +395,15 @@ def test_batched_solves_use_no_lapack_kernel():
     scheduled together deadlocked large vmapped swarms (see psd_solve). The compiled
     structured natural gradient must contain no such custom call."""
     spec = oj.NetworkSpec.biped()
-    t = oj.time_grid(spec, 20)
+    t = oj.network.time_grid(spec, 20)
     theta = oj.ravel_params(oj.init_params(jax.random.key(0), spec, (4,)))
     y = jnp.zeros((20, 6))
     hlo = (
-        jax.jit(lambda th: oj.network_natural_gradient(spec, th, y, 0.1, 1e-3, t=t))
+        jax.jit(
+            lambda th: oj.natural_gradient.network_natural_gradient(
+                spec, th, y, 0.1, 1e-3, t=t
+            )
+        )
         .lower(theta)
         .compile()
         .as_text()
@@ -428,8 +440,8 @@ def test_sampled_time_natural_gradient_weights_and_limit():
         target = np.array(
             [0.5, 2 * math.pi, 0.4, 0.3, 4 * math.pi, 1.0, -0.1, 6 * math.pi, 0.05]
         )
-        t = np.asarray(oj.time_grid(spec, 400), np.float64)
-        y = np.asarray(oj.joint_output(spec, jnp.asarray(target), t, shift=0.0))
+        t = np.asarray(oj.network.time_grid(spec, 400), np.float64)
+        y = np.asarray(oj.network.joint_output(spec, jnp.asarray(target), t, shift=0.0))
         active = (np.arange(11) < 10).astype(np.float64)
 
         def solve(damping, weight=None, steps=slice(None)):
@@ -490,7 +502,7 @@ def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
     rounding bound of the solve (cond(F) times float64's backward bound, about 1e-5
     at damping 1e-3); in float32, the kernel's answer solves the system within the
     float32 backward bound (tests/numerics.py), whatever the conditioning."""
-    from onn_jax.fused import joint_natural_gradient_fused
+    from onn_jax._src.fused import joint_natural_gradient_fused
 
     spec = oj.NetworkSpec.single_joint(3, M1=0.7)
     z, y, t, active = _fused_case(spec, 11, 24, 0)
@@ -504,7 +516,7 @@ def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
 
     got = kernel(z, y, t)
     assert got.dtype == jnp.float32 and got.shape == z.shape
-    clipped = np.abs(oj.joint_output(spec, z[:, None], t)) >= spec.M1
+    clipped = np.abs(oj.network.joint_output(spec, z[:, None], t)) >= spec.M1
     assert clipped.any() and not clipped.all()  # the gate is exercised
     np.testing.assert_array_equal(got[:, 2], 0.0)
     assert_solves(spec, z, got, y, t, *args)
@@ -528,7 +540,7 @@ def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
 def test_fused_joint_natural_gradient_batches_over_joints_and_checks_input():
     """Under vmap (training vmaps a joint's move over the joints) the kernel gives
     each joint its own result; bad shapes, block and scalars raise."""
-    from onn_jax.fused import joint_natural_gradient_fused
+    from onn_jax._src.fused import joint_natural_gradient_fused
 
     spec = oj.NetworkSpec.single_joint(3)
     cases = [_fused_case(spec, 8, 16, seed) for seed in (1, 2)]

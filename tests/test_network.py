@@ -92,7 +92,7 @@ def test_unperturbed_simulate_equals_closed_form(specs, name, batch):
     spec = specs[name]
     params = oj.init_params(jax.random.key(7), spec, batch)
     y = oj.simulate(spec, params, 400)
-    g = oj.closed_form(spec, params, oj.time_grid(spec, 400))
+    g = oj.closed_form(spec, params, oj.network.time_grid(spec, 400))
     assert y.shape == batch + (400, spec.num_joints) == g.shape
     np.testing.assert_allclose(y, g, atol=2e-5)
 
@@ -155,7 +155,7 @@ def test_perturbed_simulate_matches_raw_phase_reference(specs, name, kappa):
     pb = random_pulses(keys[2], spec, n, 10.0)
     pc = random_pulses(keys[3], spec, n, 0.3)
     y, states = oj.simulate(
-        spec, params, n, oj.NeuronInputs(pa, pb, pc), return_states=True
+        spec, params, n, oj.network.NeuronInputs(pa, pb, pc), return_states=True
     )
     y_ref, c_ref = reference_run(spec, params, n, pa, pb, pc)
     assert np.abs(y_ref - y_ref[0]).max() > 0.1  # the run is not trivial
@@ -187,7 +187,7 @@ def relation_error(states):
 def leader_pulse(n, field, start, stop, height):
     p = np.zeros((n, 1, 2), np.float32)
     p[start:stop, 0, 0] = height
-    return oj.NeuronInputs(**{field: jnp.asarray(p)})
+    return oj.network.NeuronInputs(**{field: jnp.asarray(p)})
 
 
 @pytest.mark.parametrize("field,height", [("pb", 15.0), ("pc", 0.02)])
@@ -227,7 +227,7 @@ def test_phase_reset_of_left_hip_reaches_exactly_its_followers(specs, name):
     pc = np.zeros((n, 6, 3), np.float32)
     pc[20, 0, 0] = area
     _, moved = oj.simulate(
-        spec, params, n, oj.NeuronInputs(pc=jnp.asarray(pc)), return_states=True
+        spec, params, n, oj.network.NeuronInputs(pc=jnp.asarray(pc)), return_states=True
     )
     _, still = oj.simulate(spec, params, n, return_states=True)
     shift = np.asarray(moved.c[-1] - still.c[-1], np.float64)
@@ -250,12 +250,14 @@ def test_vmap_and_jit_equal_a_python_loop(biped):
     params = oj.init_params(keys[0], biped, (3,))
     pc = random_pulses(keys[1], biped, 64, 0.2)
     pc_each = jnp.stack([pc, -pc, 2 * pc])
-    batched = oj.simulate(biped, params, 64, oj.NeuronInputs(pc=pc_each))
+    batched = oj.simulate(biped, params, 64, oj.network.NeuronInputs(pc=pc_each))
     for i in range(3):
         one = jax.tree.map(lambda x, i=i: x[i], params)
-        loop = oj.simulate(biped, one, 64, oj.NeuronInputs(pc=pc_each[i]))
+        loop = oj.simulate(biped, one, 64, oj.network.NeuronInputs(pc=pc_each[i]))
         np.testing.assert_allclose(batched[i], loop, atol=1e-6)
-    jitted = jax.jit(lambda p: oj.simulate(biped, p, 64, oj.NeuronInputs(pc=pc_each)))
+    jitted = jax.jit(
+        lambda p: oj.simulate(biped, p, 64, oj.network.NeuronInputs(pc=pc_each))
+    )
     np.testing.assert_allclose(jitted(params), batched, atol=1e-6)
 
 
@@ -264,11 +266,13 @@ def test_network_step_composes_in_a_user_scan(biped):
     pb = random_pulses(jax.random.key(10), biped, 50, 5.0)
 
     def body(state, pb_k):
-        y = oj.network_output(biped, params, state)
-        return oj.network_step(biped, params, state, oj.NeuronInputs(pb=pb_k)), y
+        y = oj.network.network_output(biped, params, state)
+        return oj.network.network_step(
+            biped, params, state, oj.network.NeuronInputs(pb=pb_k)
+        ), y
 
-    _, ys = jax.lax.scan(body, oj.network_init(biped, params), pb)
-    expected = oj.simulate(biped, params, 50, oj.NeuronInputs(pb=pb))
+    _, ys = jax.lax.scan(body, oj.network.network_init(biped, params), pb)
+    expected = oj.simulate(biped, params, 50, oj.network.NeuronInputs(pb=pb))
     np.testing.assert_allclose(ys, expected, atol=1e-6)
 
 
@@ -278,7 +282,7 @@ def test_gradients_through_simulate_match_finite_differences():
         params = oj.init_params(jax.random.key(1), spec, dtype=jnp.float64)
         flat = oj.ravel_params(params)
         keys = jax.random.split(jax.random.key(2), 3)
-        inputs = oj.NeuronInputs(
+        inputs = oj.network.NeuronInputs(
             *(
                 random_pulses(k, spec, 30, s)
                 for k, s in zip(keys, (2.0, 5.0, 0.2), strict=True)
@@ -298,7 +302,7 @@ def test_gradients_through_simulate_match_finite_differences():
 def test_second_call_with_new_values_does_not_recompile(biped):
     p1 = oj.init_params(jax.random.key(1), biped, (5,))
     p2 = oj.init_params(jax.random.key(2), biped, (5,))
-    t = oj.time_grid(biped, 32)
+    t = oj.network.time_grid(biped, 32)
     oj.simulate(biped, p1, 32)
     oj.closed_form(biped, p1, t)
     later = t + 1.0  # (an eager add compiles a kernel of its own)
@@ -344,7 +348,7 @@ def test_spec_is_hashable_and_normalised():
     b = oj.NetworkSpec(num_joints=2, inter_edges=((0, 1),))
     assert a == b and hash(a) == hash(b) and a.inter_edges == ((0, 1),)
     assert a.intra_edges == ((0, 1), (0, 2))
-    assert oj.NetworkSpec.biped().joint_names == oj.BIPED_JOINTS
+    assert oj.NetworkSpec.biped().joint_names == oj.network.BIPED_JOINTS
     with pytest.raises(dataclasses_frozen_error()):
         a.dt = 0.1
 
@@ -402,9 +406,11 @@ def test_bad_params_and_inputs_raise_before_tracing(biped):
     with pytest.raises(ValueError, match="num_steps"):
         oj.simulate(biped, p, 0)
     with pytest.raises(ValueError, match=r"inputs.pb must have shape \(10, 6, 3\)"):
-        oj.simulate(biped, p, 10, oj.NeuronInputs(pb=jnp.zeros((10, 6))))
+        oj.simulate(biped, p, 10, oj.network.NeuronInputs(pb=jnp.zeros((10, 6))))
     with pytest.raises(ValueError, match=r"inputs\.pa contains NaN"):
-        oj.simulate(biped, p, 10, oj.NeuronInputs(pa=jnp.full((10, 6, 3), jnp.inf)))
+        oj.simulate(
+            biped, p, 10, oj.network.NeuronInputs(pa=jnp.full((10, 6, 3), jnp.inf))
+        )
     with pytest.raises(ValueError, match=r"t must have shape \(T,\)"):
         oj.closed_form(biped, p, jnp.zeros((2, 3)))
     with pytest.raises(TypeError, match="ONNParams"):

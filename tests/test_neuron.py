@@ -9,6 +9,7 @@ import pytest
 from jax.test_util import check_grads
 
 import onn_jax as oj
+from onn_jax._src.neuron import O_FUNCTION_MAX_ERROR
 
 HALF_PI = math.pi / 2
 
@@ -22,10 +23,10 @@ def away_from_boundaries(c, margin=1e-3):
 def test_o_function_is_a_sine_for_any_phase():
     c = np.linspace(-60.0, 60.0, 240_001)
     a = np.random.default_rng(0).uniform(-3, 3, c.shape)
-    err = np.abs(np.asarray(oj.o_function(a, c)) - a * np.sin(c))
+    err = np.abs(np.asarray(oj.neuron.o_function(a, c)) - a * np.sin(c))
     # float32 phase rounding at |c| = 60 adds ~4e-6 rad.
-    assert np.all(err <= oj.neuron.O_FUNCTION_MAX_ERROR * np.abs(a) + 2e-5)
-    unit = np.abs(np.asarray(oj.o_function(1.0, c)) - np.sin(c))
+    assert np.all(err <= O_FUNCTION_MAX_ERROR * np.abs(a) + 2e-5)
+    unit = np.abs(np.asarray(oj.neuron.o_function(1.0, c)) - np.sin(c))
     assert 0.019 < unit.max() <= 0.0196 + 2e-5  # the bound is tight (at the half edges)
 
 
@@ -35,37 +36,43 @@ def test_printed_sign_rule_fails_where_the_half_period_rule_holds():
     phi = np.where(x < math.pi, (x - HALF_PI) ** 2, (x - 3 * HALF_PI) ** 2)
     printed = -np.sign(c) * (1 - phi * (0.5 - phi * 0.0416))  # |c| > pi branch of Eq. 5
     assert np.all(printed < 0)
-    assert np.all(np.asarray(oj.o_function(1.0, c)) > 0)
+    assert np.all(np.asarray(oj.neuron.o_function(1.0, c)) > 0)
 
 
 def test_phi_and_psi_ranges_and_period():
     x = np.linspace(-40.0, 40.0, 100_001)
-    p, ph = np.asarray(oj.psi(x)), np.asarray(oj.phi(x))
+    p, ph = np.asarray(oj.neuron.psi(x)), np.asarray(oj.neuron.phi(x))
     assert p.min() >= -HALF_PI - 1e-6 and p.max() <= HALF_PI + 1e-6
     assert ph.min() >= 0 and ph.max() <= HALF_PI**2 + 1e-5
     np.testing.assert_allclose(ph, p * p, rtol=1e-6)
     ok = away_from_boundaries(x)
     np.testing.assert_allclose(
-        np.asarray(oj.phi(x + 2 * math.pi))[ok], ph[ok], atol=2e-5
+        np.asarray(oj.neuron.phi(x + 2 * math.pi))[ok], ph[ok], atol=2e-5
     )
     # Psi is x - pi/2 on the first half period, x - 3 pi/2 on the second (Eq. 16).
-    np.testing.assert_allclose(np.asarray(oj.psi(1.0)), 1.0 - HALF_PI, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(oj.psi(4.0)), 4.0 - 3 * HALF_PI, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(oj.neuron.psi(1.0)), 1.0 - HALF_PI, atol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(oj.neuron.psi(4.0)), 4.0 - 3 * HALF_PI, atol=1e-6
+    )
 
 
 def test_derivative_matches_eq15_cosine_and_finite_differences():
     c = np.linspace(-20.0, 20.0, 4001)
     c = c[away_from_boundaries(c)]
     a = 1.7
-    grad = jax.vmap(jax.grad(oj.o_function, argnums=1), in_axes=(None, 0))(a, c)
-    np.testing.assert_allclose(grad, oj.o_function_dc(a, c), rtol=1e-5, atol=1e-5)
+    grad = jax.vmap(jax.grad(oj.neuron.o_function, argnums=1), in_axes=(None, 0))(a, c)
+    np.testing.assert_allclose(
+        grad, oj.neuron.o_function_dc(a, c), rtol=1e-5, atol=1e-5
+    )
     # d/dc of the 4th-order cosine is within 0.075 |a| of a cos(c).
     assert np.max(np.abs(np.asarray(grad) - a * np.cos(c))) < 0.075 * a
-    grad_a = jax.vmap(jax.grad(oj.o_function, argnums=0), in_axes=(None, 0))(a, c)
-    np.testing.assert_allclose(grad_a, oj.o_function(1.0, c), rtol=1e-6)
+    grad_a = jax.vmap(jax.grad(oj.neuron.o_function, argnums=0), in_axes=(None, 0))(
+        a, c
+    )
+    np.testing.assert_allclose(grad_a, oj.neuron.o_function(1.0, c), rtol=1e-6)
     with jax.enable_x64(True):
         for c0 in (-13.3, -2.0, 0.7, 5.0, 31.1):
-            check_grads(oj.o_function, (a, c0), order=2, modes=("fwd", "rev"))
+            check_grads(oj.neuron.o_function, (a, c0), order=2, modes=("fwd", "rev"))
 
 
 def run_neuron(
@@ -75,10 +82,10 @@ def run_neuron(
     zeros = jnp.zeros(num_steps)
     pa, pb, pc = (zeros if p is None else jnp.asarray(p) for p in (pa, pb, pc))
     b0 = v1 if b0 is None else b0
-    init = oj.NeuronState(jnp.float32(a0), jnp.float32(b0), jnp.float32(v2))
+    init = oj.neuron.NeuronState(jnp.float32(a0), jnp.float32(b0), jnp.float32(v2))
 
     def body(s, inp):
-        nxt = oj.neuron_step(
+        nxt = oj.neuron.neuron_step(
             s, v1, dt=dt, T1=T1, T2=T2, pa=inp[0], pb=inp[1], pc=inp[2]
         )
         return nxt, nxt
@@ -97,7 +104,7 @@ def pulse(num_steps, start, stop, height):
 
 
 def test_init_is_eq4_and_unperturbed_run_is_linear_phase():
-    s = oj.neuron_init(V1, V2)
+    s = oj.neuron.neuron_init(V1, V2)
     assert (float(s.a), float(s.b), float(s.c)) == (1.0, pytest.approx(V1), 2.0)
     traj = run_neuron(500, V1, V2, dt=DT, T1=T1, T2=T2)
     np.testing.assert_array_equal(traj.a, 1.0)

@@ -39,8 +39,7 @@ DRAWS = ("plt.", "plot_", "Image(", "imshow", "render_frames")
 
 def _can_render() -> bool:
     import onn_jax.sim  # noqa: F401  (picks MuJoCo's GL backend)
-    from onn_jax.sim import biped_model
-    from onn_jax.sim.render import RenderUnavailable, render_frames
+    from onn_jax.sim import RenderUnavailable, biped_model, render_frames
 
     model = biped_model()
     try:

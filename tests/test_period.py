@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
+from onn_jax._src.gaits.synthetic import gait_like
 from onn_jax.fitness import harmonic_spectrum
 from onn_jax.gaits import (
     Trajectory,
     detect_period,
+    estimate_period,
     load_trajectory,
     resample,
     save_trajectory,
 )
-from onn_jax.gaits.period import estimate_period
-from onn_jax.gaits.synthetic import gait_like
 
 RATES = (50, 60, 100, 120, 200, 250)
 
@@ -145,7 +145,8 @@ def test_the_cli_finds_the_period_of_a_100_hz_recording_and_judges_honestly(
     import argparse
     import json
 
-    from onn_jax import cli
+    from onn_jax._src import cli
+    from onn_jax._src.gaits.signal import say_period
 
     t, y, truth = gait_like(100, 1.18, 4.6, 4, harmonics=3, noise=0.002)
     path = tmp_path / "rec.csv"
@@ -154,7 +155,7 @@ def test_the_cli_finds_the_period_of_a_100_hz_recording_and_judges_honestly(
     args = argparse.Namespace(trajectory=str(path), period=None, fitness="rmse")
     signal = cli.load_teaching_signal(args, spec)
     assert signal.period == pytest.approx(truth, rel=0.005)
-    assert signal.period_source == "detected" and "confidence" in cli.say_period(signal)
+    assert signal.period_source == "detected" and "confidence" in say_period(signal)
     out = tmp_path / "wrong"
     argv = ["train", "--trajectory", str(path), "--out", str(out), "--quiet",
             "--particles", "8", "--stages", "bias:2,neurons:10", "--estimator", "none",

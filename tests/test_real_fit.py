@@ -8,19 +8,13 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
+from onn_jax._src.gaits.synthetic import gait_like
+from onn_jax._src.training.config import TrainConfig
+from onn_jax._src.training.driver import train
+from onn_jax._src.training.problem import frequency_bands, harmonic_start, joint_bounds
 from onn_jax.fitness import harmonic_fit
-from onn_jax.gaits import recorded_walk, resample
-from onn_jax.gaits.period import estimate_period
-from onn_jax.gaits.recorded import source_of
-from onn_jax.gaits.synthetic import gait_like
+from onn_jax.gaits import estimate_period, recorded_walk, resample, source_of
 from onn_jax.network import joints_to_params
-from onn_jax.training import (
-    TrainConfig,
-    frequency_bands,
-    harmonic_start,
-    joint_bounds,
-    train,
-)
 
 
 def test_the_harmonic_start_is_the_least_squares_fit_as_neurons():
@@ -58,7 +52,7 @@ def test_the_harmonic_start_stays_in_its_box():
     y = (0.5 * np.sin(2 * math.pi * t + 3.0) + 0.1)[:, None]
     box = joint_bounds(spec, y, [(1.0, 20.0), (20.0, 40.0)])
     lower, upper = (np.asarray(x) for x in box[:2])
-    tight = oj.Bounds(
+    tight = oj.pso.Bounds(
         lower, np.where(np.arange(lower.shape[1]) == 0, 0.2, upper), box[2]
     )
     start = harmonic_start(spec, t, y, 1.0, tight)

@@ -14,13 +14,19 @@ import pytest
 
 import onn_jax as oj
 from onn_jax import cli
-from onn_jax.sim import make_biped, rollout
-from onn_jax.sim.cpu import rollout_cpu
-from onn_jax.sim.inputs import FeedbackGains
-from onn_jax.sim.model import biped_mapping, biped_model, biped_xml, standing_qpos
-from onn_jax.sim.robot import MappingError, make_robot, robot_map
-from onn_jax.sim.rollout import actuator_power, control
-from onn_jax.sim.walker import save_controller, walker_params
+from onn_jax._src.sim.model import biped_mapping, biped_model, biped_xml, standing_qpos
+from onn_jax._src.sim.rollout import actuator_power, control
+from onn_jax.sim import (
+    FeedbackGains,
+    MappingError,
+    make_biped,
+    make_robot,
+    robot_map,
+    rollout,
+    rollout_cpu,
+    save_controller,
+    walker_params,
+)
 
 pytestmark = pytest.mark.xdist_group("robot")
 
@@ -119,9 +125,9 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     ``clip(offset + scale (free output + K_q s))`` with ``s`` the signals of the
     state the step starts from: here joint coordinates, read off the recorded
     trajectory (the C engine's float64 states)."""
-    from onn_jax.sim.cpu import c_engine
-    from onn_jax.sim.inputs import Push, Start
-    from onn_jax.sim.rollout import RolloutConfig, closed_loop, prepare_rollout
+    from onn_jax._src.sim.cpu import c_engine
+    from onn_jax._src.sim.rollout import RolloutConfig, closed_loop, prepare_rollout
+    from onn_jax.sim import Push, Start
 
     mapping = copy.deepcopy(MAP)
     mapping["outputs"][0].update(scale=0.8, offset=0.1)
@@ -163,7 +169,7 @@ def test_train_walking_moves_the_reflex_only_inside_its_range():
     """theta holds the reflex only with reflex_range > 0: packed and unpacked it is
     the same controller; trained, it stays within +-range of its start, and without
     a range it stays exactly where it started."""
-    from onn_jax.sim.learn import WalkTrainConfig, pack, train_walking, unpack
+    from onn_jax._src.sim.learn import WalkTrainConfig, pack, train_walking, unpack
 
     params, gains = _controllers(1)
     one = jax.tree.map(operator.itemgetter(0), (params, gains))
@@ -193,9 +199,7 @@ def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
     """The fitness of particle 0 (the start controller, scored before any move) is
     the mean over one walk from rest, the pushed walks and the walks from noisy
     starts, here rebuilt from the documented draws, plus lambda times the RMSE."""
-    from onn_jax.sim.cpu import rollout_cpu
-    from onn_jax.sim.inputs import Push, Start
-    from onn_jax.sim.learn import WalkTrainConfig, train_walking
+    from onn_jax.sim import Push, Start, WalkTrainConfig, rollout_cpu, train_walking
 
     params, gains = _controllers(1)
     one = jax.tree.map(operator.itemgetter(0), (params, gains))

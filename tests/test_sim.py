@@ -11,10 +11,16 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax.sim import FeedbackGains, Push, Start, make_biped, rollout
-from onn_jax.sim.cpu import rollout_cpu
-from onn_jax.sim.model import biped_model, standing_qpos, total_mass
-from onn_jax.sim.walker import walker_params
+from onn_jax._src.sim.model import biped_model, standing_qpos, total_mass
+from onn_jax.sim import (
+    FeedbackGains,
+    Push,
+    Start,
+    make_biped,
+    rollout,
+    rollout_cpu,
+    walker_params,
+)
 
 # One worker runs the whole module, so its module fixture is computed once.
 pytestmark = pytest.mark.xdist_group("sim")
@@ -262,7 +268,7 @@ def test_bad_gains_are_named(case):
 
 
 def test_rendering_writes_a_png(case, tmp_path):
-    from onn_jax.sim.render import RenderUnavailable, render_frames, save_png
+    from onn_jax.sim import RenderUnavailable, render_frames, save_png
 
     try:
         frames = render_frames(
@@ -316,9 +322,8 @@ def test_walk_training_scores_the_enac_episodes_only_with_the_ng_term(
 ):
     """Plain PSO scores the swarm once an iteration; NG-PSO (``"enac"``) scores ``M``
     perturbed copies of every particle first. The best only improves either way."""
-    from onn_jax.sim import cpu
-    from onn_jax.sim.learn import WalkTrainConfig, train_walking
-    from onn_jax.sim.walker import walking_gait
+    from onn_jax._src.sim import cpu
+    from onn_jax.sim import WalkTrainConfig, train_walking, walking_gait
 
     batches = []
 
@@ -348,7 +353,7 @@ def test_walk_training_scores_the_enac_episodes_only_with_the_ng_term(
 def test_parameter_noise_enac_recovers_the_natural_gradient_of_a_linear_return():
     """R(theta) = -a . theta: with psi = eps / s the regression gives exactly
     -s^2 a, the natural gradient under the parameter noise N(theta, s^2)."""
-    from onn_jax.sim.learn import WalkTrainConfig, parameter_noise_enac
+    from onn_jax._src.sim.learn import WalkTrainConfig, parameter_noise_enac
 
     a = jnp.asarray([1.0, -2.0, 0.5, 3.0, 0.0])
     r = jnp.asarray([0.1, 0.2, 0.3, 0.4, 0.5])

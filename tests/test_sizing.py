@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
+from onn_jax._src.sizing import neurons_needed, sized_spec
 from onn_jax.fitness import harmonic_fit
-from onn_jax.sizing import neurons_needed, sized_spec
 from onn_jax.training import TrainConfig, train
 
 

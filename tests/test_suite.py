@@ -9,17 +9,14 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax.sim import rollout
-from onn_jax.sim.cpu import rollout_cpu
-from onn_jax.sim.robot import make_robot
-from onn_jax.sim.walker import walker_params
+from onn_jax.sim import make_robot, rollout, rollout_cpu, walker_params
 
 pytest.importorskip("dm_control")
 from dm_control import suite as dm_suite
 from dm_control.utils import rewards
 from mujoco import mjx
 
-from onn_jax.sim import suite
+from onn_jax._src.sim import suite
 
 pytestmark = pytest.mark.xdist_group("suite")
 SPEC = suite.walker_spec()

@@ -11,6 +11,7 @@ import pytest
 
 import onn_jax as oj
 from onn_jax import cli
+from onn_jax._src.natural_gradient import stratified_steps
 from onn_jax.fitness import closed_form_fitness, harmonic_fit
 from onn_jax.gaits import nao_walk, steady_cycles
 from onn_jax.training import TrainConfig, train
@@ -73,7 +74,7 @@ def sum_of_sines():
         bias=jnp.array([0.1]),
         d=jnp.zeros(0),
     )
-    t = oj.time_grid(spec, 200)
+    t = oj.network.time_grid(spec, 200)
     return spec, np.asarray(t), np.asarray(oj.closed_form(spec, true, t))
 
 
@@ -184,8 +185,8 @@ def _interpreted_on_a_gpu(monkeypatch, name):
     """Make training see a GPU and run the Pallas kernel ``onn_jax.fused.<name>``
     interpreted, as a GPU would run it compiled; returns the list its calls append
     to."""
-    from onn_jax import backend, fused
-    from onn_jax.training import step
+    from onn_jax._src import backend, fused
+    from onn_jax._src.training import step
 
     kernel, calls = getattr(fused, name), []
 
@@ -201,23 +202,26 @@ def _interpreted_on_a_gpu(monkeypatch, name):
 def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
     walk, monkeypatch
 ):
-    from onn_jax import training as module
+    from onn_jax._src.training.problem import (
+        Problem,
+        frequency_bands,
+        joint_bounds,
+    )
+    from onn_jax._src.training.step import swarm_fitness
 
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
     config = TrainConfig(fitness="fused")
-    bounds = module.joint_bounds(
-        spec, y, module.frequency_bands(spec, config, t, y, period)
-    )
+    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
     keys = jax.random.split(jax.random.key(0), spec.num_joints)
     positions = jax.vmap(lambda k, b: oj.pso.draw(k, 4, b))(keys, bounds)
     has = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0, jnp.float32)
     t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y, jnp.float32)
-    problem = module.Problem(bounds, t32, y32, has, None, None, None)
+    problem = Problem(bounds, t32, y32, has, None, None, None)
 
     def fitness(name):
         settings = dataclasses.replace(config, fitness=name).settings()
-        return module.swarm_fitness(spec, settings, problem, positions)
+        return swarm_fitness(spec, settings, problem, positions)
 
     want = fitness("simulate")  # (J, S), the scan
     np.testing.assert_array_equal(fitness("fused"), want)  # CPU: the scan itself
@@ -231,18 +235,20 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     """``ng_kernel="fused"`` and the default ``"auto"``: the XLA path itself on the
     CPU, the Pallas kernel (interpreted here) on a GPU, for the sampled-time
     estimator with its weight."""
-    from onn_jax import training as module
+    from onn_jax._src.training.problem import (
+        frequency_bands,
+        joint_bounds,
+        stage_mask,
+    )
 
     t, y, period = walk
     spec = oj.NetworkSpec.biped()
     config = TrainConfig(ng_kernel="fused", fisher_samples=24)
-    bounds = module.joint_bounds(
-        spec, y, module.frequency_bands(spec, config, t, y, period)
-    )
-    from onn_jax.training.step import direction
+    bounds = joint_bounds(spec, y, frequency_bands(spec, config, t, y, period))
+    from onn_jax._src.training.step import direction
 
     joint = 3  # the right hip pitch: an edge into it, so its d moves too
-    mask = module.stage_mask(spec, "all")[joint]
+    mask = stage_mask(spec, "all")[joint]
     box = jax.tree.map(lambda x: x[joint], bounds)
     positions = oj.pso.draw(jax.random.key(0), 6, box)
     t32, y32 = jnp.asarray(t, jnp.float32), jnp.asarray(y[:, joint], jnp.float32)
@@ -273,7 +279,7 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     # errors may reach tens of percent, but each solves a system within rounding of
     # the exact one (tests/numerics.py): a backward-error bound of the numerics.
     num = len(t)
-    steps = np.asarray(oj.natural_gradient.stratified_steps(jax.random.key(3), num, 24))
+    steps = np.asarray(stratified_steps(jax.random.key(3), num, 24))
     for path in (got, want):
         assert_solves(
             spec, positions, path, y[steps, joint], t[steps], config.sigma,
@@ -362,7 +368,7 @@ def test_cli_train_writes_every_output(tmp_path):
     ):
         assert (out / name).stat().st_size > 0, name
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics["rmse_per_joint_rad"]) == set(oj.BIPED_JOINTS)
+    assert set(metrics["rmse_per_joint_rad"]) == set(oj.network.BIPED_JOINTS)
     assert metrics["iterations"] == 20
     assert metrics["ratio_to_yardstick"] == pytest.approx(
         metrics["rmse_rad"] / metrics["yardstick_rmse_rad"]
@@ -449,7 +455,7 @@ def test_a_ctrl_c_during_a_checkpoint_write_comes_after_it(walk, tmp_path, monke
     # write now finishes and the interrupt is raised after it.
     import signal
 
-    from onn_jax.training import load_checkpoint, save_checkpoint
+    from onn_jax._src.training.checkpoint import load_checkpoint, save_checkpoint
 
     t, y, period = walk
     first = str(tmp_path / "first.npz")

@@ -10,6 +10,10 @@ import jax
 import numpy as np
 
 import onn_jax as oj
+from onn_jax._src.training.loop import chunk, start
+from onn_jax._src.training.problem import prepare
+from onn_jax._src.training.sharding import shard_swarms
+from onn_jax._src.training.step import init_swarms
 from onn_jax.gaits import nao_walk, steady_cycles
 from onn_jax.training import TrainConfig, train
 
@@ -25,15 +29,13 @@ for a, b in zip(one.params, four.params, strict=True):
 np.testing.assert_allclose(one.history, four.history, rtol=1e-6)
 # The swarms really are split: placed over 4 devices and still so after a chunk.
 
-from onn_jax import training as tr  # noqa: E402
-
-problem = jax.device_put(tr.prepare(spec, config, t, y, gait.period))
+problem = jax.device_put(prepare(spec, config, t, y, gait.period))
 settings = config.settings(shard=True)
-states = tr.init_swarms(jax.random.key(1), spec, settings, problem)
-states = tr.shard_swarms(states)
+states = init_swarms(jax.random.key(1), spec, settings, problem)
+states = shard_swarms(states)
 hp = oj.PSOHyperparams(c3=10.0)
-loop = tr.start(jax.random.key(2), states, 40)
-after = jax.jit(tr.chunk, static_argnums=(0, 1))(
+loop = start(jax.random.key(2), states, 40)
+after = jax.jit(chunk, static_argnums=(0, 1))(
     spec, settings, problem, hp, config.rules(), loop
 ).states
 for x in (states.position, after.position, after.pbest_fitness):

@@ -1,0 +1,559 @@
+"""The ``onn-jax`` options: one parser, and argparse types that check a value's range,
+so that a bad option ends in one line that names it (exit status 2)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from onn_jax._src.cli import commands, robots
+
+PRESETS = ("biped", "biped_master", "single_joint")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error: no usage block above it."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default, unless it is a flag or has none
+    (then the help says what leaving it out does)."""
+
+    def _get_help_string(self, action):
+        default = action.default
+        if default is None or default is False or default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _number(kind=float, *, low=None, high=None, above=None):
+    """An argparse type: a finite ``kind`` within ``[low, high]`` (or ``> above``)."""
+
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            name = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"expected {name}, got {text!r}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        if above is not None and not value > above:
+            raise argparse.ArgumentTypeError(f"must be > {above}, got {text}")
+        if low is not None and value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be <= {high}, got {text}")
+        return value
+
+    return parse
+
+
+POSITIVE_INT = _number(int, low=1)
+COUNT = _number(int, low=0)
+SEED = _number(int, low=0, high=commands.MAX_SEED)
+POSITIVE = _number(float, above=0)
+NON_NEGATIVE = _number(float, low=0)
+FINITE = _number(float)
+
+
+def stage_list(text: str) -> tuple[tuple[str, int], ...]:
+    """``--stages NAME:ITERATIONS,...``."""
+    stages = []
+    for item in text.split(","):
+        name, _, iters = item.partition(":")
+        if not iters.strip().isdigit():
+            raise argparse.ArgumentTypeError(
+                f"items are NAME:ITERATIONS (bias, neurons, d or all), got {item!r}"
+            )
+        stages.append((name.strip(), int(iters)))
+    return tuple(stages)
+
+
+def neurons(text: str):
+    """``--neurons``: a positive integer or ``auto``."""
+    if text == "auto":
+        return text
+    return POSITIVE_INT(text)
+
+
+def add_robot_arguments(parser) -> None:
+    """``--robot`` and ``--map``: any MJCF robot with its mapping JSON."""
+    parser.add_argument(
+        "--robot",
+        metavar="FILE.xml",
+        help="an MJCF robot instead of the built-in biped (with --map)",
+    )
+    parser.add_argument(
+        "--map",
+        metavar="MAP.json",
+        help="the robot's mapping: outputs, sensors, fall, forward (docs/robots.md)",
+    )
+
+
+def add_training_arguments(
+    parser, *, out: str, particles: int, stages: str, walking: bool = False
+) -> None:
+    """The options `train` and `sweep` share: data, network, swarm and estimator."""
+    parser.add_argument(
+        "--trajectory",
+        metavar="FILE",
+        help="joint angles to learn, CSV or NPZ (see gaits.files); default: "
+        "the built-in NAO gait",
+    )
+    parser.add_argument("--out", default=out, metavar="DIR", help="output directory")
+    parser.add_argument(
+        "--preset",
+        choices=("biped", "biped_master"),
+        default="biped",
+        help="network: 6 joints x 3 O-neurons, legs coupled hip-hip, knee-knee, "
+        "ankle-ankle (biped) or all to the left hip (biped_master)",
+    )
+    parser.add_argument(
+        "--particles",
+        type=POSITIVE_INT,
+        default=particles,
+        help="particles in each joint's swarm",
+    )
+    parser.add_argument(
+        "--stages",
+        type=stage_list,
+        default=stages,
+        metavar="NAME:ITERS,...",
+        help="training stages in order, each with its iteration budget (bias, "
+        "neurons, d or all)",
+    )
+    parser.add_argument(
+        "--estimator",
+        choices=("exact", "enac", "none"),
+        default="exact",
+        help="natural-gradient term: exact, sampled eNAC, or none (plain PSO)"
+        + (
+            "; the walking stage of --fitness mjx has eNAC with enac, else none"
+            if walking
+            else ""
+        ),
+    )
+    parser.add_argument(
+        "--sigma",
+        type=POSITIVE,
+        default=0.1,
+        help="exploration standard deviation of the Gaussian policy (rad)",
+    )
+    parser.add_argument(
+        "--fisher-samples",
+        type=POSITIVE_INT,
+        default=None,
+        metavar="K",
+        help="form the exact estimator from K stratified time steps a generation "
+        "(about T / K times cheaper; default: every step)",
+    )
+    parser.add_argument(
+        "--ng-kernel",
+        choices=("auto", "xla", "fused"),
+        default="auto",
+        help="exact estimator through XLA or, on a GPU, the fused Pallas kernel "
+        "(auto: the kernel on a GPU)",
+    )
+    parser.add_argument(
+        "--period",
+        type=POSITIVE,
+        default=None,
+        metavar="S",
+        help="the trajectory's period (s), for the search bands and the yardstick "
+        "(default: detected on the file's samples, or the built-in gait's)",
+    )
+    parser.add_argument(
+        "--cycles",
+        type=POSITIVE_INT,
+        default=2,
+        help="cycles of the built-in gait to train on",
+    )
+    parser.add_argument(
+        "--whole-cycles",
+        action="store_true",
+        help="drop the --trajectory's partial first and last cycles, cut where "
+        "the largest fundamental passes phase zero (onn_jax.gaits.trim_cycles)",
+    )
+    parser.add_argument(
+        "--ensemble",
+        action="store_true",
+        help="train on the mean of the --trajectory's whole cycles, repeated twice "
+        "(onn_jax.gaits.ensemble_cycle; implies --whole-cycles)",
+    )
+    parser.add_argument(
+        "--neurons",
+        type=neurons,
+        default=3,
+        metavar="N|auto",
+        help="O-neurons a joint, or auto: the fewest whose bias + N harmonics fit "
+        "meets --fit-tolerance on every joint (sizing)",
+    )
+    parser.add_argument(
+        "--fit-tolerance",
+        type=POSITIVE,
+        default=0.02,
+        metavar="RAD",
+        help="with --neurons auto: the harmonic fit's RMSE a joint must reach (rad)",
+    )
+    parser.add_argument(
+        "--max-neurons",
+        type=POSITIVE_INT,
+        default=8,
+        help="with --neurons auto: the most neurons a joint",
+    )
+    parser.add_argument(
+        "--init",
+        choices=("harmonic", "random"),
+        default="harmonic",
+        help="swarm start: one particle a joint at the least-squares harmonic fit "
+        "(harmonic), or all uniform in the box (random, as in the paper)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from onn_jax._src.experiments.methods import METHODS
+    from onn_jax._src.training.config import ABLATIONS
+
+    parser = _Parser(
+        prog="onn-jax",
+        description="Oscillatory neural networks of O-neurons in JAX, trained by "
+        "natural-gradient PSO.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name, **kwargs):
+        return sub.add_parser(name, formatter_class=_Help, **kwargs)
+
+    sim = command(
+        "simulate",
+        help="plot a network's outputs and an O-neuron's response to pulses (Fig. 2)",
+        description="Simulate a network with random parameters and write a PNG of its "
+        "outputs and of one O-neuron's response to Pa, Pb and Pc pulses (Fig. 2).",
+    )
+    sim.add_argument("--out", default="demo/onn_simulate.png", help="PNG path to write")
+    sim.add_argument(
+        "--preset", choices=PRESETS, default="biped", help="network preset"
+    )
+    sim.add_argument("--seed", type=SEED, default=0, help="PRNG seed of the parameters")
+    sim.add_argument(
+        "--steps", type=POSITIVE_INT, default=400, help="Euler steps to simulate"
+    )
+    sim.set_defaults(func=commands.simulate)
+
+    gait = command(
+        "gait",
+        help="write the built-in NAO walking gait (CSV or NPZ) and a PNG of it",
+        description="Generate the NAO-sized ZMP preview-control walk and write its "
+        "joint angles (steady-state cycles unless --full) and, beside it, a PNG of "
+        "the joint angles, CoM, ZMP and support polygon.",
+    )
+    gait.add_argument("--out", default="demo/nao_gait.csv", help=".csv or .npz path")
+    gait.add_argument(
+        "--units", choices=("rad", "deg"), default="rad", help="angle unit in the file"
+    )
+    gait.add_argument("--full", action="store_true", help="include start and stop")
+    gait.add_argument(
+        "--step-length", type=POSITIVE, default=0.04, help="step length (m)"
+    )
+    gait.add_argument(
+        "--step-period", type=POSITIVE, default=0.5, help="time a step (s)"
+    )
+    gait.add_argument(
+        "--com-height", type=POSITIVE, default=0.26, help="centre-of-mass height (m)"
+    )
+    gait.add_argument(
+        "--step-height", type=NON_NEGATIVE, default=0.015, help="swing foot lift (m)"
+    )
+    gait.add_argument("--dt", type=POSITIVE, default=0.01, help="sample interval (s)")
+    gait.add_argument(
+        "--cycles", type=POSITIVE_INT, default=4, help="steady gait cycles"
+    )
+    gait.set_defaults(func=commands.gait)
+
+    tr = command(
+        "train",
+        help="train the network on the built-in gait or a trajectory file by NG-PSO",
+        description="Train an oscillatory network by natural-gradient PSO "
+        "(Algorithm 1) and write metrics.json, params.npz, history.csv, fit.png, "
+        "learning_curve.png and checkpoint.npz to --out.",
+    )
+    add_training_arguments(
+        tr,
+        out="demo/train",
+        particles=64,
+        stages="bias:20,neurons:300,d:20",
+        walking=True,
+    )
+    tr.add_argument(
+        "--pso",
+        choices=("constriction", "paper"),
+        default="constriction",
+        help="PSO preset: Clerc's constriction (w = 0.7298, c1 = c2 = 1.49618) or "
+        "the paper's (w = 1, c1 = c2 = 2)",
+    )
+    tr.add_argument(
+        "--c3",
+        type=NON_NEGATIVE,
+        default=None,
+        help="natural-gradient weight, in Gauss-Newton steps (default: 0.5 for exact, "
+        "0.25 for enac)",
+    )
+    tr.add_argument(
+        "--target",
+        type=NON_NEGATIVE,
+        default=0.0,
+        help="stop a stage once every joint's RMSE is at most this (rad; 0: never)",
+    )
+    tr.add_argument(
+        "--patience",
+        type=POSITIVE_INT,
+        default=60,
+        help="stop a stage after this many iterations in which no joint's best RMSE "
+        "fell by more than 1e-5 rad",
+    )
+    tr.add_argument("--seed", type=SEED, default=0, help="PRNG seed of the run")
+    tr.add_argument(
+        "--ablation",
+        choices=ABLATIONS,
+        default="ng-pso",
+        help="NG-PSO, plain PSO (c3 = 0), or the natural gradient alone (w = c1 = c2 "
+        "= 0: each particle takes Gauss-Newton steps on its own)",
+    )
+    tr.add_argument(
+        "--checkpoint-every",
+        type=COUNT,
+        default=100,
+        metavar="N",
+        help="save DIR/checkpoint.npz every N iterations (0: at the end and on "
+        "Ctrl-C only)",
+    )
+    tr.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from DIR/checkpoint.npz bit for bit (a fresh run if there is "
+        "none)",
+    )
+    tr.add_argument("--quiet", action="store_true", help="no progress output")
+    tr.add_argument(
+        "--fitness",
+        choices=("rmse", "simulate", "fused", "mjx"),
+        default="rmse",
+        help="RMSE of the closed form, of the simulated network (fused: through the "
+        "Pallas kernel on a GPU), or (mjx) RMSE first and then the walking score of "
+        "MJX rollouts (writes controller.npz)",
+    )
+    tr.add_argument(
+        "--walk-particles",
+        type=POSITIVE_INT,
+        default=16,
+        help="--fitness mjx: controllers a walking generation",
+    )
+    tr.add_argument(
+        "--walk-iterations",
+        type=COUNT,
+        default=20,
+        help="--fitness mjx: walking generations",
+    )
+    tr.add_argument(
+        "--walk-horizon",
+        type=POSITIVE,
+        default=10.0,
+        help="--fitness mjx: simulated time of each rollout (s)",
+    )
+    tr.add_argument(
+        "--walk-pushes",
+        type=COUNT,
+        default=0,
+        help="--fitness mjx: pushed rollouts a controller",
+    )
+    tr.add_argument(
+        "--walk-push-force",
+        type=NON_NEGATIVE,
+        default=10.0,
+        help="--fitness mjx: largest push on the torso (N)",
+    )
+    tr.add_argument(
+        "--walk-starts",
+        type=COUNT,
+        default=0,
+        help="--fitness mjx: rollouts a controller from noisy standing starts",
+    )
+    tr.add_argument(
+        "--walk-start-noise",
+        type=NON_NEGATIVE,
+        default=0.01,
+        help="--fitness mjx: uniform noise of those starts (+- rad or m, and /s)",
+    )
+    tr.add_argument(
+        "--walk-reflex-range",
+        type=NON_NEGATIVE,
+        default=0.0,
+        help="--fitness mjx: box half-width of the set-point reflex (0: not trained)",
+    )
+    tr.add_argument(
+        "--walk-fall-weight",
+        type=NON_NEGATIVE,
+        default=1.0,
+        help="--fitness mjx: what a fall costs in the walking score (m)",
+    )
+    tr.add_argument(
+        "--backend",
+        choices=("mjx", "cpu"),
+        default="mjx",
+        help="--fitness mjx: physics engine, MJX or MuJoCo's C engine",
+    )
+    add_robot_arguments(tr)
+    tr.set_defaults(func=commands.train)
+
+    ro = command(
+        "rollout",
+        help="walk the simulated biped with a controller: metrics, frames, GIF",
+        description="Roll out a controller (controller.npz of train --fitness mjx, "
+        "params.npz of train, or the built-in walker) on the simulated biped and "
+        "write rollout.json; optionally random pushes, frames.png and walk.gif.",
+    )
+    ro.add_argument(
+        "--params",
+        metavar="FILE",
+        help="controller or params .npz (default: the built-in walker)",
+    )
+    ro.add_argument(
+        "--out", default="demo/rollout", metavar="DIR", help="output directory"
+    )
+    ro.add_argument("--seconds", type=POSITIVE, default=20.0, help="simulated time (s)")
+    ro.add_argument(
+        "--rollouts",
+        type=POSITIVE_INT,
+        default=1,
+        help="rollouts of the controller (each with its own push)",
+    )
+    ro.add_argument(
+        "--push",
+        type=NON_NEGATIVE,
+        default=0.0,
+        help="largest random push on the torso, 0.1 s long (N; 0: none)",
+    )
+    ro.add_argument(
+        "--start-noise",
+        type=NON_NEGATIVE,
+        default=0.0,
+        help="uniform noise on every joint coordinate and velocity at the start "
+        "(+- rad or m, and /s; 0: the robot's pose at rest)",
+    )
+    ro.add_argument("--open-loop", action="store_true", help="feedback gains to zero")
+    ro.add_argument(
+        "--backend",
+        choices=("mjx", "cpu"),
+        default="mjx",
+        help="physics engine: MJX or MuJoCo's C engine",
+    )
+    ro.add_argument(
+        "--seed", type=SEED, default=0, help="PRNG seed of the pushes and starts"
+    )
+    ro.add_argument("--frames", action="store_true", help="write frames.png")
+    ro.add_argument("--gif", action="store_true", help="write walk.gif")
+    ro.add_argument("--quiet", action="store_true", help="no progress output")
+    add_robot_arguments(ro)
+    ro.set_defaults(func=robots.rollout)
+
+    sw = command(
+        "sweep",
+        help="many NG-PSO runs (seeds x c1, c2, c3, inertia) in one compiled call",
+        description="Run every combination of the given hyperparameters for each seed, "
+        "all vmapped into one compiled call; print a summary and write sweep.csv and "
+        "sweep.json with the final RMSE and the iterations to --target.",
+    )
+    add_training_arguments(
+        sw, out="demo/sweep", particles=32, stages="bias:10,neurons:100"
+    )
+    sw.add_argument(
+        "--seeds", type=POSITIVE_INT, default=2, help="seeds for each setting"
+    )
+    sw.add_argument("--seed", type=SEED, default=0, help="first seed")
+    sw.add_argument(
+        "--inertia", type=FINITE, nargs="+", default=[0.7298], help="inertia w values"
+    )
+    sw.add_argument(
+        "--c1", type=NON_NEGATIVE, nargs="+", default=[1.49618], help="cognitive c1"
+    )
+    sw.add_argument(
+        "--c2", type=NON_NEGATIVE, nargs="+", default=[1.49618], help="social c2"
+    )
+    sw.add_argument(
+        "--c3",
+        type=NON_NEGATIVE,
+        nargs="+",
+        default=[0.0, 0.5],
+        help="natural-gradient weights, in Gauss-Newton steps",
+    )
+    sw.add_argument(
+        "--target", type=NON_NEGATIVE, default=0.05, help="RMSE target (rad)"
+    )
+    sw.add_argument("--quiet", action="store_true", help="no progress output")
+    sw.set_defaults(func=commands.sweep)
+
+    cp = command(
+        "compare",
+        help="Table II: ONN by NG-PSO against PCPG, CDS-ODS and the ablations",
+        description="Learn every pattern of the suite (30 walking joints, 70 random "
+        "periodic signals) with each method from several seeds; write table.md and "
+        "table.json (the four criteria of Table II with error bars), curves.png "
+        "(Fig. 14) and per_pattern.csv.",
+    )
+    cp.add_argument(
+        "--out", default="demo/compare", metavar="DIR", help="output directory"
+    )
+    cp.add_argument("--quick", action="store_true", help="a small suite and budgets")
+    cp.add_argument(
+        "--seed", type=SEED, default=0, help="PRNG seed of the suite and the starts"
+    )
+    cp.add_argument(
+        "--seeds",
+        type=POSITIVE_INT,
+        default=None,
+        help="initialisations a pattern (default: 5, or 2 with --quick)",
+    )
+    cp.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        choices=METHODS,
+        metavar="METHOD",
+        help=f"a subset of the methods: {', '.join(METHODS)} (default: all)",
+    )
+    cp.add_argument(
+        "--online-epochs",
+        type=POSITIVE_INT,
+        default=None,
+        help="periods presented to PCPG and CDS-ODS (default: the comparison's)",
+    )
+    cp.add_argument(
+        "--swarm-epochs",
+        type=POSITIVE_INT,
+        default=None,
+        help="swarm iterations (default: the comparison's)",
+    )
+    cp.add_argument(
+        "--particles",
+        type=POSITIVE_INT,
+        default=None,
+        help="swarm size (default: the comparison's)",
+    )
+    cp.add_argument(
+        "--pcpg-eps", type=POSITIVE, default=None, help="PCPG eps (default: tuned, 6)"
+    )
+    cp.add_argument(
+        "--pcpg-eta", type=POSITIVE, default=None, help="PCPG eta (default: tuned, 2)"
+    )
+    cp.add_argument(
+        "--cds-coupling",
+        type=POSITIVE,
+        default=None,
+        help="CDS-ODS coupling K (default: tuned, 5)",
+    )
+    cp.add_argument("--quiet", action="store_true", help="no progress bar")
+    cp.set_defaults(func=commands.compare, argv=None)
+    return parser

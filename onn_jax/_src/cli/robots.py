@@ -1,0 +1,231 @@
+"""The ``onn-jax`` commands that put a controller on a robot: ``rollout``, and the
+walking phase of ``train --fitness mjx``, with the robot of ``--robot``/``--map`` (the
+project's biped by default). Heavy imports wait inside each function, as in
+:mod:`cli.commands`."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+
+from onn_jax._src.cli import console, write
+
+
+def load_robot(args, setpoints):
+    """The robot of ``--robot`` and ``--map`` (default: the project's biped) with its
+    outputs at ``setpoints (J,)`` (a robot's default pose where None)."""
+    from onn_jax._src.sim import make_biped
+    from onn_jax._src.sim.robot import MappingError, make_robot
+
+    if (args.robot is None) != (args.map is None):
+        raise ValueError("--robot and --map go together: the MJCF and its mapping")
+    if args.robot is None:
+        return make_biped(setpoints)
+    try:
+        return make_robot(args.robot, args.map, setpoints=setpoints)
+    except MappingError as err:
+        raise ValueError(f"--robot {args.robot} --map {args.map}: {err}") from None
+
+
+def robot_network(spec, robot):
+    """``spec`` checked against the robot's outputs and control period."""
+    from onn_jax._src.sim.rollout import check_network
+
+    try:
+        check_network(spec, robot)
+    except ValueError as err:
+        raise ValueError(f"--robot: {err}") from None
+
+
+def check_robot(args, spec) -> None:
+    """``--robot``/``--map`` (or the biped) checked against the network ``spec``."""
+    if args.robot is None and args.map is None:
+        if args.preset != "biped":
+            raise ValueError("--fitness mjx on the built-in biped needs --preset biped")
+        return
+    robot_network(spec, load_robot(args, None))  # no set points: any pose will do
+
+
+def train_walking(args, spec, params, t, y) -> int:
+    """Second phase of ``train --fitness mjx``: PSO on the walking score (NG-PSO,
+    the eNAC term, with ``--estimator enac``)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from onn_jax._src.network import closed_form
+    from onn_jax._src.sim.learn import WalkTrainConfig, train_walking
+    from onn_jax._src.sim.rollout import RolloutConfig
+
+    config = WalkTrainConfig(
+        num_particles=args.walk_particles, iterations=args.walk_iterations,
+        horizon=args.walk_horizon,
+        estimator="enac" if args.estimator == "enac" else "none",
+        backend=args.backend, pushes=args.walk_pushes,
+        push_force=args.walk_push_force, starts=args.walk_starts,
+        start_noise=args.walk_start_noise, reflex_range=args.walk_reflex_range,
+    )  # fmt: skip
+    scoring = RolloutConfig(w_fall=args.walk_fall_weight)
+    robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
+    if not args.quiet:
+        print(
+            f"walking {config.method}: {config.num_particles} controllers a "
+            f"generation, {config.horizon:g} s rollouts on {config.backend} (the first "
+            "generation compiles; about a minute on a 2-core CPU)", file=sys.stderr,
+        )  # fmt: skip
+
+    def progress(iteration, best):
+        if not args.quiet:
+            print(
+                f"walking {config.method} {iteration}/{config.iterations}: best "
+                f"{-best:.4f} (walking score minus imitation error; higher is better)",
+                file=sys.stderr,
+            )
+
+    res = train_walking(
+        jax.random.key(args.seed + 1), robot, spec, params, y, t, config,
+        callback=progress, rollout_config=scoring,
+    )  # fmt: skip
+    path = os.path.join(args.out, "controller.npz")
+    info = {
+        "score": res.score, "history": res.history.tolist(),
+        "wall_time_s": res.wall_time, "config": dataclasses.asdict(config),
+        "scoring": dataclasses.asdict(scoring),
+    }  # fmt: skip
+    write.write_controller(path, res.params, res.gains, info)
+    print(
+        f"walking score {res.score:.3f} (higher is better; see onn-jax rollout) "
+        f"after {config.iterations} iterations"
+    )
+    print(
+        f"wrote {path} and controller.json (evaluate: onn-jax rollout --params {path})"
+    )
+    return 0
+
+
+# -- rollout ------------------------------------------------------------------------
+
+# What ``rollout`` prints and writes: unit, meaning.
+ROLLOUT_FIELDS = {
+    "rollouts": ("", "controllers rolled out (one controller, repeated)"),
+    "seconds": ("s", "simulated time of each rollout"),
+    "push_max_n": ("N", "largest random push on the torso (0: none)"),
+    "start_noise": ("", "noise on the initial coordinates and velocities (0: none)"),
+    "backend": ("", "physics engine: MJX or MuJoCo's C engine"),
+    "open_loop": ("", "feedback gains set to zero"),
+    "share_walking": ("", "share of rollouts that never fell and moved forward"),
+    "mean_speed_m_s": ("m/s", "forward travel over the simulated time"),
+    "mean_distance": ("m", "torso forward travel while upright"),
+    "mean_time_alive": ("s", "time before the first fall (the whole rollout if none)"),
+    "mean_fell": ("", "share of rollouts that fell"),
+    "mean_tracking_rmse": ("rad", "joint angles against the network's set points"),
+    "mean_effort": ("J", "mechanical work of the servos, sum |torque x speed| dt"),
+    "mean_cost_of_transport": ("", "effort / (weight x distance); lower is better"),
+    "mean_score": ("", "walking score: distance, staying up, tracking, effort"),
+}
+
+
+def rollout(args: argparse.Namespace) -> int:
+    """``onn-jax rollout``: walking metrics of a controller, frames and a GIF."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from onn_jax._src.network import NetworkSpec, closed_form
+    from onn_jax._src.sim import Push, Start, rollout
+    from onn_jax._src.sim.cpu import rollout_cpu
+    from onn_jax._src.sim.walker import load_controller, walker_params
+
+    if not args.params and args.robot is not None:
+        raise ValueError("--robot needs --params: a controller trained for that robot")
+    if not args.params:
+        params, gains = walker_params()
+    elif os.path.isdir(args.params):
+        raise ValueError(f"--params {args.params} is a directory, not an .npz file")
+    elif not os.path.exists(args.params):
+        raise ValueError(f"--params: no such file {args.params}")
+    else:
+        params, gains = load_controller(args.params)
+    spec = NetworkSpec.biped(neurons_per_joint=params.w.shape[-1])
+    if params.w.shape[0] != spec.num_joints:
+        raise ValueError(
+            f"--params: the network has {spec.num_joints} joints, the controller "
+            f"{params.w.shape[0]}"
+        )
+    robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
+    robot_network(spec, robot)
+    if gains.pa.shape[0] != robot.map.num_sensors:
+        raise ValueError(
+            f"--params: the controller's gains weigh {gains.pa.shape[0]} sensors, "
+            f"the robot's mapping has {robot.map.num_sensors}"
+        )
+    if args.open_loop:
+        gains = jax.tree.map(jnp.zeros_like, gains)
+    steps = round(args.seconds / spec.dt)
+    n = args.rollouts
+    batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), (params, gains))
+    push = start = None
+    k_push = jax.random.key(args.seed)  # the pushes of earlier versions, kept
+    k_start = jax.random.fold_in(k_push, 1)
+    if args.push > 0:
+        push = Push.random(k_push, n, args.push, args.seconds)
+    if args.start_noise > 0:
+        start = Start.noisy(k_start, robot, n, args.start_noise)
+    with write.output_directory(args.out) as out:
+        text = f"{n} rollout{'s' * (n > 1)} of {args.seconds:g} s on {args.backend}"
+        engine, verb = (rollout_cpu, "running") if args.backend == "cpu" else (
+            rollout, "compiling and running")  # fmt: skip
+        with console.step(f"{verb} {text}", args.quiet):
+            metrics = engine(robot, spec, batch[0], steps, batch[1], push, start=start)
+        table = {
+            k: np.asarray(v, np.float64)
+            for k, v in metrics._asdict().items()
+            if k != "task_return"  # no task here: the walking measures only
+        }
+        walking = (~table["fell"].astype(bool)) & (table["distance"] > 0)
+        summary = {
+            "rollouts": n,
+            "seconds": args.seconds,
+            "push_max_n": args.push,
+            "start_noise": args.start_noise,
+            "backend": args.backend,
+            "open_loop": bool(args.open_loop),
+            "share_walking": float(np.mean(walking)),
+            "mean_speed_m_s": float(np.mean(table["distance"] / args.seconds)),
+            **{f"mean_{k}": float(np.mean(v)) for k, v in table.items()},
+        }
+        write.write_json(
+            os.path.join(out, "rollout.json"),
+            {
+                **summary,
+                "units": {k: u for k, (u, _) in ROLLOUT_FIELDS.items()},
+                "meanings": {k: m for k, (_, m) in ROLLOUT_FIELDS.items()},
+            },
+        )
+        width = max(len(k) for k in summary)
+        for k, v in summary.items():
+            unit, meaning = ROLLOUT_FIELDS[k]
+            value = f"{v:.4g}" if isinstance(v, float) else str(v)
+            print(f"{k:{width}s}  {value:>9s} {unit:4s} {meaning}")
+        if args.gif or args.frames:
+            from onn_jax._src.sim.render import render_frames
+
+            one = jax.tree.map(lambda x: x[:1], batch)
+            every = 4
+            with console.step(
+                "rendering the first rollout on the C engine", args.quiet
+            ):
+                first = None if start is None else Start(*(x[:1] for x in start))
+                _, qpos = rollout_cpu(
+                    robot, spec, one[0], steps, one[1], record=True, start=first
+                )
+                frames = render_frames(robot.model, qpos[0], every=every)
+            times = np.arange(len(frames)) * every * spec.dt
+            for path in write.write_frames(
+                out, robot.model, frames, times, gif=args.gif, strip=args.frames
+            ):
+                print(f"wrote {path}")
+        print(f"wrote {os.path.join(out, 'rollout.json')}")
+    return 0

@@ -1,0 +1,566 @@
+"""Batched closed-loop rollouts of ONN controllers on a robot, in MuJoCo MJX.
+
+A robot is an MJCF model with a mapping (:mod:`sim.robot`); the project's
+planar biped is one (:func:`make_biped`). Each control step ``k`` (period ``dt =
+spec.dt``, ``substeps`` physics steps inside), for the mapped joints ``q``:
+
+    q*_k   = clip(offset + scale (network_output(state_k)      set points, Eq. 7,
+                  + sum_s K_q[s] s_{k-1}), setpoint range)      with a reflex term
+    I_k    = clip(I_{k-1} + (q*_k - q_k) dt, +-I_max)           integral of the PID
+    u_k    = q*_k + (ki / kp_servo) I_k                         position servos, or
+    u_k    = kp (q*_k - q_k) - kd qdot_k + ki I_k               torque motors
+    physics: substeps of mjx.step with ctrl = clip(u_k, ctrlrange)
+    s_k    = the mapped sensors' values, scaled (the biped: gyro pitch rate in
+             rad/s, each sole's force over m g)
+    P_x    = sum_s K_x[s] s_k  for x in (a, b, c)              sensory inputs, (J, N)
+    state_{k+1} = network_step(state_k, Pa, Pb, Pc)           Eq. 1-3
+
+so the sensors reach the O-neurons through the gains ``K`` (:class:`FeedbackGains`,
+part of the controller's parameters), and, through ``K_q``, the set points directly
+(a postural reflex beside the oscillation: the torso's pitch straight into the
+hips, say), from the signals of the state the step starts from (``s_{-1}``: the
+initial state's). Zero gains are the open loop exactly. Only running scalars leave
+the scan (:class:`WalkMetrics`); the stacked ``Data`` never does.
+
+The loop is written once, :func:`closed_loop`: an engine is a reset and a control
+step (:func:`mjx_engine` here, :func:`sim.cpu.c_engine` for MuJoCo's C
+engine), and the controller's side, the set points, the PID, the sensors' inputs and
+the measures, is the same code for both.
+
+Walking fitness (docs/simulation.md): a rollout falls when one of the mapping's
+conditions fails (the biped: its torso height or pitch leaves its band) or the state
+is not finite; it is then frozen as dead, and every metric counts only the steps
+before that. ``distance`` is the forward travel while alive, ``effort`` is the
+mapped actuators' ``sum |f v| dt``, and the cost of transport is ``effort / (m g
+distance)``. The combined score, higher is better, is
+
+    score = distance - w_fall (1 - alive_fraction) - w_track tracking_rmse
+            - w_cot min(CoT, 10)
+
+with the weights of :class:`RolloutConfig` (defaults 1 m, 1 m/rad, 0.01 m): a fall
+costs as much as a metre of walking, so a controller that walks beats one that falls.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+from mujoco import mjx
+
+from onn_jax._src.dynamics import network_init, network_output, network_step
+from onn_jax._src.network import NetworkSpec, ONNParams
+from onn_jax._src.sim.inputs import FeedbackGains, Push, Start, feedback_inputs
+from onn_jax._src.sim.model import (
+    BipedConfig,
+    biped_mapping,
+    biped_model,
+)
+from onn_jax._src.sim.robot import G, Robot, RobotMap, holding, make_robot
+
+
+class WalkMetrics(NamedTuple):
+    """Per-rollout walking measures (each ``batch``-shaped)."""
+
+    distance: Array  # m, torso forward travel while alive
+    time_alive: Array  # s
+    fell: Array  # bool
+    tracking_rmse: Array  # rad, joint angle vs set point while alive
+    effort: Array  # J, sum |tau qdot| dt while alive
+    cost_of_transport: Array  # effort / (m g distance)
+    score: Array  # combined, higher is better (module docstring)
+    task_return: Array  # sum of a task's reward while alive (0 without a task)
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutConfig:
+    """Static rollout settings.
+
+    Attributes:
+      model: the biped's :class:`onn_jax.sim.BipedConfig`.
+      height_band: torso-frame height band (m); outside it the biped has fallen.
+      max_pitch: largest torso pitch (rad) before it counts as fallen.
+      integral_limit: anti-windup bound of the PID integral (rad s).
+      w_fall, w_track, w_cot: weights of the combined score (any robot).
+
+    ``model``, ``height_band``, ``max_pitch`` and ``integral_limit`` make the
+    biped's mapping in :func:`make_biped`; another robot's mapping states its own.
+    """
+
+    model: BipedConfig = dataclasses.field(default_factory=BipedConfig)
+    height_band: tuple[float, float] = (0.22, 0.45)
+    max_pitch: float = 0.6
+    integral_limit: float = 0.2
+    w_fall: float = 1.0
+    w_track: float = 1.0
+    w_cot: float = 0.01
+
+
+def make_biped(
+    initial_joints, config: RolloutConfig = RolloutConfig(), impl: str = "jax"
+) -> Robot:
+    """The planar biped as a :class:`onn_jax.sim.Robot`, standing on the floor
+    at ``initial_joints (6,)`` (rad); ``impl`` as in
+    :func:`onn_jax.sim.make_robot`."""
+    m = biped_model(config.model)
+    mapping = biped_mapping(
+        config.model, config.height_band, config.max_pitch, config.integral_limit
+    )
+    return make_robot(m, mapping, setpoints=np.asarray(initial_joints), impl=impl)
+
+
+def check_network(spec: NetworkSpec, robot: Robot) -> None:
+    """Raise ValueError unless ``spec`` has the robot's outputs as joints and its
+    control period (``timestep x substeps``) as ``dt``."""
+    rmap = robot.map
+    if spec.num_joints != rmap.num_outputs:
+        raise ValueError(
+            f"the robot's mapping has {rmap.num_outputs} outputs and the network "
+            f"{spec.num_joints} joints"
+        )
+    control_dt = float(robot.model.opt.timestep) * rmap.substeps
+    if abs(control_dt - spec.dt) > 1e-9:
+        raise ValueError(
+            f"the control period timestep x substeps = {control_dt:g} s must equal "
+            f"the network's dt = {spec.dt:g} s (set substeps in the mapping, or "
+            "build the network for that period)"
+        )
+
+
+def prepare_rollout(spec, config, robot, params, num_steps, gains):
+    """Checks shared by both backends; returns float32 ``params`` and ``gains``."""
+    rmap = robot.map
+    check_network(spec, robot)
+    if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
+        raise ValueError(f"num_steps must be a positive integer, got {num_steps!r}")
+    params = ONNParams(*(jnp.asarray(x, jnp.float32) for x in params))
+    shape = (spec.num_joints, spec.neurons_per_joint)
+    if params.w.ndim != 3 or params.w.shape[1:] != shape:
+        raise ValueError(
+            f"params.w must have shape (B, {shape[0]}, {shape[1]}), got "
+            f"{params.w.shape}"
+        )
+    if gains is None:
+        gains = FeedbackGains.zeros(
+            spec, (params.w.shape[0],), num_sensors=rmap.num_sensors
+        )
+    want = (params.w.shape[0], rmap.num_sensors, *shape)
+    if any(tuple(jnp.shape(g)) != want for g in gains[:3]):
+        raise ValueError(
+            f"gains pa, pb and pc must each have shape {want} (batch, the mapping's "
+            f"{rmap.num_sensors} sensors, joints, neurons), got "
+            f"{[tuple(jnp.shape(g)) for g in gains[:3]]}"
+        )
+    setpoint = gains.setpoint
+    if setpoint is None:
+        setpoint = jnp.zeros(want[:-1], jnp.float32)
+    elif tuple(jnp.shape(setpoint)) != want[:-1]:
+        raise ValueError(
+            f"gains.setpoint must have shape {want[:-1]} (batch, sensors, joints), "
+            f"got {tuple(jnp.shape(setpoint))}"
+        )
+    gains = gains._replace(setpoint=setpoint)
+    return params, FeedbackGains(*(jnp.asarray(g, jnp.float32) for g in gains))
+
+
+def sensor_signals(rmap: RobotMap, qpos, qvel, sensordata) -> Array:
+    """``(..., S)``: the mapped signals (sensors' values, joints' coordinates or
+    velocities) times their scales."""
+    arrays = {"qpos": qpos, "qvel": qvel, "sensor": sensordata}
+    if not rmap.sensor_source:
+        return jnp.zeros(qpos.shape[:-1] + (0,), qpos.dtype)
+    values = jnp.stack([arrays[s][..., i] for s, i in rmap.sensor_source], axis=-1)
+    return values * jnp.asarray(rmap.sensor_scale, values.dtype)
+
+
+class Accumulator(NamedTuple):
+    """The running measures of a batch of rollouts, each ``(B,)``."""
+
+    alive: Array
+    steps: Array
+    x_last: Array
+    sq_err: Array
+    effort: Array
+    task_return: Array
+
+
+class Observation(NamedTuple):
+    """What an engine gives back after a control step: ``qpos (B, nq)``, ``qvel (B,
+    nv)``, ``sensordata (B, ns)`` and, with a task, its ``reward (B,)``."""
+
+    qpos: Array
+    qvel: Array
+    sensordata: Array
+    reward: Array | None = None
+
+
+class ControlState(NamedTuple):
+    """The controller's side of a batch of rollouts: the network states, the PID
+    integral ``(B, J)`` and the running measures."""
+
+    net: object
+    integral: Array
+    acc: Accumulator
+
+
+def is_alive(rmap: RobotMap, qpos, sensordata) -> Array:
+    """Not fallen, for ``qpos (..., nq)`` and ``sensordata (..., ns)``: finite, and
+    every fall condition's value strictly inside its range."""
+    alive = jnp.all(jnp.isfinite(qpos), axis=-1)
+    alive &= jnp.all(jnp.isfinite(sensordata), axis=-1)
+    for source, index, lo, hi in rmap.fall:
+        value = (qpos if source == "qpos" else sensordata)[..., index]
+        alive &= (value > lo) & (value < hi)
+    return alive
+
+
+def forward_position(rmap: RobotMap, qpos, sensordata) -> Array:
+    """``(...,)``: the mapping's forward coordinate (a slide joint, or a position
+    along its axis)."""
+    source, index, axis = rmap.forward
+    values = (qpos if source == "qpos" else sensordata)[..., jnp.asarray(index)]
+    return values @ jnp.asarray(axis, values.dtype)
+
+
+def finish_metrics(
+    config: RolloutConfig, rmap: RobotMap, acc: Accumulator, x0, dt, num_steps
+) -> WalkMetrics:
+    steps = jnp.maximum(acc.steps, 1)
+    distance = acc.x_last - x0
+    cot = acc.effort / (rmap.mass * G * jnp.maximum(jnp.abs(distance), 1e-3))
+    rmse = jnp.sqrt(acc.sq_err / (rmap.num_outputs * steps))
+    alive_fraction = acc.steps / num_steps
+    score = (
+        distance
+        - config.w_fall * (1.0 - alive_fraction)
+        - config.w_track * rmse
+        - config.w_cot * jnp.minimum(cot, 10.0)
+    )
+    return WalkMetrics(
+        distance=distance,
+        time_alive=acc.steps * dt,
+        fell=~acc.alive,
+        tracking_rmse=rmse,
+        effort=acc.effort,
+        cost_of_transport=cot,
+        score=score,
+        task_return=acc.task_return,
+    )
+
+
+def _per_output(rmap: RobotMap, name: str) -> Array:
+    return jnp.asarray(getattr(rmap, name), jnp.float32)
+
+
+def actuator_power(rmap: RobotMap, u, q, qdot) -> Array:
+    """``|f v| (..., J)``: MuJoCo's affine actuator force ``f = clip(g u + b0 + b1 L
+    + b2 v, forcerange)`` of the mapped actuators, with ``L = gear q``, ``v = gear
+    qdot`` (``u`` already inside the control range)."""
+    gear = _per_output(rmap, "gear")
+    bias = jnp.asarray(rmap.bias, jnp.float32)
+    length, velocity = gear * q, gear * qdot
+    f = _per_output(rmap, "gain") * u + bias[:, 0] + bias[:, 1] * length
+    f = f + bias[:, 2] * velocity
+    f = jnp.clip(f, _per_output(rmap, "force_lo"), _per_output(rmap, "force_hi"))
+    return jnp.abs(f * velocity)
+
+
+def control(rmap: RobotMap, setpoint, q, qdot, integral, dt):
+    """The actuators' controls ``u (..., J)`` for the set points, and the new PID
+    integral (module docstring); ``u`` is inside the actuators' control ranges."""
+    lim = rmap.integral_limit
+    integral = jnp.clip(integral + (setpoint - q) * dt, -lim, lim)
+    ki = _per_output(rmap, "ki")
+    servo = setpoint + ki / _per_output(rmap, "servo_kp") * integral
+    motor = _per_output(rmap, "kp") * (setpoint - q) - _per_output(rmap, "kd") * qdot
+    u = jnp.where(jnp.asarray(rmap.torque), motor + ki * integral, servo)
+    return jnp.clip(
+        u, _per_output(rmap, "ctrl_lo"), _per_output(rmap, "ctrl_hi")
+    ), integral
+
+
+def _joints(rmap: RobotMap, obs: Observation):
+    """The mapped joints' ``q, qdot (B, J)`` of an observation, float32."""
+    qpos = jnp.asarray(obs.qpos, jnp.float32)
+    qvel = jnp.asarray(obs.qvel, jnp.float32)
+    return qpos[:, list(rmap.qpos_index)], qvel[:, list(rmap.qvel_index)]
+
+
+def _signals(rmap: RobotMap, obs: Observation) -> Array:
+    """The mapped signals ``(B, S)`` of an observation, float32."""
+    qpos, qvel, sensordata = (jnp.asarray(x, jnp.float32) for x in obs[:3])
+    return sensor_signals(rmap, qpos, qvel, sensordata)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _act(spec, rmap, params, gains, push, ctl: ControlState, obs: Observation, k):
+    """Set points ``(B, J)``, the actuators' controls ``ctrl (B, nu)`` and ``u (B,
+    J)``, and the push force ``(B,)`` of control step ``k``, with the integral they
+    leave."""
+    lo, hi = _per_output(rmap, "setpoint_lo"), _per_output(rmap, "setpoint_hi")
+
+    scale, offset = _per_output(rmap, "out_scale"), _per_output(rmap, "out_offset")
+
+    def one(p, reflex, net, s, q, qdot, integral, force, start, duration):
+        y = network_output(spec, p, net) + s @ reflex
+        setpoint = jnp.clip(offset + scale * y, lo, hi)
+        u, integral = control(rmap, setpoint, q, qdot, integral, spec.dt)
+        t = k * spec.dt
+        pushing = (t >= start) & (t < start + duration)
+        return setpoint, u, integral, jnp.where(pushing, force, 0.0)
+
+    q, qdot = _joints(rmap, obs)
+    s = _signals(rmap, obs)
+    setpoint, u, integral, force = jax.vmap(one)(
+        params, gains.setpoint, ctl.net, s, q, qdot, ctl.integral, *push
+    )
+    ctrl = jnp.zeros((u.shape[0], rmap.nu), u.dtype).at[:, list(rmap.actuator)].set(u)
+    return setpoint, ctrl, u, force, ctl._replace(integral=integral)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _observe(spec, config, rmap, params, gains, ctl, setpoint, u, before, after):
+    """The network states after a control step, with the sensors' inputs, and the
+    measures with this step counted where the rollout is still up."""
+    q, _ = _joints(rmap, before)
+    qpos, sensordata = (jnp.asarray(x, jnp.float32) for x in (after[0], after[2]))
+    signals = _signals(rmap, after)
+
+    def step(p, g, net, s):
+        return network_step(spec, p, net, feedback_inputs(g, s))
+
+    net = jax.vmap(step)(params, gains, ctl.net, signals)
+    acc = ctl.acc
+    alive = acc.alive & is_alive(rmap, qpos, sensordata)
+    q_after, qdot_after = _joints(rmap, after)
+    power = jnp.sum(actuator_power(rmap, u, q_after, qdot_after), axis=-1)
+    acc = Accumulator(
+        alive=alive,
+        steps=acc.steps + alive,
+        x_last=jnp.where(alive, forward_position(rmap, qpos, sensordata), acc.x_last),
+        sq_err=jnp.where(
+            alive, acc.sq_err + jnp.sum((setpoint - q) ** 2, -1), acc.sq_err
+        ),
+        effort=jnp.where(alive, acc.effort + power * spec.dt, acc.effort),
+        task_return=acc.task_return
+        if after.reward is None
+        else jnp.where(alive, acc.task_return + after.reward, acc.task_return),
+    )
+    return ControlState(net, ctl.integral, acc)
+
+
+def controller_start(spec, rmap: RobotMap, params, obs: Observation) -> ControlState:
+    """The controller's side at the start: the networks' initial states, a zero
+    integral and the measures at zero, from the engine's first observation."""
+    batch = params.w.shape[0]
+    net = jax.vmap(lambda p: network_init(spec, p))(params)
+    x0 = forward_position(
+        rmap, *(jnp.asarray(x, jnp.float32) for x in (obs.qpos, obs.sensordata))
+    )
+    zero = jnp.zeros(batch, jnp.float32)
+    acc = Accumulator(
+        jnp.ones(batch, bool), jnp.zeros(batch, jnp.int32), x0, zero, zero, zero
+    )
+    return ControlState(net, jnp.zeros((batch, rmap.num_outputs), jnp.float32), acc)
+
+
+def closed_loop(
+    spec, config, rmap, params, gains, push, num_steps, physics, start, *, record, scan
+):
+    """The rollout loop of every engine, written once (module docstring).
+
+    An engine is ``start = (state, Observation)``, its reset of ``B`` rollouts, and
+    ``physics(state, ctrl (B, nu), force (B,)) -> (state, Observation)``, one
+    control step (the engine applies ``force`` along the mapping's push direction).
+    ``scan``: the loop is traced (a ``lax.scan``, for an engine in JAX) or run from
+    the host (for the C engine). ``push`` fields are ``(B,)``. Returns the
+    :class:`WalkMetrics` ``(B,)`` and, with ``record``, ``(qpos (B, num_steps, nq),
+    setpoints (B, num_steps, J))`` (else None).
+    """
+    state, obs = start
+    ctl = controller_start(spec, rmap, params, obs)
+    x0 = ctl.acc.x_last
+
+    def body(carry, k):
+        state, obs, ctl = carry
+        setpoint, ctrl, u, force, ctl = _act(
+            spec, rmap, params, gains, push, ctl, obs, k
+        )
+        state, new = physics(state, ctrl, force)
+        ctl = _observe(spec, config, rmap, params, gains, ctl, setpoint, u, obs, new)
+        return (state, new, ctl), (new.qpos, setpoint) if record else None
+
+    carry = (state, obs, ctl)
+    if scan:
+        carry, trace = jax.lax.scan(body, carry, jnp.arange(num_steps))
+    else:
+        trace = []
+        for k in range(num_steps):
+            carry, out = body(carry, k)
+            trace.append(out)
+        trace = jax.tree.map(lambda *x: np.stack(x), *trace) if record else None
+    acc = carry[2].acc
+    metrics = finish_metrics(config, rmap, acc, x0, spec.dt, num_steps)
+    if record:  # step-major from the loop: rollout-major as documented
+        swap = jnp.swapaxes if scan else np.swapaxes  # the C engine's stay float64
+        trace = jax.tree.map(lambda x: swap(x, 0, 1), trace)
+    return metrics, trace
+
+
+# Warp allocates contacts and constraint rows for every world up front.
+_WARP_CONTACTS_PER_WORLD = 16
+_WARP_CONSTRAINTS_PER_WORLD = 128
+
+
+def mjx_engine(mjx_model, rmap: RobotMap, start: Start, c_model=None, task=None):
+    """MJX as an engine of :func:`closed_loop`: its reset of ``B`` rollouts at
+    ``start`` (:class:`Start`, fields ``(B, n)``) and its control step.
+
+    ``c_model``: the ``mujoco.MjModel``, needed for the Warp implementation, whose
+    data MJX makes from the C model with room for ``batch`` worlds' contacts.
+    ``task(xpos (nbody, 3), xmat (nbody, 3, 3), sensordata (ns,)) -> reward``: after
+    each control step the state's kinematics and sensors are brought up to date
+    (``mjx.forward``; a step's own sensors describe the state before its last
+    physics step) and the task's reward is part of the observation.
+    """
+    batch = start.qpos.shape[0]
+    if c_model is None:
+        data = mjx.make_data(mjx_model)
+    else:
+        data = mjx.make_data(
+            c_model, device=jax.local_devices()[0], impl=mjx_model.impl,
+            naconmax=batch * _WARP_CONTACTS_PER_WORLD,
+            njmax=_WARP_CONSTRAINTS_PER_WORLD,
+        )  # fmt: skip
+    actuators, joints = holding(rmap)
+
+    def reset(qpos, qvel):
+        """A position actuator holds its joint where the rollout starts."""
+        ctrl = data.ctrl.at[np.asarray(actuators, int)].set(
+            qpos[np.asarray(joints, int)]
+        )
+        return mjx.forward(mjx_model, data.replace(qpos=qpos, qvel=qvel, ctrl=ctrl))
+
+    data = jax.vmap(reset)(start.qpos, start.qvel)
+    direction = jnp.asarray(rmap.push_direction, jnp.float32)
+
+    def one(d, ctrl, force):
+        xfrc = (
+            jnp.zeros_like(d.xfrc_applied).at[rmap.push_body, :3].set(force * direction)
+        )
+        d = d.replace(ctrl=ctrl, xfrc_applied=xfrc)
+        return jax.lax.fori_loop(
+            0, rmap.substeps, lambda _, x: mjx.step(mjx_model, x), d
+        )
+
+    def physics(d, ctrl, force):
+        d = jax.vmap(one)(d, ctrl, force)
+        if task is None:
+            return d, Observation(d.qpos, d.qvel, d.sensordata)
+        d = jax.vmap(lambda x: mjx.forward(mjx_model, x))(d)
+        reward = jax.vmap(task)(d.xpos, d.xmat, d.sensordata)
+        return d, Observation(d.qpos, d.qvel, d.sensordata, reward)
+
+    reward = None if task is None else jnp.zeros(batch, jnp.float32)  # one carry
+    return (data, Observation(data.qpos, data.qvel, data.sensordata, reward)), physics
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5, 6))
+def _rollout_jit(
+    spec, config, num_steps, record, rmap, c_model, task, mjx_model, params, gains,
+    push, start,
+):  # fmt: skip
+    """One compiled call of :func:`rollout`: ``push`` and ``start`` already ``(B,
+    ...)``."""
+    start, physics = mjx_engine(mjx_model, rmap, start, c_model, task)
+    metrics, trace = closed_loop(
+        spec, config, rmap, params, gains, push, num_steps, physics, start,
+        record=record, scan=True,
+    )  # fmt: skip
+    return (metrics, trace) if record else metrics
+
+
+def rollout(
+    robot: Robot,
+    spec: NetworkSpec,
+    params: ONNParams,
+    num_steps: int,
+    gains: FeedbackGains | None = None,
+    push: Push | None = None,
+    config: RolloutConfig = RolloutConfig(),
+    *,
+    record: bool = False,
+    task=None,
+    chunk: int | None = None,
+    start: Start | None = None,
+):
+    """Closed-loop MJX rollouts of a batch of controllers on a robot.
+
+    Args:
+      robot: from :func:`make_biped` or :func:`onn_jax.sim.make_robot`.
+      spec: the controller network (``J`` joints, the mapping's outputs; ``dt`` =
+        the control period).
+      params: ``ONNParams`` with one batch axis ``B``.
+      num_steps: control steps (static); the horizon is ``num_steps * spec.dt``.
+      gains: :class:`FeedbackGains` with the same batch axis, or None (open loop:
+        zero gains, which leave the network's inputs exactly zero).
+      push: :class:`Push` with scalar or ``(B,)`` fields, or None.
+      config: :class:`RolloutConfig` (static).
+      record: also return ``(qpos (B, num_steps, nq), setpoints (B, num_steps,
+        J))`` after and before every control step (for tests and rendering; the
+        metrics alone keep memory flat in ``num_steps``).
+      task: a hashable reward of the state after every control step, summed into
+        ``task_return`` (the control suite's walker:
+        :class:`onn_jax.suite.WalkerTask`); see :func:`mjx_engine`.
+      chunk: at most this many rollouts a compiled call (None: all of them, or
+        :data:`CPU_CHUNK` where the parameters are on a CPU); the results are the
+        same, concatenated.
+      start: each rollout's initial state (:class:`Start`, fields ``(B, n)`` or
+        shared ``(n,)``); None: ``robot.qpos0`` at rest.
+
+    Returns:
+      :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
+    """
+    params, gains = prepare_rollout(spec, config, robot, params, num_steps, gains)
+    batch = params.w.shape[0]
+    push = Push.none() if push is None else push
+    push = Push(*(jnp.broadcast_to(jnp.asarray(x), (batch,)) for x in push))
+    start = Start.of(robot, start, batch)
+    if chunk is None:
+        chunk = CPU_CHUNK if _on_cpu(params.w) else batch
+    if isinstance(chunk, bool) or int(chunk) != chunk or chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    warp = robot.mjx_model.impl == mjx.Impl.WARP
+    static = (spec, config, int(num_steps), bool(record), robot.map)
+    model = (robot.model if warp else None, task, robot.mjx_model)
+    if batch <= chunk:
+        return _rollout_jit(*static, *model, params, gains, push, start)
+    parts = []
+    for first in range(0, batch, int(chunk)):
+        # The last chunk is padded with copies of the last rollout: one shape, one
+        # compile.
+        rows = np.minimum(np.arange(first, first + int(chunk)), batch - 1)
+        inputs = (params, gains, push, start)
+        inputs = jax.tree.map(lambda x, rows=rows: x[rows], inputs)
+        parts.append(_rollout_jit(*static, *model, *inputs))
+    return jax.tree.map(lambda *x: jnp.concatenate(x, axis=0)[:batch], *parts)
+
+
+def _on_cpu(x) -> bool:
+    """Whether the rollout runs on a CPU: where its parameters live, or where JAX puts
+    arrays that live nowhere yet (NumPy)."""
+    devices = getattr(x, "devices", None)
+    if devices is None:
+        return jax.default_backend() == "cpu"
+    return all(d.platform == "cpu" for d in devices())
+
+
+# jaxlib's CPU LAPACK kernels (0.10.2) deadlock in MJX's batched Cholesky from about
+# a thousand worlds in one call (2-core CPU: 768 ran, 1000 and 1024 hung every time),
+# so on a CPU rollouts go through in chunks below that.
+CPU_CHUNK = 512

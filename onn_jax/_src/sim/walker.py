@@ -1,0 +1,98 @@
+"""The project's walking controller: ONN parameters and feedback gains, as trained.
+
+``data/walker.npz`` holds the result of ``onn-jax train --fitness mjx`` (command and
+measures in ``data/walker.json``): imitation of :func:`walking_gait` by NG-PSO, then
+PSO on the walking score in simulation.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+
+import jax.numpy as jnp
+import numpy as np
+
+from onn_jax._src.gaits import nao_walk
+from onn_jax._src.network import ONNParams
+from onn_jax._src.sim.inputs import FeedbackGains
+
+_DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def walking_gait(num_cycles: int = 4, **plan):
+    """The gait the controller imitates: NAO-sized steps of 5 cm every 0.5 s (0.1
+    m/s) with a 3 cm foot lift (the default 1.5 cm lets a servo-lagged swing foot
+    scuff the floor). ``plan``: other arguments of :func:`onn_jax.gaits.nao_walk`
+    (``step_length``, ``step_period``, ``com_height``, ...) in place of these."""
+    plan = {"step_length": 0.05, "step_height": 0.03, **plan}
+    return nao_walk(num_cycles=num_cycles, **plan)
+
+
+def save_controller(path: str, params: ONNParams, gains: FeedbackGains, info=None):
+    """Write ``params`` and ``gains`` to ``path`` (.npz) and ``info`` beside it."""
+    arrays = {k: np.asarray(v) for k, v in params._asdict().items()}
+    arrays.update(
+        {
+            f"gain_{k}": np.asarray(v)
+            for k, v in gains._asdict().items()
+            if v is not None
+        }
+    )
+    np.savez(path, **arrays)
+    if info is not None:
+        with open(os.path.splitext(path)[0] + ".json", "w") as f:
+            json.dump(info, f, indent=2)
+
+
+def load_controller(path: str) -> tuple[ONNParams, FeedbackGains]:
+    """Read one controller written by :func:`save_controller` (or ``params.npz`` of
+    ``onn-jax train``, whose gains are then zero: open loop).
+
+    Raises ValueError, naming what is wrong, for a file that is not such an ``.npz``
+    (a CSV, a truncated archive), lacks the parameter arrays, or holds a batch of
+    controllers; nothing in it is unpickled.
+    """
+    if not str(path).endswith(".npz"):
+        raise ValueError(
+            f"{path} is not an .npz controller: give params.npz of onn-jax train or "
+            "controller.npz of onn-jax train --fitness mjx"
+        )
+    with open(path, "rb") as handle:  # closed also when numpy cannot read it
+        try:
+            data = np.load(handle, allow_pickle=False)
+        except (ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise ValueError(f"{path} is not a readable .npz archive ({err})") from None
+        return _controller_fields(path, data)
+
+
+def _controller_fields(path, data):
+    """:func:`load_controller`'s result from the open archive ``data``."""
+    with data as z:
+        missing = [k for k in ONNParams._fields if k not in z]
+        if missing:
+            raise ValueError(f"{path} lacks the parameter arrays {missing}")
+        params = ONNParams(*(jnp.asarray(z[k], jnp.float32) for k in ONNParams._fields))
+        if params.w.ndim != 2:
+            raise ValueError(
+                f"{path} holds w of shape {params.w.shape}: one controller has w of "
+                "shape (joints, neurons); index a batch (a swarm's) first"
+            )
+        j, n = params.w.shape
+        inputs = ("pa", "pb", "pc")
+        if all(f"gain_{k}" in z for k in inputs):
+            gains = FeedbackGains(
+                *(jnp.asarray(z[f"gain_{k}"], jnp.float32) for k in inputs)
+            )
+        else:
+            gains = FeedbackGains(*(jnp.zeros((3, j, n)) for _ in range(3)))
+        # Controllers written before the set-point reflex existed have none: zero.
+        setpoint = z["gain_setpoint"] if "gain_setpoint" in z else None
+        setpoint = jnp.zeros(gains.pa.shape[:-1]) if setpoint is None else setpoint
+    return params, gains._replace(setpoint=jnp.asarray(setpoint, jnp.float32))
+
+
+def walker_params() -> tuple[ONNParams, FeedbackGains]:
+    """The committed walking controller (biped preset, 6 joints x 3 neurons)."""
+    return load_controller(os.path.join(_DATA, "walker.npz"))

@@ -1,0 +1,268 @@
+"""Training settings: the user's :class:`TrainConfig`, and what it becomes inside.
+
+A :class:`TrainConfig` holds everything :func:`onn_jax.train` is told. Inside, it is
+split three ways: :class:`Settings`, what one NG-PSO iteration compiles (with the
+backend's choices made, :meth:`TrainConfig.settings`); :class:`StopRules`, the
+stopping tests as arrays, so that changing them does not recompile; and the stages
+(each a coordinate mask and a budget, :func:`training.problem.stage_masks`).
+The PSO's ``c3`` counts Gauss-Newton steps: the loop's direction is the step itself
+(:func:`loop_hyperparams`), so ``c3`` means the same in :func:`onn_jax.pso.ask`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from jax import Array
+
+    from onn_jax._src.pso import PSOHyperparams
+
+# JAX is imported where it is used, not here: the command line builds its options from
+# this module, and --help should not wait for JAX.
+
+STAGES = ("bias", "neurons", "d")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static training settings.
+
+    Attributes:
+      num_particles: particles in each joint's swarm.
+      stages: ``(name, max_iterations)`` pairs, names from ``bias``, ``neurons``, ``d``
+        and ``all`` (every coordinate at once).
+      target_rmse: stop a stage once every joint's best RMSE is at most this (rad).
+      patience, stall_tol: stop a stage after ``patience`` iterations in which no
+        joint's best RMSE fell by more than ``stall_tol``.
+      estimator: ``"exact"``, ``"enac"`` or ``"none"`` (plain PSO, c3 unused).
+      sigma: exploration standard deviation of the policy (Eq. 10).
+      damping: Tikhonov damping of the Fisher solve.
+      num_episodes: eNAC episodes a particle and iteration (``>= 3 N + 3``).
+      v1_range: one box for every neuron's frequency (rad/s). None: from the
+        trajectory's period P with ``omega = 2 pi / P``: with ``harmonic_bands``
+        neuron k searches ``[k + 0.5, k + 1.5] omega`` (it learns harmonic k + 1, as
+        in the paper's Fig. 9), otherwise all search ``[0.5, N + 0.5] omega``; bands
+        are capped at ``spec.v1_max``.
+      harmonic_bands: see ``v1_range``.
+      init: ``"harmonic"`` (the default): particle 0 of each joint's swarm starts at
+        the least-squares bias + N harmonics fit of the period in use
+        (:func:`harmonic_start`), the rest uniform in the box; ``"random"``: all
+        uniform in the box (the paper's initialisation). Without a period (none
+        given and none detected) both are uniform.
+      chunk: iterations per compiled chunk.
+      fitness: ``"closed_form"`` (Eq. 11) or ``"simulate"`` (Euler steps of Eq. 1-3;
+        the sample times must lie on the grid ``k spec.dt``). ``"fused"`` is
+        ``"simulate"`` through the fused Pallas kernel on a GPU
+        (:func:`fused.simulate_fitness_fused`, 10 times the scan there) and
+        through the scan elsewhere, where Pallas would only interpret it; the choice
+        made is in :attr:`TrainResult.settings`.
+      trust_region: largest move of any coordinate by one Gauss-Newton step of the
+        natural-gradient term, as a fraction of its box (None: no limit).
+      fisher_samples: for the exact estimator, the number K of time steps (one per
+        stratum, drawn afresh each iteration) at which the Jacobian, Fisher and
+        gradient are formed (sums scaled by T / K); None: all T steps. The cost of
+        the natural gradient falls by about T / K, the fitness still uses every
+        step (:func:`natural_gradient.stratified_steps`).
+      ng_kernel: for the exact estimator, ``"xla"`` (``jax.jacfwd`` and the Fisher
+        solve, vmapped) or ``"fused"``: one Pallas kernel a joint that accumulates
+        ``J^T J`` and ``J^T r`` over the steps without storing ``J`` and solves in
+        registers (:func:`fused.joint_natural_gradient_fused`), on a GPU; on
+        other backends, where Pallas would only interpret it, the XLA path.
+        ``"auto"`` (the default) is ``"fused"`` for the exact estimator and
+        ``"xla"`` otherwise, and ``"xla"`` in a sharded run (``train(...,
+        shard=True)``): the kernel is not written for a swarm split over devices (no
+        ``shard_map``), and no GPU has run it so. Both paths are correct float32
+        solves; the kernel's speed is in benchmarks/README.md.
+    """
+
+    num_particles: int = 64
+    stages: tuple[tuple[str, int], ...] = (("bias", 20), ("neurons", 300), ("d", 20))
+    target_rmse: float = 0.0
+    patience: int = 60
+    stall_tol: float = 1e-5
+    estimator: str = "exact"
+    sigma: float = 0.1
+    damping: float = 1e-3
+    num_episodes: int = 64
+    v1_range: tuple[float, float] | None = None
+    harmonic_bands: bool = True
+    init: str = "harmonic"
+    chunk: int = 20
+    trust_region: float | None = 0.05
+    fitness: str = "closed_form"
+    fisher_samples: int | None = None
+    ng_kernel: str = "auto"
+
+    def __post_init__(self):
+        if self.num_particles < 1:
+            raise ValueError(f"num_particles must be >= 1, got {self.num_particles}")
+        for name, iters in self.stages:
+            if name not in (*STAGES, "all"):
+                raise ValueError(f"unknown stage {name!r}: use bias, neurons, d or all")
+            if int(iters) != iters or iters < 0:
+                raise ValueError(f"stage {name!r} needs iterations >= 0, got {iters}")
+        if self.estimator not in ("exact", "enac", "none"):
+            raise ValueError(
+                f"estimator must be 'exact', 'enac' or 'none', got {self.estimator!r}"
+            )
+        if self.init not in ("harmonic", "random"):
+            raise ValueError(f"init must be 'harmonic' or 'random', got {self.init!r}")
+        if self.fitness not in ("closed_form", "simulate", "fused"):
+            raise ValueError(
+                "fitness must be 'closed_form', 'simulate' or 'fused', got "
+                f"{self.fitness!r}"
+            )
+        if self.ng_kernel not in ("auto", "xla", "fused"):
+            raise ValueError(
+                f"ng_kernel must be 'auto', 'xla' or 'fused', got {self.ng_kernel!r}"
+            )
+        if self.ng_kernel == "fused" and self.estimator != "exact":
+            raise ValueError(
+                f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
+            )
+        if not (self.sigma > 0 and math.isfinite(self.sigma)):
+            raise ValueError(f"sigma must be positive, got {self.sigma}")
+        if self.damping < 0 or self.chunk < 1 or self.patience < 1:
+            raise ValueError("damping must be >= 0, chunk and patience >= 1")
+        if self.fisher_samples is not None and (
+            int(self.fisher_samples) != self.fisher_samples or self.fisher_samples < 1
+        ):
+            raise ValueError(
+                f"fisher_samples must be a positive integer or None, got "
+                f"{self.fisher_samples!r}"
+            )
+        if self.v1_range is not None and not 0 <= self.v1_range[0] < self.v1_range[1]:
+            raise ValueError(
+                f"v1_range must satisfy 0 <= low < high, got {self.v1_range}"
+            )
+
+    def settings(self, shard: bool = False) -> Settings:
+        """The compiled part of this config with its backend choices made
+        (:mod:`backend`): what one iteration compiles, and nothing else."""
+        from onn_jax._src import backend
+
+        fitness = self.fitness
+        if fitness == "fused" and not backend.kernels_compiled():
+            fitness = "simulate"
+        kernel = self.ng_kernel
+        if kernel == "auto":
+            # The Pallas kernel is not written for a swarm split over devices; the XLA
+            # path's partitioning is the one tests/test_sharding.py checks.
+            kernel = "fused" if self.estimator == "exact" and not shard else "xla"
+        if kernel == "fused" and not backend.kernels_compiled():
+            kernel = "xla"
+        return Settings(
+            num_particles=self.num_particles,
+            estimator=self.estimator,
+            sigma=self.sigma,
+            damping=self.damping,
+            num_episodes=self.num_episodes,
+            trust_region=self.trust_region,
+            fitness=fitness,
+            fisher_samples=self.fisher_samples,
+            ng_kernel=kernel,
+            chunk=self.chunk,
+        )
+
+    def rules(self) -> StopRules:
+        """The stopping rules as a pytree of arrays (:class:`StopRules`)."""
+        return StopRules(
+            np.float32(self.target_rmse),
+            np.int32(min(self.patience, 2**31 - 1)),
+            np.float32(self.stall_tol),
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """What one NG-PSO iteration compiles (:meth:`TrainConfig.settings`): the swarm
+    size, the estimator and its constants, the fitness and kernel actually used
+    (``fitness`` one of ``closed_form``, ``simulate``, ``fused``, the last only on a
+    GPU; ``ng_kernel`` ``xla`` or ``fused``) and the iterations a chunk."""
+
+    num_particles: int
+    estimator: str
+    sigma: float
+    damping: float
+    num_episodes: int
+    trust_region: float | None
+    fitness: str
+    fisher_samples: int | None
+    ng_kernel: str
+    chunk: int
+
+    @property
+    def simulated(self) -> bool:
+        """The fitness integrates Eq. 1-3 (on the grid ``k spec.dt``)."""
+        return self.fitness != "closed_form"
+
+
+class StopRules(NamedTuple):
+    """When a stage stops, besides its budget: every joint's best RMSE at most
+    ``target_rmse``, or ``patience`` iterations in which no joint's best fell by more
+    than ``stall_tol``. Arrays, so that changing them does not recompile."""
+
+    target_rmse: Array
+    patience: Array
+    stall_tol: Array
+
+    @classmethod
+    def never(cls) -> StopRules:
+        """Every stage runs its whole budget (:func:`onn_jax.sweep`)."""
+        return cls(np.float32(-np.inf), np.int32(2**31 - 1), np.float32(0.0))
+
+
+# The default c3 of each estimator, in Gauss-Newton steps (see loop_hyperparams).
+DEFAULT_C3 = {"exact": 0.5, "enac": 0.25, "none": 0.0}
+
+
+def loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
+    """``hp``, or by default the constriction preset with ``c3`` 0.5 for the exact
+    estimator, 0.25 for eNAC and 0 for none.
+
+    ``c3`` weighs the swarm's direction, and the direction the training loop gives is
+    the Gauss-Newton step ``x = F^-1 grad J / (2 sigma^2)`` (:func:`onn_jax.training.
+    direction`): ``c3 = 1`` adds one step to the velocity whatever sigma is, in
+    :func:`onn_jax.pso.ask` as in ``train``. Fields may be batched (a sweep's).
+    """
+    if hp is None:
+        from onn_jax._src.pso import PSOHyperparams
+
+        hp = PSOHyperparams.constriction(c3=DEFAULT_C3[config.estimator])
+    return hp
+
+
+# The training ablations of Table II, by the name the CLI and the comparison share.
+ABLATIONS = ("ng-pso", "pso", "ng-only")
+
+
+def ablation(
+    name: str, config: TrainConfig, hp: PSOHyperparams | None = None, ng_c3=1.0
+) -> tuple[TrainConfig, PSOHyperparams | None]:
+    """``(config, hp)`` of one of :data:`ABLATIONS`:
+
+    - ``ng-pso``: as given (NG-PSO; ``hp`` None is :func:`loop_hyperparams`' default);
+    - ``pso``: plain PSO, no natural-gradient term (``estimator="none"``, ``c3 = 0``);
+    - ``ng-only``: the natural gradient alone, ``w = c1 = c2 = 0`` and ``c3 = ng_c3``
+      (Gauss-Newton steps): every particle of the swarm descends on its own from its
+      start, with the same particles and fitness evaluations as NG-PSO.
+    """
+    if name not in ABLATIONS:
+        raise ValueError(f"ablation must be one of {ABLATIONS}, got {name!r}")
+    if name == "pso":
+        config = dataclasses.replace(
+            config, estimator="none", fisher_samples=None, ng_kernel="xla"
+        )
+        hp = loop_hyperparams(config, hp)._replace(c3=0.0)
+    elif name == "ng-only":
+        if config.estimator == "none":
+            raise ValueError("ablation 'ng-only' needs estimator 'exact' or 'enac'")
+        from onn_jax._src.pso import PSOHyperparams
+
+        hp = PSOHyperparams(inertia=0.0, c1=0.0, c2=0.0, c3=ng_c3)
+    return config, hp

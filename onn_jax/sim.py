@@ -1,0 +1,87 @@
+"""Robots in MuJoCo: any MJCF through a mapping, the built-in biped, closed-loop
+rollouts on MJX or MuJoCo's C engine, learning to walk, rendering.
+
+Public API: the names in ``__all__``. The code lives in
+``onn_jax._src``, which may change between releases."""
+
+from onn_jax._src.sim.cpu import (
+    rollout_cpu,
+)
+from onn_jax._src.sim.inputs import (
+    FeedbackGains,
+    Push,
+    Start,
+)
+from onn_jax._src.sim.learn import (
+    WalkTrainConfig,
+    WalkTrainResult,
+    train_walking,
+)
+from onn_jax._src.sim.model import (
+    BipedConfig,
+    biped_mapping,
+    biped_model,
+    biped_xml,
+)
+from onn_jax._src.sim.render import (
+    RenderUnavailable,
+    render_frames,
+    save_gif,
+    save_png,
+    save_strip,
+)
+from onn_jax._src.sim.robot import (
+    MappingError,
+    Robot,
+    RobotMap,
+    load_mapping,
+    load_model,
+    make_robot,
+    robot_map,
+)
+from onn_jax._src.sim.rollout import (
+    RolloutConfig,
+    WalkMetrics,
+    make_biped,
+    rollout,
+)
+from onn_jax._src.sim.walker import (
+    load_controller,
+    save_controller,
+    walker_params,
+    walking_gait,
+)
+
+__all__ = [
+    "BipedConfig",
+    "FeedbackGains",
+    "MappingError",
+    "Push",
+    "RenderUnavailable",
+    "Robot",
+    "RobotMap",
+    "RolloutConfig",
+    "Start",
+    "WalkMetrics",
+    "WalkTrainConfig",
+    "WalkTrainResult",
+    "biped_mapping",
+    "biped_model",
+    "biped_xml",
+    "load_controller",
+    "load_mapping",
+    "load_model",
+    "make_biped",
+    "make_robot",
+    "render_frames",
+    "robot_map",
+    "rollout",
+    "rollout_cpu",
+    "save_controller",
+    "save_gif",
+    "save_png",
+    "save_strip",
+    "train_walking",
+    "walker_params",
+    "walking_gait",
+]
