@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test test-slow bench lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,9 +29,14 @@ demo: $(STAMP)
 
 # Two workers (pytest-xdist): much of the suite is XLA compiles, which use one core,
 # so two at once use both cores of the CI machine. Modules marked xdist_group stay on
-# one worker, which computes their expensive fixtures once.
+# one worker, which computes their expensive fixtures once. `make test` leaves out the
+# few end-to-end checks marked slow (notebooks, several processes, Warp on a CPU);
+# `make test-slow` runs them, and CI runs both.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m slow
 
 # The CPU suite at sizes that finish in under 10 minutes on 2 cores, into bench/ (the
 # committed figures in benchmarks/results/ come from the larger runs of benchmarks/README.md).

@@ -242,6 +242,7 @@ def test_the_walker_throughput_benchmark_refuses_a_bad_input_in_one_line(
     assert stop.value.code == 2 and says in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_the_walker_throughput_benchmark_times_a_rollout_and_its_return(tmp_path):
     """Two rollouts of three control steps on MJX, and on a CPU machine the C engine's
     beside them: rates counted from the sizes, returns of at most one a step (the walk

@@ -95,7 +95,7 @@ def _cases(tmp):
         (
             [*train, "--trajectory", sines, "--whole-cycles"],
             2,
-            "at most half the record",
+            "training needs two; average the cycles instead (ensemble, --ensemble)",
         ),
         (["rollout", "--params", str(tmp), "--out", out], 2, "is a directory"),
         (
@@ -185,6 +185,7 @@ def _interrupted_train(out, wait_for: str, stages: str) -> tuple[int, str]:
         return proc.wait(timeout=120), rest
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_the_compile_or_the_run_exits_130(tmp_path):
     """SIGINT while XLA compiles the training step (the command says so a second
     after the start; the compile takes several): exit 130 and one line, not a crash

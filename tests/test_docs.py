@@ -53,6 +53,7 @@ def test_the_license_citation_and_changelog_are_there():
         assert "Apache License" in f.read(400)
 
 
+@pytest.mark.slow
 def test_the_readme_tour_runs_as_written(capsys):
     with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as f:
         blocks = re.findall(r"```python\n(.*?)```", f.read(), re.S)

@@ -142,6 +142,7 @@ def test_simulate_fitness_equals_the_rmse_of_the_stored_trajectory():
         simulate_fitness(spec, params, y, unroll=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", ["biped", "biped_master"])
 def test_fused_pallas_fitness_equals_the_scan_in_interpret_mode(preset):
     """The Pallas kernel (interpreted on the CPU) against the XLA scan: same sums."""

@@ -494,6 +494,7 @@ def _fused_case(spec, size, steps, seed):
     return z, y, t, active
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damping", [0.3, 1e-3])
 def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
     """The Pallas kernel (interpreted) against the jacfwd path: the closed-form
@@ -537,6 +538,7 @@ def test_fused_joint_natural_gradient_matches_float64_jacfwd(damping):
         assert err <= bound, (i, err, bound)
 
 
+@pytest.mark.slow
 def test_fused_joint_natural_gradient_batches_over_joints_and_checks_input():
     """Under vmap (training vmaps a joint's move over the joints) the kernel gives
     each joint its own result; bad shapes, block and scalars raise."""

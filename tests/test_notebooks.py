@@ -49,6 +49,7 @@ def _can_render() -> bool:
     return True
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
 def test_notebook_runs_at_small_size_and_draws_its_figures(path, monkeypatch):
     """Every cell runs, and every cell tagged "figure" shows an image inline (a

@@ -87,6 +87,7 @@ def test_zero_iterations_return_the_start_or_better():
         TrainConfig(init="lsq")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("jitter", (0.0, 0.02))
 def test_default_training_reaches_the_optimum_on_every_seed(jitter):
     """The acceptance figure of a real recording: default ``train`` (64 particles, 3
@@ -134,6 +135,7 @@ def test_a_missing_gaitkit_is_one_clear_line(monkeypatch):
         recorded_walk("healthy")
 
 
+@pytest.mark.slow
 def test_default_training_on_a_recorded_walk_reaches_its_optimum():
     """A healthy adult's recorded walk (2.3 strides at 150 Hz, resampled to the
     network's step): every joint within 1.25 and the whole within 1.10 times the
@@ -149,6 +151,7 @@ def test_default_training_on_a_recorded_walk_reaches_its_optimum():
         assert r.rmse <= 1.10 * np.sqrt(np.mean(opt**2))
 
 
+@pytest.mark.slow
 def test_cli_trains_an_auto_sized_network_on_the_mean_cycle(tmp_path, capsys):
     """`onn-jax train --neurons auto --ensemble` on a recording-like file: the mean
     cycle, the network sized by the harmonic fits, both said and recorded."""

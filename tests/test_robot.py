@@ -103,6 +103,7 @@ def _controllers(batch):
     return params, gains
 
 
+@pytest.mark.slow
 def test_the_hopper_runs_through_the_same_path_on_both_engines():
     params, gains = _controllers(3)
     start = oj.closed_form(SPEC, jax.tree.map(lambda x: x[0], params), jnp.zeros(1))

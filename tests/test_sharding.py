@@ -5,9 +5,12 @@ import socket
 import subprocess
 import sys
 
+import pytest
+
 HERE = os.path.dirname(__file__)
 
 
+@pytest.mark.slow
 def test_sharded_training_on_four_host_devices_equals_one_device():
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     result = subprocess.run(
@@ -27,6 +30,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_two_processes_train_one_sharded_swarm_through_jax_distributed():
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     script = os.path.join(HERE, "scripts", "distributed_train.py")

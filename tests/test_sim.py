@@ -132,6 +132,7 @@ def test_mjx_and_the_c_engine_agree_on_a_short_horizon(case):
     np.testing.assert_allclose(case["qpos"][:2, :n, :3], qpos[:, :, :3], atol=5e-3)
 
 
+@pytest.mark.slow
 def test_mjx_warp_meets_the_c_engine_as_the_jax_implementation_does(case):
     # The warp extra, where it installs; Warp compiles its kernels for the CPU here.
     pytest.importorskip("warp")
@@ -285,6 +286,7 @@ def test_rendering_writes_a_png(case, tmp_path):
     assert (tmp_path / "frame.png").stat().st_size > 500
 
 
+@pytest.mark.slow
 def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
     """``train --fitness mjx`` (tiny, C-engine backend) writes a controller that
     ``rollout`` evaluates; bad flags exit 2 without a traceback."""

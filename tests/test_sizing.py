@@ -71,6 +71,7 @@ def test_the_sized_network_holds_its_bands_and_a_stable_euler_step():
         neurons_needed(t, y, 1.2, max_neurons=0)
 
 
+@pytest.mark.slow
 def test_training_an_auto_sized_network_reaches_its_optimum():
     """Five harmonics a joint (right leg lagging) and 0.01 rad of noise, a
     recording's floor: the sized network has 5 neurons, and the default training

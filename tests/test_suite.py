@@ -152,6 +152,7 @@ def test_mjx_physics_follows_dm_controls_on_the_same_actions(
     np.testing.assert_allclose(got, qpos, atol=1e-2)
 
 
+@pytest.mark.slow
 def test_the_controller_in_dm_control_equals_the_c_engine_loop_and_mjx(walker):
     """The same controller, the same start (upright, no noise), 40 control steps:
     dm_control's own physics and reward against the project's loop on MuJoCo's C

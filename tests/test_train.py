@@ -199,6 +199,7 @@ def _interpreted_on_a_gpu(monkeypatch, name):
     return calls
 
 
+@pytest.mark.slow
 def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
     walk, monkeypatch
 ):
@@ -231,6 +232,7 @@ def test_fused_fitness_uses_the_pallas_kernel_on_a_gpu_and_the_scan_elsewhere(
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypatch):
     """``ng_kernel="fused"`` and the default ``"auto"``: the XLA path itself on the
     CPU, the Pallas kernel (interpreted here) on a GPU, for the sampled-time
@@ -297,6 +299,7 @@ def test_fused_natural_gradient_kernel_on_a_gpu_and_xla_elsewhere(walk, monkeypa
     assert not calls and np.isfinite(result.rmse)
 
 
+@pytest.mark.slow
 def test_fused_natural_gradient_kernel_in_a_sweep_batches_over_runs(walk, monkeypatch):
     """``sweep`` vmaps the fused natural-gradient kernel (``ng_kernel="auto"``, the
     default) over runs with batched hyperparameters (interpreted here, as on a GPU):

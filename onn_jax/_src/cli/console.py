@@ -98,7 +98,7 @@ def interrupts():
     chunk. Python reports such a dropped exception with its traceback
     (``sys.unraisablehook``); a dropped KeyboardInterrupt is not reported, since it is
     not lost. Outside the main thread (no signal handlers there) nothing changes."""
-    from onn_jax._src.training.checkpoint import sigint_handler  # jax: not at import
+    from onn_jax._src.interrupts import sigint_handler
 
     INTERRUPTED.clear()
 
@@ -166,8 +166,13 @@ class TrainProgress:
                     f"{time.perf_counter() - self.start:.1f} s",
                     file=sys.stderr,
                 )
+            from onn_jax._src.interrupts import sigint_after
+
             total = sum(b for _, b in self.stages)
-            self.bar = tqdm(total=total, desc=self.label, unit="it", file=sys.stderr)
+            with sigint_after():  # a Ctrl-C inside tqdm's __init__ half-builds it
+                self.bar = tqdm(
+                    total=total, desc=self.label, unit="it", file=sys.stderr
+                )
             # A resumed run starts part way: the stages before this one count as
             # spent, and this one's share of the iterations so far as its own.
             names = [n for n, _ in self.stages]

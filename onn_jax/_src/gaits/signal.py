@@ -68,6 +68,14 @@ def teaching_signal(
             traj = (ensemble_cycle if ensemble else trim_cycles)(traj, period)
             what = "the mean of its whole cycles" if ensemble else "whole cycles"
             source = f"{source} ({what})"
+            cycles_left = round(len(traj.t) * traj.dt / traj.period)
+            if not ensemble and cycles_left < 2:
+                raise ValueError(
+                    f"whole cycles: {path} holds {cycles_left} whole cycle of "
+                    f"{traj.period:.4g} s, and training needs two; average the "
+                    "cycles instead (ensemble, --ensemble), which repeats the mean "
+                    "cycle, or keep the whole record"
+                )
         fine = resample(traj, dt)
         signal = TeachingSignal(
             fine.t, fine.values, traj.period, source, "detected",

@@ -560,7 +560,6 @@ def _on_cpu(x) -> bool:
     return all(d.platform == "cpu" for d in devices())
 
 
-# jaxlib's CPU LAPACK kernels (0.10.2) deadlock in MJX's batched Cholesky from about
-# a thousand worlds in one call (2-core CPU: 768 ran, 1000 and 1024 hung every time),
-# so on a CPU rollouts go through in chunks below that.
+# On a CPU, rollouts go through in chunks: jaxlib's CPU LAPACK kernels can deadlock
+# in MJX's batched Cholesky at about a thousand worlds in one call.
 CPU_CHUNK = 512

@@ -8,10 +8,8 @@ other settings or another seed is refused. Nothing in it is unpickled.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
-import signal
 import tempfile
 import zipfile
 
@@ -19,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from onn_jax._src.interrupts import sigint_after
 from onn_jax._src.pso import SwarmState
 from onn_jax._src.training.loop import Loop
 
@@ -37,46 +36,11 @@ def fingerprint(spec, config, hp, t, y, bounds, key) -> str:
     return digest.hexdigest()
 
 
-@contextlib.contextmanager
-def sigint_handler(handler):
-    """SIGINT goes to ``handler(signum, frame)`` inside the block, and to the handler
-    that was there again after it. Python sets handlers in the main thread only, and
-    cannot restore one set outside Python: there the block runs unchanged."""
-    previous = signal.getsignal(signal.SIGINT)
-    try:
-        if previous is None:  # a handler set outside Python: leave it alone
-            raise ValueError
-        signal.signal(signal.SIGINT, handler)
-    except ValueError:  # or not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-@contextlib.contextmanager
-def _sigint_after():
-    """Hold a Ctrl-C that arrives inside the block until the block is done, then
-    deliver it to the handler that was there. An interrupt raised inside
-    ``zipfile.ZipFile.__init__`` leaves a half-made object whose ``__del__`` prints a
-    traceback later; and the save in the interrupt's own handler must not be cut
-    short by a second Ctrl-C."""
-    held = []
-    try:
-        with sigint_handler(lambda *_: held.append(True)):
-            yield
-    finally:
-        if held:
-            signal.raise_signal(signal.SIGINT)
-
-
 def save_checkpoint(path: str, loop: Loop, fingerprint: str, elapsed: float):
     """Write the stage loop's state to ``path`` atomically: a temporary file of its
     own beside it (two writers never share one), then a rename. ``elapsed`` is the
     run's wall time so far (s). A Ctrl-C during the write is delivered after it."""
-    with _sigint_after():
+    with sigint_after():
         _write(path, loop, fingerprint, elapsed)
 
 

@@ -76,8 +76,8 @@ class TrainConfig:
         ``"auto"`` (the default) is ``"fused"`` for the exact estimator and
         ``"xla"`` otherwise, and ``"xla"`` in a sharded run (``train(...,
         shard=True)``): the kernel is not written for a swarm split over devices (no
-        ``shard_map``), and no GPU has run it so. Both paths are correct float32
-        solves; the kernel's speed is in benchmarks/README.md.
+        ``shard_map``). Both paths are correct float32 solves; the kernel's speed is
+        in benchmarks/README.md.
     """
 
     num_particles: int = 64
