@@ -10,6 +10,7 @@ bound to an ``onn_jax`` module or a name imported from one.
 
 import ast
 import os
+import re
 
 import pytest
 
@@ -191,7 +192,10 @@ def _imports_src(path: str) -> bool:
         import json
 
         text = "\n".join("".join(cell["source"]) for cell in json.loads(text)["cells"])
-    return "onn_jax._src" in text
+    # An import or a path into it; naming the package in prose is fine.
+    return (
+        re.search(r"(from|import)\s+onn_jax\._src|onn_jax\._src\.\w", text) is not None
+    )
 
 
 def test_only_the_library_and_its_tests_reach_into_src():

@@ -26,6 +26,7 @@ from jax import Array
 from jax.flatten_util import ravel_pytree
 from jax.typing import ArrayLike
 
+from onn_jax._src.fitness import rmse
 from onn_jax._src.linalg import matmul, psd_solve
 from onn_jax._src.natural_gradient import (
     check_damping,
@@ -134,7 +135,7 @@ def natural_gradient_ascent(
 
 
 def _rmse(mean_fn, theta, y_teach):
-    return jnp.sqrt(jnp.mean((mean_fn(theta) - y_teach) ** 2))
+    return rmse(mean_fn(theta) - y_teach)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))

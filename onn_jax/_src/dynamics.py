@@ -33,20 +33,17 @@ from onn_jax._src.network import (
     is_concrete,
     phase_offsets,
     safe_ratio,
+    synapse,
 )
-from onn_jax._src.neuron import NeuronState, o_function
+from onn_jax._src.neuron import NeuronState, amplitude_frequency_step, o_function
 
 Array = jax.Array
 
 
 def _synapse(spec: NetworkSpec, params: ONNParams, o: Array) -> Array:
-    """Eq. 7: limiter of the weighted sum of O-neuron outputs ``o: (..., J, N)``."""
-    # A Python sum over the static N neurons: XLA's CPU backend runs a reduction over a
-    # minor axis of size 3 much slower than these fused elementwise adds.
-    total = params.bias
-    for k in range(spec.neurons_per_joint):
-        total = total + params.w[..., k] * o[..., k]
-    return jnp.clip(total, -spec.M1, spec.M1)
+    """Eq. 7 of the O-neuron outputs ``o: (..., J, N)``."""
+    terms = [params.w[..., k] * o[..., k] for k in range(spec.neurons_per_joint)]
+    return synapse(params.bias, terms, spec.M1)
 
 
 def network_init(spec: NetworkSpec, params: ONNParams) -> NetworkState:
@@ -91,9 +88,10 @@ def network_step(
     e = state.e.reshape(-1)
     rho = safe_ratio(v1, v1[leader])
     pdc = jnp.where(follows, spec.kappa * (rho * e[leader] - e), 0.0).reshape(jn, n)
-    a, b = state.a, state.b
-    a_next = a + (spec.T1 * (1.0 - a * a) * a + pa) * spec.dt
-    b_next = b + (spec.T2 * (params.v1 * params.v1 - b * b) * b + pb) * spec.dt
+    b = state.b
+    a_next, b_next = amplitude_frequency_step(
+        state.a, b, params.v1, dt=spec.dt, T1=spec.T1, T2=spec.T2, pa=pa, pb=pb
+    )
     # Eq. 3 for c = theta(t) + e, with theta(t + dt) = theta(t) + v1 dt.
     e_next = state.e + (b - params.v1) * spec.dt + pc + pdc
     return NetworkState(a_next, b_next, e_next, state.step + 1)

@@ -45,14 +45,23 @@ __all__ = [  # simulate_fitness and check_teaching_signal live beside the simula
 ]
 
 
+def rmse(error, axis=None):
+    """``sqrt(mean(error^2))`` over ``axis`` (None: every axis): the library's one RMSE.
+    NumPy in, NumPy out (a float64 yardstick stays float64); a JAX array or tracer in,
+    JAX out."""
+    xp = jnp if isinstance(error, jax.Array) else np
+    return xp.sqrt(xp.mean(xp.square(error), axis=axis))
+
+
 def joint_rmse(outputs: Array, y_teach: Array) -> Array:
     """RMSE per joint: ``outputs (..., T, J)``, ``y_teach (T, J)``; ``(..., J)``."""
-    return jnp.sqrt(jnp.mean((outputs - y_teach) ** 2, axis=-2))
+    return rmse(outputs - y_teach, axis=-2)
 
 
 def overall_rmse(per_joint: Array) -> Array:
-    """RMSE over all joints and steps from per-joint RMSEs ``(..., J)``."""
-    return jnp.sqrt(jnp.mean(per_joint**2, axis=-1))
+    """RMSE over all joints and steps from per-joint RMSEs ``(..., J)`` (each over the
+    same steps): ``sqrt(mean_j rmse_j^2)``."""
+    return rmse(per_joint, axis=-1)
 
 
 def closed_form_fitness(
@@ -81,7 +90,7 @@ def closed_form_fitness(
 
     def one(p):
         out = closed_form_jt(spec, p, t)
-        return jnp.sqrt(jnp.mean((out - y_t) ** 2, axis=-1))
+        return rmse(out - y_t, axis=-1)
 
     for _ in batch:
         one = jax.vmap(one)
@@ -169,7 +178,7 @@ def harmonic_fit(t, y, period: float, num_harmonics: int):
     design = harmonic_design(t, period, num_harmonics)
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     fitted = design @ coef
-    return fitted, np.sqrt(np.mean((fitted - y) ** 2, axis=0))
+    return fitted, rmse(fitted - y, axis=0)
 
 
 def harmonic_spectrum(t, y, period: float, num_harmonics: int = 8) -> np.ndarray:

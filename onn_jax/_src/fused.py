@@ -29,6 +29,11 @@ closed-form Jacobian of Eq. 11 (Eq. 15-16 for ``dO/dc``), summed step by step in
 registers instead of stored as ``(S, T, 3 N + 2)`` and multiplied, then solved
 unrolled. Its reference is :func:`natural_gradient.joint_natural_gradient`
 (``jax.jacfwd``), which the tests compare it with in float64.
+
+Both kernels call the scalar primitives the XLA path calls (the Euler step
+``neuron.amplitude_frequency_step``, ``o_function`` and ``o_function_and_dc``, Eq. 7's
+``network.synapse``, the leader's ``network.clamped_frequency``): each equation is
+written once.
 """
 
 from __future__ import annotations
@@ -42,8 +47,18 @@ from jax import Array
 from onn_jax._src import backend, network
 from onn_jax._src.fitness import check_teaching_signal
 from onn_jax._src.linalg import psd_solve_entries
-from onn_jax._src.network import NetworkSpec, ONNParams, check_params
-from onn_jax._src.neuron import C1, C2, half_period, o_function
+from onn_jax._src.network import (
+    NetworkSpec,
+    ONNParams,
+    check_params,
+    clamped_frequency,
+    synapse,
+)
+from onn_jax._src.neuron import (
+    amplitude_frequency_step,
+    o_function,
+    o_function_and_dc,
+)
 
 
 def _kernel(spec: NetworkSpec, num_steps: int, *refs):
@@ -66,16 +81,19 @@ def _kernel(spec: NetworkSpec, num_steps: int, *refs):
         t = k.astype(jnp.float32) * dt
         new_sse = []
         for j in range(jn):
-            total = bias[j]
-            for q in range(n):
-                i = j * n + q
-                total = total + w[i] * o_function(a[i], v1[i] * t + th[i] + e[i])
-            err = jnp.clip(total, -spec.M1, spec.M1) - y_ref[k, j]
+            terms = [
+                w[i] * o_function(a[i], v1[i] * t + th[i] + e[i])
+                for i in range(j * n, (j + 1) * n)
+            ]
+            err = synapse(bias[j], terms, spec.M1) - y_ref[k, j]
             new_sse.append(sse[j] + err * err)
         a_next, b_next, e_next = [], [], []
         for i in range(m):
-            a_next.append(a[i] + spec.T1 * (1.0 - a[i] * a[i]) * a[i] * dt)
-            b_next.append(b[i] + spec.T2 * (v1[i] * v1[i] - b[i] * b[i]) * b[i] * dt)
+            a_i, b_i = amplitude_frequency_step(
+                a[i], b[i], v1[i], dt=dt, T1=spec.T1, T2=spec.T2
+            )
+            a_next.append(a_i)
+            b_next.append(b_i)
             step = e[i] + (b[i] - v1[i]) * dt
             if follows[i]:
                 step = step + spec.kappa * (rho[i] * e[leader[i]] - e[i])
@@ -194,9 +212,7 @@ def _ratios(v1):
     """``r_k = v1_k / v1_0`` for a joint's frequencies (a list of vectors) as
     ``network.safe_ratio`` forms it, with ``1 / v1_0`` and a 0/1 vector that is 0
     where the denominator is clamped (``|v1_0| < MIN_FREQ``, a constant there)."""
-    tiny = network.MIN_FREQ
-    small = jnp.abs(v1[0]) < tiny
-    den = jnp.where(small, jnp.where(v1[0] < 0, -tiny, tiny), v1[0])
+    den, small = clamped_frequency(v1[0])
     inv = 1.0 / den
     return [v * inv for v in v1], inv, jnp.where(small, 0.0, 1.0)
 
@@ -207,13 +223,10 @@ def _joint_terms(w, v1, theta0, bias, t):
     dO_i/dc])``, the last from Eq. 15-16."""
     total, o, q = bias, [], []
     for i in range(len(w)):
-        # neuron.o_function and o_function_dc (Eq. 5, 15-16, a = 1) from one half
-        # period, not two: the kernel's inner loop.
-        psi, sign = half_period(v1[i] * t + theta0[i])
-        ph = psi * psi
-        o.append(sign * (1.0 - ph * (C1 - ph * C2)))
-        q.append(w[i] * sign * psi * (4.0 * C2 * ph - 1.0))  # w dO/dc
-        total = total + w[i] * o[i]
+        o_i, dc_i = o_function_and_dc(1.0, v1[i] * t + theta0[i])
+        o.append(o_i)
+        q.append(w[i] * dc_i)  # w dO/dc
+        total = total + w[i] * o_i
     return total, o, q
 
 

@@ -267,10 +267,18 @@ def unravel_params(spec: NetworkSpec, flat: ArrayLike) -> ONNParams:
 # --------------------------------------------------------------------------------------
 
 
+def clamped_frequency(den: Array) -> tuple[Array, Array]:
+    """``(den', clamped)``: ``den`` with ``|den|`` raised to :data:`MIN_FREQ` where it
+    is smaller (sign kept), and where that happened (bool). A leader's frequency
+    divides its followers' (:func:`safe_ratio`); the clamp keeps the ratio finite."""
+    clamped = jnp.abs(den) < MIN_FREQ
+    tiny = jnp.where(den < 0, -MIN_FREQ, MIN_FREQ).astype(den.dtype)
+    return jnp.where(clamped, tiny, den), clamped
+
+
 def safe_ratio(num: Array, den: Array) -> Array:
     """``num / den`` with ``|den|`` at least :data:`MIN_FREQ` (sign kept)."""
-    tiny = jnp.where(den < 0, -MIN_FREQ, MIN_FREQ).astype(den.dtype)
-    return num / jnp.where(jnp.abs(den) < MIN_FREQ, tiny, den)
+    return num / clamped_frequency(den)[0]
 
 
 def joint_shifts(spec: NetworkSpec, params: ONNParams) -> Array:
@@ -312,12 +320,22 @@ def unperturbed_output(neurons, bias, shift, t, m1: float) -> Array:
     particles minor on a GPU) is the caller's, by the shapes it passes.
     """
     v1_leader = neurons[0][1]
-    total = bias
+    terms = [
+        w * o_function(1.0, v1 * t + phase_at_zero(v1, v2, v1_leader, shift))
+        for w, v1, v2 in neurons
+    ]
+    return synapse(bias, terms, m1)
+
+
+def synapse(bias, terms, m1: float) -> Array:
+    """Eq. 7: ``clip(bias + sum_k terms_k, -M1, M1)``, the joint's limiter of its
+    neurons' weighted outputs ``terms_k = w_k O_k`` (a sequence; any broadcasting
+    shapes, or a kernel's scalars). Every output of the library goes through it."""
     # A Python sum over the static N neurons: XLA's CPU backend runs a reduction over a
     # minor axis of size 3 much slower than these fused elementwise adds.
-    for w, v1, v2 in neurons:
-        theta = v1 * t + phase_at_zero(v1, v2, v1_leader, shift)
-        total = total + w * o_function(1.0, theta)
+    total = bias
+    for term in terms:
+        total = total + term
     return jnp.clip(total, -m1, m1)
 
 

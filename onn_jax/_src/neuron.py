@@ -98,6 +98,14 @@ def o_function_dc(a: ArrayLike, c: ArrayLike) -> Array:
     return s * a * p * (4.0 * C2 * p * p - 1.0)
 
 
+def o_function_and_dc(a: ArrayLike, c: ArrayLike) -> tuple[Array, Array]:
+    """Eq. 5 and Eq. 15-16 together, ``(O(a, c), dO/dc)``, from one half period (the
+    inner loop of a kernel that needs both). Elementwise."""
+    p, s = half_period(c)
+    ph = p * p
+    return s * a * (1.0 - ph * (C1 - ph * C2)), s * a * p * (4.0 * C2 * ph - 1.0)
+
+
 class NeuronState(NamedTuple):
     """State ``[a, b, c]`` of O-neurons (Eq. 1-4); each field of any common shape."""
 
@@ -132,10 +140,32 @@ def neuron_step(
     ``T2 v1^2 dt < 1`` (see the module docstring).
     """
     a, b, c = state
-    a_next = a + (T1 * (1.0 - a * a) * a + pa) * dt
-    b_next = b + (T2 * (v1 * v1 - b * b) * b + pb) * dt
-    c_next = c + b * dt + pc + pdc
-    return NeuronState(a_next, b_next, c_next)
+    a_next, b_next = amplitude_frequency_step(
+        a, b, v1, dt=dt, T1=T1, T2=T2, pa=pa, pb=pb
+    )
+    return NeuronState(a_next, b_next, c + b * dt + pc + pdc)
+
+
+def amplitude_frequency_step(
+    a: ArrayLike,
+    b: ArrayLike,
+    v1: ArrayLike,
+    *,
+    dt: float,
+    T1: float,
+    T2: float,
+    pa: ArrayLike = 0.0,
+    pb: ArrayLike = 0.0,
+) -> tuple[Array, Array]:
+    """Eq. 1-2, one explicit Euler step of the amplitude and the frequency:
+    ``(a + (T1 (1 - a^2) a + Pa) dt, b + (T2 (v1^2 - b^2) b + Pb) dt)``. Elementwise,
+    on arrays or on the scalars of a Pallas kernel: every Euler step of the library
+    goes through it (the phase, Eq. 3, is carried as ``c`` here and as its deviation
+    from the unperturbed phase in a network)."""
+    return (
+        a + (T1 * (1.0 - a * a) * a + pa) * dt,
+        b + (T2 * (v1 * v1 - b * b) * b + pb) * dt,
+    )
 
 
 def neuron_output(state: NeuronState) -> Array:

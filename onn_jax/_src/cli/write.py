@@ -77,6 +77,7 @@ def write_training(out: str, spec, result, t, y, metrics: dict, names) -> None:
     import numpy as np
 
     from onn_jax._src.figures import plot_fit, plot_learning_curve
+    from onn_jax._src.fitness import overall_rmse
     from onn_jax._src.network import closed_form
 
     write_json(os.path.join(out, "metrics.json"), metrics)
@@ -87,7 +88,7 @@ def write_training(out: str, spec, result, t, y, metrics: dict, names) -> None:
     with open(os.path.join(out, "history.csv"), "w") as f:
         f.write(",".join(["iteration", "stage", "rmse", *names]) + "\n")
         for k, row in enumerate(result.history):
-            total_k = float(np.sqrt(np.mean(row**2)))
+            total_k = float(overall_rmse(row))
             cells = [str(k + 1), result.history_stage[k], f"{total_k:.6g}"]
             f.write(",".join(cells + [f"{x:.6g}" for x in row]) + "\n")
     yard = metrics["yardstick_rmse_rad"]

@@ -62,6 +62,7 @@ from onn_jax._src.baselines.cds_ods import CDSODSConfig, cds_ods_init, cds_ods_l
 from onn_jax._src.baselines.online import PeriodicTable, periodic_table, teach
 from onn_jax._src.baselines.pcpg import PCPGConfig, pcpg_init, pcpg_learn
 from onn_jax._src.experiments.methods import METHODS
+from onn_jax._src.fitness import rmse
 
 # The paper's Table II (its units; epochs for the time).
 PAPER_TABLE = {
@@ -210,7 +211,7 @@ def _online_batch(config: CompareConfig, method: str, table, omega0):
         _, _, test = learn(
             state, tab, t0=t_end, epochs=config.test_cycles, learn=False, **kw
         )
-        return curve, jnp.sqrt(jnp.mean(test**2))
+        return curve, rmse(test)
 
     return jax.vmap(one)(table, omega0)
 
@@ -302,7 +303,7 @@ def _learn_onn(ablation_name: str, init: str = "random", auto=False):
             batch, config, config.test_cycles, start=config.train_cycles
         )
         out = np.asarray(closed_form(spec, res.params, jnp.asarray(tau_test)))
-        test = np.sqrt(np.mean((out - y_test) ** 2, axis=0))
+        test = rmse(out - y_test, axis=0)
         curve = np.asarray(res.history).T  # (P, E)
         learned = 3 * spec.neurons_per_joint + 1  # w, v1, v2 a neuron and the bias
         return LearnerRun(curve, test, time.perf_counter() - start, learned)
@@ -332,7 +333,7 @@ def _evosax_batch(config: CompareConfig, num_patterns: int):
 
     def rmse(z, t, y_j):
         out = joint_output(spec, z, t, shift=0.0)
-        return jnp.sqrt(jnp.mean((out - y_j) ** 2))
+        return rmse(out - y_j)
 
     def one(k, lo, hi, tau, y_j, tau_test, y_t):
         def fitness(pop):

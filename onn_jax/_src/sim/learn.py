@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from onn_jax._src import pso
+from onn_jax._src.fitness import rmse
 from onn_jax._src.natural_gradient import enac_regression
 from onn_jax._src.network import (
     NetworkSpec,
@@ -237,7 +238,7 @@ def train_walking(
         m = run(robot, spec, p, steps, g, pushes, config=rcfg, task=task, start=starts)
         measure = m.score if task is None else m.task_return
         score = jnp.mean(jnp.asarray(measure).reshape(num, reps), axis=1)
-        imit = jnp.sqrt(jnp.mean((closed_form(spec, p1, t) - y_teach) ** 2, (-2, -1)))
+        imit = rmse(closed_form(spec, p1, t) - y_teach, axis=(-2, -1))
         return -score + config.imitation_weight * imit
 
     n = config.num_particles

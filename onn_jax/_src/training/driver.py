@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from onn_jax._src.fitness import overall_rmse
 from onn_jax._src.memory import compile_checked
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.pso import PSOHyperparams
@@ -189,7 +190,7 @@ def _drive(step, problem, hp, rules, loop, stages, callback, saved, every) -> Lo
 
     def read(loop):  # one read-back a chunk: where the loop is and how well it does
         got = to_host_many((loop.stage, loop.iterations, loop.states.gbest_fitness))
-        return int(got[0]), int(got[1]), float(np.sqrt(np.mean(got[2] ** 2)))
+        return int(got[0]), int(got[1]), float(overall_rmse(got[2]))
 
     stage, last_saved, _ = read(loop)
     try:
@@ -220,7 +221,7 @@ def _result(params, per_joint, loop, stages, settings, wall, elapsed) -> TrainRe
     iterations = int(iterations)
     return TrainResult(
         params=params,
-        rmse=float(np.sqrt(np.mean(per_joint**2))),  # overall_rmse, on the host
+        rmse=float(overall_rmse(per_joint)),
         rmse_per_joint=per_joint,
         history=history[:iterations],
         history_stage=tuple(stages[i][0] for i in rows[:iterations]),
@@ -300,11 +301,11 @@ def sweep(
     )
     final, hist = program(*dynamic)
     per_joint = np.asarray(final)
-    overall = np.sqrt(np.mean(np.asarray(hist)[:, :total] ** 2, axis=-1))
+    overall = overall_rmse(np.asarray(hist)[:, :total])
     reached = overall <= target_rmse
     first = np.where(reached.any(axis=1), reached.argmax(axis=1) + 1, -1)
     return SweepResult(
-        rmse=np.sqrt(np.mean(per_joint**2, axis=-1)),
+        rmse=overall_rmse(per_joint),
         rmse_per_joint=per_joint,
         iterations_to_target=first,
         history=overall,

@@ -28,7 +28,11 @@ from jax import Array
 from onn_jax._src import backend, pso
 from onn_jax._src import natural_gradient as ng
 from onn_jax._src.dynamics import simulated_rmse
-from onn_jax._src.fitness import closed_form_fitness, time_blocked_mean_square
+from onn_jax._src.fitness import (
+    closed_form_fitness,
+    rmse,
+    time_blocked_mean_square,
+)
 from onn_jax._src.fused import joint_natural_gradient_fused, simulate_fitness_fused
 from onn_jax._src.network import (
     NetworkSpec,
@@ -49,7 +53,7 @@ def swarm_fitness(spec: NetworkSpec, settings: Settings, problem: Problem, posit
         # Time minor, (J, S, T): XLA's CPU backend vectorises along it.
         def particle(y_j, has, z):
             out = joint_output(spec, z, t, shift=z[lay.d] * has)
-            return jnp.sqrt(jnp.mean((out - y_j) ** 2))
+            return rmse(out - y_j)
 
         def joint(y_j, has, p):
             return jax.vmap(functools.partial(particle, y_j, has))(p)
