@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from onn_jax._src import cli
 from onn_jax.figures import pulse_response
@@ -68,3 +69,34 @@ def test_an_interrupted_progress_bar_stays_where_it_was(capsys):
     bar.close()
     last = capsys.readouterr().err.replace("\r", "\n").splitlines()[-1]
     assert "50/320" in last
+
+
+def test_train_options_are_written_once_from_the_config_fields():
+    # Each TrainConfig field with a flag is an option of train with the field's help,
+    # default and choices; the parsed options build the same TrainConfig.
+    import dataclasses
+
+    from onn_jax._src.cli.commands import train_config
+    from onn_jax._src.cli.options import build_parser
+    from onn_jax._src.training.config import TrainConfig, config_options
+
+    parser = build_parser()
+    train = parser._subparsers._group_actions[0].choices["train"]
+    by_dest = {a.dest: a for a in train._actions}
+    for flag, field in config_options():
+        action = by_dest[field.name]
+        assert flag in action.option_strings
+        assert action.help.startswith(field.metadata["help"])
+        if field.metadata["choices"]:
+            assert tuple(action.choices) == field.metadata["choices"]
+    args = parser.parse_args(
+        ["train", "--particles", "7", "--estimator", "enac", "--target", "0.01"]
+    )
+    config = train_config(args)
+    want = TrainConfig(num_particles=7, estimator="enac", target_rmse=0.01)
+    assert config == want
+    assert dataclasses.asdict(train_config(parser.parse_args(["train"]))) == (
+        dataclasses.asdict(TrainConfig())
+    )
+    with pytest.raises(SystemExit):  # a field's range is the option's
+        parser.parse_args(["train", "--sigma", "0"])

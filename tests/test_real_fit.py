@@ -175,4 +175,4 @@ def test_cli_trains_an_auto_sized_network_on_the_mean_cycle(tmp_path, capsys):
     needed = metrics["neurons_needed"]
     assert len(needed) == 6 and metrics["neurons_per_joint"] == max(needed) <= 4
     # Eight harmonics of up to 0.3 rad: a joint needs more than one neuron.
-    assert max(needed) > 1 and metrics["init"] == "harmonic"
+    assert max(needed) > 1 and metrics["train_config"]["init"] == "harmonic"

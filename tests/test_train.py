@@ -564,7 +564,7 @@ def test_cli_ablation_natural_gradient_only(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["config"]["ablation"] == "ng-only"
     assert metrics["config"]["hyperparameters"]["c1"] == 0.0
-    assert metrics["config"]["particles"] == 64  # the whole swarm, as in compare
+    assert metrics["config"]["train_config"]["num_particles"] == 64  # as in compare
     assert (
         cli.main([*argv[:-1], "--estimator", "none"]) == 2
     )  # ng-only needs a gradient

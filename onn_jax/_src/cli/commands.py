@@ -110,14 +110,15 @@ def network_and_signal(args):
 
 
 def train_config(args, **more):
-    """The :class:`onn_jax.TrainConfig` of the options `train` and `sweep` share."""
-    from onn_jax._src.training.config import TrainConfig
+    """The :class:`onn_jax.TrainConfig` of a command's options: every field that the
+    command offers (``options.add_config_options``), by name, and ``more``."""
+    from onn_jax._src.training.config import TrainConfig, config_options
 
-    return TrainConfig(
-        num_particles=args.particles, stages=args.stages, estimator=args.estimator,
-        sigma=args.sigma, fisher_samples=args.fisher_samples,
-        ng_kernel=args.ng_kernel, init=args.init, **more,
-    )  # fmt: skip
+    given = {f.name: getattr(args, f.name, _ABSENT) for _, f in config_options()}
+    return TrainConfig(**{k: v for k, v in given.items() if v is not _ABSENT}, **more)
+
+
+_ABSENT = object()  # a field this command does not offer
 
 
 def say_signal(args, spec, signal, needed) -> None:
@@ -148,9 +149,7 @@ def train(args: argparse.Namespace) -> int:
             robots.check_robot(args, spec)
         t, y, period = signal.t, signal.y, signal.period
         fitness = "closed_form" if args.fitness in ("rmse", "mjx") else args.fitness
-        config = train_config(
-            args, target_rmse=args.target, fitness=fitness, patience=args.patience
-        )
+        config = train_config(args, fitness=fitness)
         preset = (
             PSOHyperparams.paper if args.pso == "paper" else PSOHyperparams.constriction
         )
@@ -217,21 +216,14 @@ def train(args: argparse.Namespace) -> int:
                 "fit_tolerance_rad": args.fit_tolerance,
                 "v1_max": spec.v1_max,
                 "dt": spec.dt,
-                "init": args.init,
                 "trajectory": signal.source,
                 "samples": len(t),
                 "period_s": period,
                 "seed": args.seed,
-                "particles": config.num_particles,
-                "stages": args.stages,
-                "target_rmse": args.target,
-                "estimator": config.estimator,
-                "fisher_samples": config.fisher_samples,
-                "ng_kernel": config.ng_kernel,
-                "sigma": args.sigma,
                 "pso": args.pso,
                 "ablation": args.ablation,
                 "hyperparameters": hp._asdict(),  # never None: ablation returns one
+                "train_config": dataclasses.asdict(config),  # every field, as run
             },
         }
         write.write_training(out, spec, result, t, y, metrics, names)
@@ -262,6 +254,20 @@ def sweep(args: argparse.Namespace) -> int:
         spec, signal, needed = network_and_signal(args)
         config = train_config(args)
         say_signal(args, spec, signal, needed)
+        target = args.target
+        if target is None:  # the yardstick: a start near it, training below it
+            if signal.period is None:
+                raise ValueError("--target: no period for the yardstick; give one")
+            from onn_jax._src.fitness import harmonic_fit, overall_rmse
+
+            n = spec.neurons_per_joint
+            _, per_joint = harmonic_fit(signal.t, signal.y, signal.period, n)
+            target = float(overall_rmse(per_joint))
+            if not args.quiet:
+                print(
+                    f"target: {target:.4g} rad, the least-squares fit of a bias and "
+                    f"{n} harmonics of the period"
+                )
         grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
         rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
         keys = jnp.stack([jax.random.key(args.seed + r[0]) for r in rows])
@@ -273,7 +279,7 @@ def sweep(args: argparse.Namespace) -> int:
         )
         with console.step(text, args.quiet):
             result = sweep(
-                keys, spec, signal.t, signal.y, hps, config, target_rmse=args.target,
+                keys, spec, signal.t, signal.y, hps, config, target_rmse=target,
                 period=signal.period,
             )  # fmt: skip
         runs = []
@@ -291,9 +297,8 @@ def sweep(args: argparse.Namespace) -> int:
             )
         meta = {
             "trajectory": signal.source, "period_s": signal.period,
-            "period_source": signal.period_source, "target_rmse": args.target,
-            "estimator": args.estimator, "sigma": args.sigma,
-            "particles": args.particles, "stages": config.stages,
+            "period_source": signal.period_source, "target_rmse": target,
+            "train_config": dataclasses.asdict(config),
         }  # fmt: skip
         write.write_sweep(out, meta, runs)
         summary = []
@@ -312,7 +317,7 @@ def sweep(args: argparse.Namespace) -> int:
             )  # fmt: skip
         print(
             f"final RMSE (rad, all joints) over {args.seeds} seeds a setting; "
-            f"'reached': runs that got below --target {args.target:g} rad, "
+            f"'reached': runs that got below --target {target:.4g} rad, "
             "'iterations': their median iterations to it"
         )
         heads = ("inertia", "c1", "c2", "c3", "median", "best", "worst", "reached",

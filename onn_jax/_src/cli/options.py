@@ -93,6 +93,32 @@ def add_robot_arguments(parser) -> None:
     )
 
 
+def add_config_options(parser, names, *, more_help=None, **defaults) -> None:
+    """The options of the :class:`onn_jax.TrainConfig` fields ``names``, written from
+    the fields themselves: flag, help, default (``defaults`` gives a command's own),
+    and a type that checks the field's choices or range. Each lands in ``args`` under
+    the field's name, so :func:`commands.train_config` reads them back by name."""
+    from onn_jax._src.training.config import config_options
+
+    more_help = more_help or {}
+    for flag, field in config_options(names):
+        meta = field.metadata
+        default = defaults.get(field.name, field.default)
+        kwargs = dict(meta["cli"])
+        if meta["choices"]:
+            kwargs["choices"] = meta["choices"]
+        elif field.name == "stages":
+            kwargs["type"] = stage_list
+            if not isinstance(default, str):  # as typed, so --help shows it so
+                default = ",".join(f"{name}:{n}" for name, n in default)
+        else:
+            kind = int if field.type.startswith("int") else float
+            kwargs["type"] = _number(kind, low=meta["low"], above=meta["above"])
+            kwargs.setdefault("metavar", flag[2:].upper().replace("-", "_"))
+        help = meta["help"] + more_help.get(field.name, "")
+        parser.add_argument(flag, dest=field.name, default=default, help=help, **kwargs)
+
+
 def add_training_arguments(
     parser, *, out: str, particles: int, stages: str, walking: bool = False
 ) -> None:
@@ -111,51 +137,24 @@ def add_training_arguments(
         help="network: 6 joints x 3 O-neurons, legs coupled hip-hip, knee-knee, "
         "ankle-ankle (biped) or all to the left hip (biped_master)",
     )
-    parser.add_argument(
-        "--particles",
-        type=POSITIVE_INT,
-        default=particles,
-        help="particles in each joint's swarm",
-    )
-    parser.add_argument(
-        "--stages",
-        type=stage_list,
-        default=stages,
-        metavar="NAME:ITERS,...",
-        help="training stages in order, each with its iteration budget (bias, "
-        "neurons, d or all)",
-    )
-    parser.add_argument(
-        "--estimator",
-        choices=("exact", "enac", "none"),
-        default="exact",
-        help="natural-gradient term: exact, sampled eNAC, or none (plain PSO)"
-        + (
-            "; the walking stage of --fitness mjx has eNAC with enac, else none"
-            if walking
-            else ""
+    add_config_options(
+        parser,
+        (
+            "num_particles",
+            "stages",
+            "estimator",
+            "sigma",
+            "fisher_samples",
+            "ng_kernel",
         ),
-    )
-    parser.add_argument(
-        "--sigma",
-        type=POSITIVE,
-        default=0.1,
-        help="exploration standard deviation of the Gaussian policy (rad)",
-    )
-    parser.add_argument(
-        "--fisher-samples",
-        type=POSITIVE_INT,
-        default=None,
-        metavar="K",
-        help="form the exact estimator from K stratified time steps a generation "
-        "(about T / K times cheaper; default: every step)",
-    )
-    parser.add_argument(
-        "--ng-kernel",
-        choices=("auto", "xla", "fused"),
-        default="auto",
-        help="exact estimator through XLA or, on a GPU, the fused Pallas kernel "
-        "(auto: the kernel on a GPU)",
+        num_particles=particles,
+        stages=stages,
+        more_help={
+            "estimator": "; the walking stage of --fitness mjx has eNAC with enac, "
+            "else none"
+        }
+        if walking
+        else {},
     )
     parser.add_argument(
         "--period",
@@ -204,13 +203,7 @@ def add_training_arguments(
         default=8,
         help="with --neurons auto: the most neurons a joint",
     )
-    parser.add_argument(
-        "--init",
-        choices=("harmonic", "random"),
-        default="harmonic",
-        help="swarm start: one particle a joint at the least-squares harmonic fit "
-        "(harmonic), or all uniform in the box (random, as in the paper)",
-    )
+    add_config_options(parser, ("init",))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -301,19 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="natural-gradient weight, in Gauss-Newton steps (default: 0.5 for exact, "
         "0.25 for enac)",
     )
-    tr.add_argument(
-        "--target",
-        type=NON_NEGATIVE,
-        default=0.0,
-        help="stop a stage once every joint's RMSE is at most this (rad; 0: never)",
-    )
-    tr.add_argument(
-        "--patience",
-        type=POSITIVE_INT,
-        default=60,
-        help="stop a stage after this many iterations in which no joint's best RMSE "
-        "fell by more than 1e-5 rad",
-    )
+    add_config_options(tr, ("target_rmse", "patience"))
     tr.add_argument("--seed", type=SEED, default=0, help="PRNG seed of the run")
     tr.add_argument(
         "--ablation",
@@ -490,7 +471,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="natural-gradient weights, in Gauss-Newton steps",
     )
     sw.add_argument(
-        "--target", type=NON_NEGATIVE, default=0.05, help="RMSE target (rad)"
+        "--target",
+        type=NON_NEGATIVE,
+        default=None,
+        metavar="RAD",
+        help="RMSE a run must reach to count its iterations (default: the "
+        "least-squares fit of a bias and N harmonics of the period, the best N "
+        "neurons can do; the harmonic start lies just above it)",
     )
     sw.add_argument("--quiet", action="store_true", help="no progress output")
     sw.set_defaults(func=commands.sweep)

@@ -28,6 +28,15 @@ if TYPE_CHECKING:
 STAGES = ("bias", "neurons", "d")
 
 
+def _field(default, help, *, flag=None, choices=None, low=None, above=None, **cli):
+    """A :class:`TrainConfig` field with its one-line ``help`` and what it accepts
+    (``choices``, ``>= low``, ``> above``): ``__post_init__`` checks the choices, and
+    the command line makes the option ``flag`` of it (:func:`config_options`), with
+    ``cli`` passed on to argparse (``metavar``)."""
+    meta = dict(help=help, flag=flag, choices=choices, low=low, above=above, cli=cli)
+    return dataclasses.field(default=default, metadata=meta)
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Static training settings.
@@ -80,23 +89,76 @@ class TrainConfig:
         in benchmarks/README.md.
     """
 
-    num_particles: int = 64
-    stages: tuple[tuple[str, int], ...] = (("bias", 20), ("neurons", 300), ("d", 20))
-    target_rmse: float = 0.0
-    patience: int = 60
+    num_particles: int = _field(
+        64, "particles in each joint's swarm", flag="--particles", low=1
+    )
+    stages: tuple[tuple[str, int], ...] = _field(
+        (("bias", 20), ("neurons", 300), ("d", 20)),
+        "training stages in order, each with its iteration budget (bias, neurons, d "
+        "or all)",
+        flag="--stages",
+        metavar="NAME:ITERS,...",
+    )
+    target_rmse: float = _field(
+        0.0,
+        "stop a stage once every joint's RMSE is at most this (rad; 0: never)",
+        flag="--target",
+        low=0,
+    )
+    patience: int = _field(
+        60,
+        "stop a stage after this many iterations in which no joint's best RMSE fell "
+        "by more than 1e-5 rad",
+        flag="--patience",
+        low=1,
+    )
     stall_tol: float = 1e-5
-    estimator: str = "exact"
-    sigma: float = 0.1
+    estimator: str = _field(
+        "exact",
+        "natural-gradient term: exact, sampled eNAC, or none (plain PSO)",
+        flag="--estimator",
+        choices=("exact", "enac", "none"),
+    )
+    sigma: float = _field(
+        0.1,
+        "exploration standard deviation of the Gaussian policy (rad)",
+        flag="--sigma",
+        above=0,
+    )
     damping: float = 1e-3
     num_episodes: int = 64
     v1_range: tuple[float, float] | None = None
     harmonic_bands: bool = True
-    init: str = "harmonic"
+    init: str = _field(
+        "harmonic",
+        "swarm start: one particle a joint at the least-squares harmonic fit "
+        "(harmonic), or all uniform in the box (random, as in the paper)",
+        flag="--init",
+        choices=("harmonic", "random"),
+    )
     chunk: int = 20
     trust_region: float | None = 0.05
-    fitness: str = "closed_form"
-    fisher_samples: int | None = None
-    ng_kernel: str = "auto"
+    fitness: str = _field(
+        "closed_form",
+        "Eq. 11 in closed form, or Eq. 1-3 simulated (fused: through the Pallas "
+        "kernel on a GPU)",
+        choices=("closed_form", "simulate", "fused"),
+    )
+    fisher_samples: int | None = _field(
+        None,
+        "form the exact estimator from K stratified time steps a generation (about "
+        "T / K times cheaper; default: every step)",
+        flag="--fisher-samples",
+        low=1,
+        metavar="K",
+    )
+    ng_kernel: str = _field(
+        "auto",
+        "exact estimator through XLA or, on a GPU, the fused Pallas kernel (auto: the "
+        "kernel on a GPU)",
+        flag="--ng-kernel",
+        choices=("auto", "xla", "fused"),
+    )
 
     def __post_init__(self):
         if self.num_particles < 1:
@@ -106,21 +168,14 @@ class TrainConfig:
                 raise ValueError(f"unknown stage {name!r}: use bias, neurons, d or all")
             if int(iters) != iters or iters < 0:
                 raise ValueError(f"stage {name!r} needs iterations >= 0, got {iters}")
-        if self.estimator not in ("exact", "enac", "none"):
-            raise ValueError(
-                f"estimator must be 'exact', 'enac' or 'none', got {self.estimator!r}"
-            )
-        if self.init not in ("harmonic", "random"):
-            raise ValueError(f"init must be 'harmonic' or 'random', got {self.init!r}")
-        if self.fitness not in ("closed_form", "simulate", "fused"):
-            raise ValueError(
-                "fitness must be 'closed_form', 'simulate' or 'fused', got "
-                f"{self.fitness!r}"
-            )
-        if self.ng_kernel not in ("auto", "xla", "fused"):
-            raise ValueError(
-                f"ng_kernel must be 'auto', 'xla' or 'fused', got {self.ng_kernel!r}"
-            )
+        for field in dataclasses.fields(self):
+            choices = field.metadata.get("choices")
+            if choices and getattr(self, field.name) not in choices:
+                *rest, last = (repr(c) for c in choices)
+                raise ValueError(
+                    f"{field.name} must be {', '.join(rest)} or {last}, got "
+                    f"{getattr(self, field.name)!r}"
+                )
         if self.ng_kernel == "fused" and self.estimator != "exact":
             raise ValueError(
                 f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
@@ -156,18 +211,9 @@ class TrainConfig:
             kernel = "fused" if self.estimator == "exact" and not shard else "xla"
         if kernel == "fused" and not backend.kernels_compiled():
             kernel = "xla"
-        return Settings(
-            num_particles=self.num_particles,
-            estimator=self.estimator,
-            sigma=self.sigma,
-            damping=self.damping,
-            num_episodes=self.num_episodes,
-            trust_region=self.trust_region,
-            fitness=fitness,
-            fisher_samples=self.fisher_samples,
-            ng_kernel=kernel,
-            chunk=self.chunk,
-        )
+        # Settings' fields are a subset of this config's, copied by name.
+        same = {f.name: getattr(self, f.name) for f in dataclasses.fields(Settings)}
+        return Settings(**{**same, "fitness": fitness, "ng_kernel": kernel})
 
     def rules(self) -> StopRules:
         """The stopping rules as a pytree of arrays (:class:`StopRules`)."""
@@ -176,6 +222,16 @@ class TrainConfig:
             np.int32(min(self.patience, 2**31 - 1)),
             np.float32(self.stall_tol),
         )
+
+
+def config_options(names=None) -> list[tuple[str, dataclasses.Field]]:
+    """``(flag, field)`` of every :class:`TrainConfig` field the command line offers,
+    in the order of the class (``names``: only these fields)."""
+    return [
+        (f.metadata["flag"], f)
+        for f in dataclasses.fields(TrainConfig)
+        if f.metadata.get("flag") and (names is None or f.name in names)
+    ]
 
 
 @dataclasses.dataclass(frozen=True)
