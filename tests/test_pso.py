@@ -256,3 +256,40 @@ def test_one_ask_tell_step_is_eq_8_9_and_algorithm_1(with_mask):
         np.asarray(state.position)[:, frozen_dims],
     )
     assert int(told.iteration) == 1
+
+
+def test_the_strategy_object_minimises_and_reports_what_tell_saw():
+    box = Bounds.box(np.full(4, -2.0), np.full(4, 2.0))
+    strategy = pso.PSO(num_particles=16, bounds=box)
+    params = strategy.default_params
+    assert strategy.num_dims == 4 and params == PSOHyperparams()
+    x = strategy.draw(jax.random.key(0))
+    state = strategy.init(x, sphere(x))
+
+    @jax.jit
+    def generation(state, key):
+        x, state = strategy.ask(key, state, params)
+        fitness = sphere(x).at[0].set(jnp.nan)  # one broken evaluation a generation
+        new, metrics = strategy.tell(x, fitness, state)
+        # Independently: the finite fitnesses' min and mean, the bests that fell.
+        finite = fitness[1:]
+        assert metrics.generation_best.shape == ()
+        want = (
+            jnp.min(finite),
+            jnp.mean(finite),
+            jnp.sum(fitness[1:] < state.pbest_fitness[1:]),
+        )
+        return new, (metrics, want)
+
+    state, (metrics, want) = jax.lax.scan(
+        generation, state, jax.random.split(jax.random.key(1), 60)
+    )
+    np.testing.assert_allclose(metrics.generation_best, want[0], rtol=1e-6)
+    np.testing.assert_allclose(metrics.generation_mean, want[1], rtol=1e-5)
+    np.testing.assert_array_equal(metrics.improved, want[2])
+    assert np.all(np.diff(metrics.best_fitness) <= 0)
+    assert float(metrics.best_fitness[-1]) < 1e-4  # the sphere's minimum, 0 at 0.5
+    with pytest.raises(ValueError, match=r"positions must have shape \(S, d\)"):
+        strategy.init(x[:3], sphere(x[:3]))
+    with pytest.raises(ValueError, match="num_particles"):
+        pso.PSO(num_particles=2.5, bounds=box)

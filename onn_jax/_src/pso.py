@@ -33,6 +33,7 @@ over seeds and settings; the key comes first and is split by the caller.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -232,3 +233,100 @@ def frozen(hp: PSOHyperparams, mask: Array) -> PSOHyperparams:
     """``hp`` with the dimensions where ``mask (d,)`` is 0 held still (``v_max`` 0
     there)."""
     return hp._replace(v_max=hp.v_max * mask)
+
+
+class TellMetrics(NamedTuple):
+    """What one :meth:`PSO.tell` saw, each ``()``: the swarm's best fitness so far,
+    the generation's best finite fitness (inf if none is finite) and its mean finite
+    fitness (NaN if none is), and how many personal bests improved."""
+
+    best_fitness: Array
+    generation_best: Array
+    generation_mean: Array
+    improved: Array
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PSO:
+    """NG-PSO as a strategy object, in the manner of evosax: the static sizes and the
+    box fixed at construction, the hyperparameters (:class:`PSOHyperparams`, a
+    pytree: vmappable over settings) given to each call, and ``tell`` returning
+    ``(state, metrics)``. Its methods are :func:`draw`, :func:`init`, :func:`ask` and
+    :func:`tell`; a typical loop::
+
+        pso = PSO(num_particles=32, bounds=Bounds.box(lower, upper))
+        params = pso.default_params
+        x = pso.draw(k0)
+        state = pso.init(x, f(x))
+        for key in keys:
+            x, state = pso.ask(key, state, params)
+            state, metrics = pso.tell(x, f(x), state)
+
+    Attributes:
+      num_particles: the swarm's size ``S``.
+      bounds: the box and its handling per dimension, ``(d,)`` each.
+    """
+
+    num_particles: int
+    bounds: Bounds
+
+    def __post_init__(self):
+        if isinstance(self.num_particles, bool) or not (
+            int(self.num_particles) == self.num_particles and self.num_particles >= 1
+        ):
+            raise ValueError(
+                f"num_particles must be a positive integer, got {self.num_particles!r}"
+            )
+        if not isinstance(self.bounds, Bounds):
+            raise ValueError("bounds must be a Bounds (Bounds.box(lower, upper))")
+
+    @property
+    def num_dims(self) -> int:
+        """The search space's dimension ``d``."""
+        return int(self.bounds.lower.shape[-1])
+
+    @property
+    def default_params(self) -> PSOHyperparams:
+        """Clerc's constriction, no natural-gradient term (plain PSO)."""
+        return PSOHyperparams()
+
+    def draw(self, key: Array) -> Array:
+        """Positions ``(S, d)`` uniform in the box (:func:`draw`)."""
+        return draw(key, self.num_particles, self.bounds)
+
+    def init(self, positions: Array, fitness: Array) -> SwarmState:
+        """A swarm at rest at ``positions (S, d)`` with their ``fitness (S,)``."""
+        if positions.shape != (self.num_particles, self.num_dims):
+            raise ValueError(
+                f"positions must have shape (S, d) = ({self.num_particles}, "
+                f"{self.num_dims}), got {positions.shape}"
+            )
+        return init(positions, fitness)
+
+    def ask(
+        self,
+        key: Array,
+        state: SwarmState,
+        params: PSOHyperparams,
+        direction: Array | None = None,
+    ) -> tuple[Array, SwarmState]:
+        """Eq. 8-9 with the clamp and the bounds (:func:`ask`): ``(positions (S, d),
+        state)``; ``direction (S, d)`` is the natural-gradient term, weighed by
+        ``params.c3``."""
+        return ask(key, state, params, self.bounds, direction)
+
+    def tell(
+        self, positions: Array, fitness: Array, state: SwarmState
+    ) -> tuple[SwarmState, TellMetrics]:
+        """Algorithm 1's bookkeeping (:func:`tell`), and what it saw."""
+        new = tell(state, positions, fitness)
+        finite = jnp.isfinite(fitness)
+        count = jnp.sum(finite)
+        mean = jnp.sum(jnp.where(finite, fitness, 0.0)) / count
+        metrics = TellMetrics(
+            best_fitness=new.gbest_fitness,
+            generation_best=jnp.min(jnp.where(finite, fitness, jnp.inf)),
+            generation_mean=jnp.where(count > 0, mean, jnp.nan),
+            improved=jnp.sum(new.pbest_fitness < state.pbest_fitness),
+        )
+        return new, metrics
