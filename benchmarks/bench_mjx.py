@@ -1,7 +1,7 @@
 """Throughput of batched closed-loop biped rollouts: MJX against MuJoCo's C engine.
 
 The planar biped of :mod:`onn_jax.sim.model` under the project's walking controller
-(:func:`onn_jax.sim.walker.walker_params`, feedback gains on), ``--steps`` control
+(:func:`onn_jax.sim.walker_params`, feedback gains on), ``--steps`` control
 steps of ``substeps`` physics steps each, ``B`` rollouts at once. Physics steps per
 second = ``B * steps * substeps / run time``. MJX is timed with compile apart
 (:func:`_timing.time_jitted`); the C engine (``mujoco.rollout`` on all host threads

@@ -2,7 +2,7 @@
 own evaluation.
 
 1. Imitation: NG-PSO fits the network (biped preset, 25 ms step, the suite's control
-   step) to the NAO-sized walking gait (:func:`onn_jax.sim.walker.walking_gait`, or
+   step) to the NAO-sized walking gait (:func:`onn_jax.sim.walking_gait`, or
    another plan of it: ``--step-length``, ``--step-period``, ``--com-height``),
    angles that the walker's joints take with their signs turned
    (:func:`onn_jax.sim.suite.walker_mapping`); ``--gains-from`` then takes an earlier

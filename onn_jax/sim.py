@@ -4,6 +4,12 @@ rollouts on MJX or MuJoCo's C engine, learning to walk, rendering.
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
 
+from onn_jax._src.sim.controller import (
+    load_controller,
+    save_controller,
+    walker_params,
+    walking_gait,
+)
 from onn_jax._src.sim.cpu import (
     rollout_cpu,
 )
@@ -44,12 +50,6 @@ from onn_jax._src.sim.rollout import (
     WalkMetrics,
     make_biped,
     rollout,
-)
-from onn_jax._src.sim.walker import (
-    load_controller,
-    save_controller,
-    walker_params,
-    walking_gait,
 )
 
 __all__ = [

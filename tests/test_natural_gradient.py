@@ -12,7 +12,7 @@ import scipy.linalg
 import onn_jax as oj
 from onn_jax._src import natural_gradient as ng
 from onn_jax._src import policy
-from onn_jax._src.network import closed_form_tj
+from onn_jax._src.network import closed_form_unbatched
 
 from compiles import count_compiles
 from numerics import (
@@ -55,7 +55,7 @@ T_GRID = oj.network.time_grid(SPEC, 200)
 
 def onn_mean(theta):
     params = oj.unravel_params(SPEC, theta)
-    return closed_form_tj(SPEC, params, T_GRID)[:, 0]
+    return closed_form_unbatched(SPEC, params, T_GRID)[:, 0]
 
 
 def onn_target():

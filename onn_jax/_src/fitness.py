@@ -27,7 +27,7 @@ from onn_jax._src.network import (
     ONNParams,
     check_params,
     check_teaching_signal,
-    closed_form_jt,
+    closed_form_time_minor,
     unperturbed_output,
 )
 
@@ -89,7 +89,7 @@ def closed_form_fitness(
     y_t = jnp.asarray(y_teach).T  # (J, T): the time axis minor, as the outputs'
 
     def one(p):
-        out = closed_form_jt(spec, p, t)
+        out = closed_form_time_minor(spec, p, t)
         return rmse(out - y_t, axis=-1)
 
     for _ in batch:

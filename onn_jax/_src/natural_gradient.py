@@ -66,7 +66,7 @@ from onn_jax._src.linalg import matmul as _mm
 from onn_jax._src.linalg import psd_solve
 from onn_jax._src.network import (
     NetworkSpec,
-    closed_form_tj,
+    closed_form_unbatched,
     joint_output,
     unravel_params,
 )
@@ -479,7 +479,7 @@ def _network_ng_jit(spec, batch_size, theta, y_teach, t, sigma, damping):
 
         def fn(th, y, tt, s, lam):
             def mean(th_):
-                return closed_form_tj(spec, unravel_params(spec, th_), tt)
+                return closed_form_unbatched(spec, unravel_params(spec, th_), tt)
 
             return _exact_single(mean, th, y, s, lam)
 
@@ -544,7 +544,7 @@ def network_natural_gradient(
         raise ValueError(f"t must have shape ({y_teach.shape[0]},), got {t.shape}")
 
     def mean_shape_check(th):
-        return closed_form_tj(spec, unravel_params(spec, th), t)
+        return closed_form_unbatched(spec, unravel_params(spec, th), t)
 
     check_policy_inputs(mean_shape_check, theta, y_teach, sigma)
     return _network_ng_jit(

@@ -380,7 +380,7 @@ def joint_output(spec: NetworkSpec, z: Array, t: Array, shift=None) -> Array:
     return unperturbed_output(neurons, z[..., lay.bias], shift, t, spec.M1)
 
 
-def closed_form_jt(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
+def closed_form_time_minor(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
     """Eq. 11 of one (unbatched) network with time as the minor axis: ``(J, T)``."""
     # Time minor: XLA's CPU backend vectorises the long T axis, where the (T, J, N)
     # layout leaves lanes of 6 and 3.
@@ -392,7 +392,7 @@ def closed_form_jt(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
     return unperturbed_output(neurons, params.bias[:, None], shifts, t, spec.M1)
 
 
-def closed_form_tj(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
+def closed_form_unbatched(spec: NetworkSpec, params: ONNParams, t: Array) -> Array:
     """Eq. 11 of one (unbatched) network, time major: ``(T, J)``."""
     neurons = [
         (params.w[:, k], params.v1[:, k], params.v2[:, k])
@@ -411,7 +411,7 @@ def batched(fn, num_batch_dims: int, in_axes):
 
 _closed_form_jit = jax.jit(
     lambda spec, params, t: batched(
-        functools.partial(closed_form_tj, spec), params.w.ndim - 2, (0, None)
+        functools.partial(closed_form_unbatched, spec), params.w.ndim - 2, (0, None)
     )(params, t),
     static_argnums=0,
 )

@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 import onn_jax as oj
-from onn_jax._src.training.loop import chunk, start
+from onn_jax._src.training.loop import initial_loop, loop_step
 from onn_jax._src.training.problem import prepare
 from onn_jax._src.training.sharding import shard_swarms
 from onn_jax._src.training.step import init_swarms
@@ -34,8 +34,8 @@ settings = config.settings(shard=True)
 states = init_swarms(jax.random.key(1), spec, settings, problem)
 states = shard_swarms(states)
 hp = oj.PSOHyperparams(c3=10.0)
-loop = start(jax.random.key(2), states, 40)
-after = jax.jit(chunk, static_argnums=(0, 1))(
+loop = initial_loop(jax.random.key(2), states, 40)
+after = jax.jit(loop_step, static_argnums=(0, 1))(
     spec, settings, problem, hp, config.rules(), loop
 ).states
 for x in (states.position, after.position, after.pbest_fitness):

@@ -66,7 +66,7 @@ def load_teaching_signal(args, spec):
 
     walk, source = None, None
     if not args.trajectory and getattr(args, "fitness", "rmse") == "mjx":
-        from onn_jax._src.sim.walker import walking_gait
+        from onn_jax._src.sim.controller import walking_gait
 
         walk = walking_gait(num_cycles=max(args.cycles, 1))
         source = "built-in NAO gait for the simulated biped (walking_gait)"

@@ -135,8 +135,8 @@ def rollout(args: argparse.Namespace) -> int:
 
     from onn_jax._src.network import NetworkSpec, closed_form
     from onn_jax._src.sim import Push, Start, rollout
+    from onn_jax._src.sim.controller import load_controller, walker_params
     from onn_jax._src.sim.cpu import rollout_cpu
-    from onn_jax._src.sim.walker import load_controller, walker_params
 
     if not args.params and args.robot is not None:
         raise ValueError("--robot needs --params: a controller trained for that robot")

@@ -105,7 +105,7 @@ def write_training(out: str, spec, result, t, y, metrics: dict, names) -> None:
 
 def write_controller(path: str, params, gains, info: dict) -> None:
     """A walking controller (``path``, .npz) and what made it (beside, .json)."""
-    from onn_jax._src.sim.walker import save_controller
+    from onn_jax._src.sim.controller import save_controller
 
     save_controller(path, params, gains)
     write_json(os.path.splitext(path)[0] + ".json", info)

@@ -36,7 +36,7 @@ from onn_jax._src.training.config import (
     TrainConfig,
     loop_hyperparams,
 )
-from onn_jax._src.training.loop import Loop, chunk, run_stages, start
+from onn_jax._src.training.loop import Loop, initial_loop, loop_step, run_stages
 from onn_jax._src.training.problem import (
     prepare,
     stages_in_use,
@@ -75,7 +75,9 @@ def _program(spec, settings, capacity, key, problem, hp, rules):
     every stage and the final network."""
     key, k_init = jax.random.split(key)
     states = init_swarms(k_init, spec, settings, problem)
-    out = run_stages(spec, settings, problem, hp, rules, start(key, states, capacity))
+    out = run_stages(
+        spec, settings, problem, hp, rules, initial_loop(key, states, capacity)
+    )
     params, per_joint = final_fit(spec, settings, problem, out.states.gbest)
     return params, per_joint, out
 
@@ -85,7 +87,7 @@ def _init_jit(spec, settings, key, problem):
     return init_swarms(key, spec, settings, problem)
 
 
-_chunk_jit = jax.jit(chunk, static_argnums=(0, 1))
+_chunk_jit = jax.jit(loop_step, static_argnums=(0, 1))
 _stages_jit = jax.jit(run_stages, static_argnums=(0, 1))
 _final_jit = jax.jit(final_fit, static_argnums=(0, 1))
 
@@ -161,7 +163,7 @@ def train(
         draw = compile_checked(
             _init_jit, (spec, settings), (k_init, problem), **_what(settings)
         )
-        loop = start(key, draw(k_init, problem), capacity)
+        loop = initial_loop(key, draw(k_init, problem), capacity)
     if shard:
         if checkpoint is not None and jax.process_count() > 1:
             raise ValueError("checkpoints of a multi-process run are not supported yet")
@@ -181,8 +183,8 @@ def train(
 
 
 def _drive(step, problem, hp, rules, loop, stages, callback, saved, every) -> Loop:
-    """The stage loop chunk by chunk from the host (:func:`chunk`), for callbacks and
-    checkpoints; ``saved = (path, fingerprint, elapsed - wall)``."""
+    """The stage loop a step at a time from the host (:func:`loop_step`), for
+    callbacks and checkpoints; ``saved = (path, fingerprint, elapsed - wall)``."""
     path, fp, offset = saved
 
     def save(loop):
@@ -247,7 +249,7 @@ def _sweep_jit(spec, settings, capacity, keys, hps, problem, rules):
     def one(key, hp):
         key, k_init = jax.random.split(key)
         states = init_swarms(k_init, spec, settings, problem)
-        loop = start(key, states, capacity)
+        loop = initial_loop(key, states, capacity)
         out = run_stages(spec, settings, problem, hp, rules, loop)
         return out.states.gbest_fitness, out.history
 

@@ -6,7 +6,7 @@ and every stage starting at rest from the current bests. A stage stops at its bu
 when every joint's best RMSE is at most ``target_rmse``, or when no joint's best fell
 by more than ``stall_tol`` for ``patience`` iterations (:class:`StopRules`).
 
-:func:`chunk` is one step of that loop: ``settings.chunk`` iterations, of which the
+:func:`loop_step` is one step of that loop: ``settings.chunk`` iterations, of which the
 first ``min(chunk, budget - done)`` count (the rest leave the swarms as they were), then
 the stopping tests and, where a stage ends, the move to the next. Everything that runs
 the loop runs this function: :func:`run_stages` in a ``lax.while_loop`` (one compiled
@@ -47,7 +47,7 @@ class Loop(NamedTuple):
     history_stage: Array
 
 
-def start(key: Array, states: SwarmState, capacity: int) -> Loop:
+def initial_loop(key: Array, states: SwarmState, capacity: int) -> Loop:
     """The loop at the start of the first stage, at rest, with ``capacity`` rows of
     history (the total budget plus one chunk)."""
     zero = jnp.zeros((), jnp.int32)
@@ -65,7 +65,7 @@ def start(key: Array, states: SwarmState, capacity: int) -> Loop:
     )
 
 
-def chunk(
+def loop_step(
     spec, settings: Settings, problem: Problem, hp: PSOHyperparams, rules: StopRules,
     c: Loop,
 ) -> Loop:  # fmt: skip
@@ -111,7 +111,7 @@ def chunk(
 
 def run_stages(spec, settings, problem: Problem, hp, rules: StopRules, c: Loop) -> Loop:
     """Every remaining stage from ``c``, whole, as one ``lax.while_loop`` of
-    :func:`chunk`.
+    :func:`loop_step`.
 
     On a GPU a chunk of small swarms is a fraction of a millisecond, less than the
     host's work between two chunks, so the loop stays on the device; there is no
@@ -121,6 +121,6 @@ def run_stages(spec, settings, problem: Problem, hp, rules: StopRules, c: Loop) 
     num_stages = problem.budgets.shape[0]
 
     def body(c):
-        return chunk(spec, settings, problem, hp, rules, c)
+        return loop_step(spec, settings, problem, hp, rules, c)
 
     return jax.lax.while_loop(lambda c: c.stage < num_stages, body, c)

@@ -1,4 +1,4 @@
-"""The project's walking controller: ONN parameters and feedback gains, as trained.
+"""The biped's walking controller: ONN parameters and feedback gains, as trained.
 
 ``data/walker.npz`` holds the result of ``onn-jax train --fitness mjx`` (command and
 measures in ``data/walker.json``): imitation of :func:`walking_gait` by NG-PSO, then
