@@ -83,8 +83,8 @@ def psd_solve(matrix: Array, rhs: Array) -> Array:
     Why not LAPACK: jaxlib's CPU LAPACK kernels share XLA's intra-op thread pool,
     and two batched factorisations that XLA schedules at once (the two sides of a
     vmapped fallback, the blocks of several joints) can each wait on that pool for
-    ever: a 1024-particle swarm on a 2-core machine hung
-    (``benchmarks/repro_large_swarm_hang.py``). The loops below are plain fused
+    ever (a 1024-particle swarm on a 2-core machine hung; a test holds the compiled
+    solve free of LAPACK calls). The loops below are plain fused
     arithmetic and hold no thread. Cost ``O(d^3)`` in d sequential steps; up to
     ``d = 16`` the same arithmetic is unrolled (:func:`_psd_solve_unrolled`).
     """
