@@ -13,6 +13,7 @@ from onn_jax._src.fitness import (
     harmonic_spectrum,
     joint_rmse,
     overall_rmse,
+    rmse,
 )
 
 __all__ = [
@@ -21,5 +22,6 @@ __all__ = [
     "harmonic_spectrum",
     "joint_rmse",
     "overall_rmse",
+    "rmse",
     "simulate_fitness",
 ]

@@ -40,6 +40,7 @@ __all__ = [  # simulate_fitness and check_teaching_signal live beside the simula
     "joint_rmse",
     "overall_rmse",
     "particle_minor_rmse",
+    "rmse",
     "simulate_fitness",
     "time_blocked_mean_square",
 ]

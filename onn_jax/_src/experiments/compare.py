@@ -331,15 +331,14 @@ def _evosax_batch(config: CompareConfig, num_patterns: int):
     es = PSO(population_size=size, solution=jnp.zeros(dim))
     params = es.default_params
 
-    def rmse(z, t, y_j):
-        out = joint_output(spec, z, t, shift=0.0)
-        return rmse(out - y_j)
+    def score(z, t, y_j):
+        return rmse(joint_output(spec, z, t, shift=0.0) - y_j)
 
     def one(k, lo, hi, tau, y_j, tau_test, y_t):
         def fitness(pop):
             # Positions outside the box are scored where they are clipped to, as an
             # evosax user would bound an unconstrained strategy.
-            return jax.vmap(lambda z: rmse(jnp.clip(z, lo, hi), tau, y_j))(pop)
+            return jax.vmap(lambda z: score(jnp.clip(z, lo, hi), tau, y_j))(pop)
 
         k_init, k_es, k_run = jax.random.split(k, 3)
         pop = jax.random.uniform(k_init, (size, dim), minval=lo, maxval=hi)
@@ -355,7 +354,7 @@ def _evosax_batch(config: CompareConfig, num_patterns: int):
             body, state, jax.random.split(k_run, config.swarm_epochs)
         )
         best = jnp.clip(state.best_solution, lo, hi)
-        return curve, rmse(best, tau_test, y_t)
+        return curve, score(best, tau_test, y_t)
 
     return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, None, 0, None, 0)))
 
