@@ -7,25 +7,20 @@ import pytest
 
 from onn_jax import cli
 from onn_jax._src.figures import support_polygon
-from onn_jax._src.gaits import (
-    GaitLimitError,
-    JointLimitError,
-    ReachError,
+from onn_jax._src.gaits import nao
+from onn_jax._src.gaits.files import (
     Trajectory,
     TrajectoryError,
     TrajectoryWarning,
     detect_period,
     load_trajectory,
-    nao,
-    nao_walk,
-    pattern_suite,
     resample,
-    sagittal_fk,
-    sagittal_ik,
     save_trajectory,
-    steady_cycles,
 )
+from onn_jax._src.gaits.ik import GaitLimitError, ReachError, sagittal_fk, sagittal_ik
+from onn_jax._src.gaits.patterns import pattern_suite
 from onn_jax._src.gaits.preview import GRAVITY, preview_controller, track_zmp
+from onn_jax._src.gaits.walk import JointLimitError, nao_walk, steady_cycles
 
 
 @pytest.fixture(scope="module")

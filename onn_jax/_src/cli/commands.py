@@ -35,7 +35,8 @@ def simulate(args: argparse.Namespace) -> int:
 
 def gait(args: argparse.Namespace) -> int:
     from onn_jax._src.figures import plot_gait
-    from onn_jax._src.gaits import Trajectory, nao_walk, save_trajectory, steady_cycles
+    from onn_jax._src.gaits.files import Trajectory, save_trajectory
+    from onn_jax._src.gaits.walk import nao_walk, steady_cycles
 
     if not args.out.endswith((".csv", ".npz")):
         raise ValueError(f"--out must end in .csv or .npz, got {args.out!r}")
@@ -62,7 +63,7 @@ def gait(args: argparse.Namespace) -> int:
 def load_teaching_signal(args, spec):
     """The :class:`onn_jax.gaits.TeachingSignal` of ``--trajectory`` (or the built-in
     gait, the simulated biped's with ``--fitness mjx``) on the network's step."""
-    from onn_jax._src.gaits import teaching_signal
+    from onn_jax._src.gaits.signal import teaching_signal
 
     walk, source = None, None
     if not args.trajectory and getattr(args, "fitness", "rmse") == "mjx":
@@ -122,7 +123,7 @@ _ABSENT = object()  # a field this command does not offer
 
 
 def say_signal(args, spec, signal, needed) -> None:
-    from onn_jax._src.gaits import say_period
+    from onn_jax._src.gaits.signal import say_period
 
     if not args.quiet:
         samples = f"{len(signal.t)} samples, {say_period(signal)}"
@@ -341,7 +342,7 @@ def compare(args: argparse.Namespace) -> int:
 
     from onn_jax._src.experiments.compare import CompareConfig, compare
     from onn_jax._src.experiments.table import write_outputs
-    from onn_jax._src.gaits import pattern_suite
+    from onn_jax._src.gaits.patterns import pattern_suite
 
     base = CompareConfig()
     if args.quick:  # a small suite and budgets, for a check in a minute or two

@@ -16,8 +16,8 @@ from onn_jax._src.cli import console, write
 def load_robot(args, setpoints):
     """The robot of ``--robot`` and ``--map`` (default: the project's biped) with its
     outputs at ``setpoints (J,)`` (a robot's default pose where None)."""
-    from onn_jax._src.sim import make_biped
     from onn_jax._src.sim.robot import MappingError, make_robot
+    from onn_jax._src.sim.rollout import make_biped
 
     if (args.robot is None) != (args.map is None):
         raise ValueError("--robot and --map go together: the MJCF and its mapping")
@@ -134,9 +134,10 @@ def rollout(args: argparse.Namespace) -> int:
     import numpy as np
 
     from onn_jax._src.network import NetworkSpec, closed_form
-    from onn_jax._src.sim import Push, Start, rollout
     from onn_jax._src.sim.controller import load_controller, walker_params
     from onn_jax._src.sim.cpu import rollout_cpu
+    from onn_jax._src.sim.inputs import Push, Start
+    from onn_jax._src.sim.rollout import rollout
 
     if not args.params and args.robot is not None:
         raise ValueError("--robot needs --params: a controller trained for that robot")

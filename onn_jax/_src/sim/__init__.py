@@ -1,5 +1,4 @@
-"""Robots in MuJoCo: the biped, any MJCF with a mapping, batched MJX rollouts, the
-C-engine backend, rendering.
+"""Robots in MuJoCo (internal; the public names are in :mod:`onn_jax.sim`).
 
 Importing this package picks MuJoCo's offscreen GL backend unless ``MUJOCO_GL`` is
 already set: EGL where its library is found, else OSMesa where that is, else none
@@ -31,32 +30,3 @@ except ImportError:
     pass
 else:
     warp.config.log_level = warp.LOG_WARNING
-
-from onn_jax._src.sim.inputs import FeedbackGains, Push, Start
-from onn_jax._src.sim.model import BipedConfig, biped_mapping, biped_model, biped_xml
-from onn_jax._src.sim.robot import MappingError, Robot, RobotMap, make_robot, robot_map
-from onn_jax._src.sim.rollout import (
-    RolloutConfig,
-    WalkMetrics,
-    make_biped,
-    rollout,
-)
-
-__all__ = [
-    "BipedConfig",
-    "FeedbackGains",
-    "MappingError",
-    "Push",
-    "Robot",
-    "RobotMap",
-    "RolloutConfig",
-    "Start",
-    "WalkMetrics",
-    "biped_mapping",
-    "biped_model",
-    "biped_xml",
-    "make_biped",
-    "make_robot",
-    "robot_map",
-    "rollout",
-]

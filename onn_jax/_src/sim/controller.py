@@ -14,7 +14,7 @@ import zipfile
 import jax.numpy as jnp
 import numpy as np
 
-from onn_jax._src.gaits import nao_walk
+from onn_jax._src.gaits.walk import nao_walk
 from onn_jax._src.network import ONNParams
 from onn_jax._src.sim.inputs import FeedbackGains
 
