@@ -251,7 +251,7 @@ def main(argv=None) -> None:
         return args.time_limit is not None and elapsed > args.time_limit
 
     res = train_walking(
-        jax.random.key(args.seed + 1), robot, spec, params, signal.y, signal.t,
+        jax.random.key(args.seed + 1), robot, spec, params, signal.t, signal.y,
         walk, callback=progress, task=task, gains=gains,
     )  # fmt: skip
     evaluation = None

@@ -189,7 +189,7 @@ def test_train_walking_moves_the_reflex_only_inside_its_range():
             backend="cpu", reflex_range=width,
         )  # fmt: skip
         res = train_walking(
-            jax.random.key(1), robot, SPEC, one[0], y, t, cfg, gains=one[1]
+            jax.random.key(1), robot, SPEC, one[0], t, y, cfg, gains=one[1]
         )
         moved = np.abs(np.asarray(res.gains.setpoint - one[1].setpoint))
         assert moved.max() <= width + 1e-6
@@ -213,7 +213,7 @@ def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
         push_force=30.0, starts=3, start_noise=0.05, imitation_weight=2.0,
     )  # fmt: skip
     key = jax.random.key(4)
-    res = train_walking(key, robot, SPEC, one[0], y, t, cfg, gains=one[1])
+    res = train_walking(key, robot, SPEC, one[0], t, y, cfg, gains=one[1])
     _, k_push, _ = jax.random.split(key, 3)
     pushed = Push.random(k_push, 6, 30.0, 0.3)
     force = np.asarray(pushed.force).copy()

@@ -345,7 +345,7 @@ def test_walk_training_scores_the_enac_episodes_only_with_the_ng_term(
     assert config.method == ("NG-PSO" if estimator == "enac" else "PSO")
     y = jnp.asarray(gait.joints[:20])
     res = train_walking(
-        jax.random.key(0), biped, SPEC, params, y, t, config, gains=gains
+        jax.random.key(0), biped, SPEC, params, t, y, config, gains=gains
     )
     per_iteration = [3] if estimator == "none" else [3 * 2, 3]
     assert batches == [3] + 2 * per_iteration

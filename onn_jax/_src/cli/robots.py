@@ -85,7 +85,7 @@ def train_walking(args, spec, params, t, y) -> int:
             )
 
     res = train_walking(
-        jax.random.key(args.seed + 1), robot, spec, params, y, t, config,
+        jax.random.key(args.seed + 1), robot, spec, params, t, y, config,
         callback=progress, rollout_config=scoring,
     )  # fmt: skip
     path = os.path.join(args.out, "controller.npz")

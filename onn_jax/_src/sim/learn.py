@@ -178,8 +178,8 @@ def train_walking(
     robot: Robot,
     spec: NetworkSpec,
     params: ONNParams,
-    y_teach,
     t,
+    y_teach,
     config: WalkTrainConfig = WalkTrainConfig(),
     hp: PSOHyperparams | None = None,
     gains: FeedbackGains | None = None,
@@ -192,7 +192,7 @@ def train_walking(
 
     ``robot``: the biped of :func:`onn_jax.sim.make_biped` or any
     :func:`onn_jax.sim.make_robot`. ``y_teach (T, J)`` at times ``t (T,)``
-    is the imitation target of the RMSE term.
+    is the imitation target of the RMSE term (in :func:`onn_jax.train`'s order).
     ``hp`` as in :func:`onn_jax.pso.ask` (default the constriction preset with ``c3 =
     0.5``): ``c3`` weighs the direction, here the eNAC natural gradient of the
     parameter-noise policy (:func:`parameter_noise_enac`), which is already a step in
