@@ -134,12 +134,10 @@ def gait_problem(cycles: int) -> GaitProblem:
 
 def flat_box(spec, bounds):
     """Per-joint boxes in ``ravel_params`` order: ``(lower, upper)``, 63 values each."""
-    b = 3 * spec.neurons_per_joint + 1
-    lo, hi = np.asarray(bounds.lower), np.asarray(bounds.upper)
-    edge = [spec.incoming_edge().index(e) for e in range(spec.num_edges)]
-    lower = np.concatenate([lo[:, :b].reshape(-1), lo[edge, b]])
-    upper = np.concatenate([hi[:, :b].reshape(-1), hi[edge, b]])
-    return lower, upper
+    return tuple(
+        np.asarray(oj.network.joints_to_flat(spec, x))
+        for x in (bounds.lower, bounds.upper)
+    )
 
 
 def _evosax_setup(spec, t, y, box, size, first=None, clip=False):

@@ -419,3 +419,28 @@ def test_bad_params_and_inputs_raise_before_tracing(biped):
         oj.init_params(jax.random.key(0), biped, v1_range=(1.0, 50.0))
     with pytest.raises(ValueError, match="flat must have shape"):
         oj.unravel_params(biped, jnp.zeros(7))
+
+
+@pytest.mark.parametrize("name", ["biped", "biped_master", "chain", "single_joint"])
+def test_the_two_parameter_layouts_are_one_bijection(specs, name):
+    # Flat (ravel_params) and joint coordinates (JointLayout) map into each other
+    # exactly; joint coordinates carry an inert D where no edge leads in, which the
+    # flat vector drops and flat_to_joints restores as 0.
+    spec = specs[name]
+    params = oj.init_params(jax.random.key(3), spec)
+    flat = oj.ravel_params(params)
+    z = oj.network.flat_to_joints(spec, flat)
+    lay = oj.network.joint_layout(spec)
+    assert z.shape == (spec.num_joints, 3 * spec.neurons_per_joint + 2)
+    np.testing.assert_array_equal(oj.network.joints_to_flat(spec, z), flat)
+    np.testing.assert_array_equal(z[:, lay.bias], params.bias)
+    np.testing.assert_array_equal(z[:, 0 : 3 * spec.neurons_per_joint : 3], params.w)
+    edge_of = np.asarray(spec.incoming_edge())
+    for j, e in enumerate(edge_of):
+        assert float(z[j, lay.d]) == (float(params.d[e]) if e >= 0 else 0.0)
+    noisy = z.at[:, lay.d].add(1.0)  # D moved at every joint, edge or none
+    back = oj.network.joints_to_params(spec, noisy)
+    np.testing.assert_array_equal(back.d, params.d + 1.0)
+    np.testing.assert_array_equal(
+        oj.ravel_params(back), oj.network.joints_to_flat(spec, noisy)
+    )

@@ -67,7 +67,9 @@ from onn_jax._src.linalg import psd_solve
 from onn_jax._src.network import (
     NetworkSpec,
     closed_form_unbatched,
+    flat_to_joints,
     joint_output,
+    joints_to_flat,
     unravel_params,
 )
 from onn_jax._src.policy import episode_return
@@ -453,22 +455,17 @@ def is_shallow(spec) -> bool:
 
 
 def _structured_single(spec, theta, y_teach, t, sigma, damping):
-    jn, n, ne = spec.num_joints, spec.neurons_per_joint, spec.num_edges
-    b = 3 * n + 1
-    blocks = theta[: jn * b].reshape(jn, b)
-    edge_of = np.asarray(spec.incoming_edge())
-    has_edge = edge_of >= 0
-    d_full = jnp.concatenate([theta[jn * b :], jnp.zeros(1, theta.dtype)])
-    shifts = d_full[np.where(has_edge, edge_of, ne)]  # D_j = d of the edge into j
+    # Each joint's block in joint coordinates (D_j = d of the edge into j), its
+    # natural gradient there, and back: the layouts' one linear map both ways.
+    b = 3 * spec.neurons_per_joint + 1
+    has_edge = jnp.asarray(np.asarray(spec.incoming_edge()) >= 0)
 
-    def per_joint(block, shift, y_j, has):
+    def per_joint(z, y_j, has):
         active = jnp.where(has, 1.0, jnp.arange(b + 1) < b).astype(theta.dtype)
-        z = jnp.concatenate([block, shift[None]])
         return joint_natural_gradient(spec, z, y_j, t, sigma, damping, active)
 
-    x = jax.vmap(per_joint)(blocks, shifts, y_teach.T, jnp.asarray(has_edge))
-    x_d = x[np.where(has_edge)[0], b][np.argsort(edge_of[has_edge])]
-    return jnp.concatenate([x[:, :b].reshape(-1), x_d])
+    z = flat_to_joints(spec, theta)
+    return joints_to_flat(spec, jax.vmap(per_joint)(z, y_teach.T, has_edge))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))

@@ -442,19 +442,32 @@ def closed_form(spec: NetworkSpec, params: ONNParams, t: ArrayLike) -> Array:
     return _closed_form_jit(spec, params, t)
 
 
-def joints_to_params(spec: NetworkSpec, z: Array) -> ONNParams:
-    """Network parameters from every joint's coordinates ``z (J, 3 N + 2)``: each
-    edge's ``d`` is the ``D`` of the joint it leads into."""
-    lay = joint_layout(spec)
+def joints_to_flat(spec: NetworkSpec, z: Array) -> Array:
+    """The one map between the two parameter layouts: every joint's coordinates ``z
+    (J, 3 N + 2)`` (:class:`JointLayout`, the swarms' and the per-joint natural
+    gradient's) to the flat vector ``(P,)`` of :func:`ravel_params`. Each edge's ``d``
+    is the ``D`` of the joint it leads into; a joint without an incoming edge has an
+    inert ``D``, which the flat vector has no room for. Linear: it maps a direction
+    in joint coordinates to the flat one as it maps a point."""
     z = jnp.asarray(z)
-    neurons = z[:, : 3 * lay.neurons].reshape(spec.num_joints, lay.neurons, 3)
+    b = 3 * spec.neurons_per_joint + 1
     edge_of = spec.incoming_edge()
-    rows = [edge_of.index(e) for e in range(spec.num_edges)]
-    d = z[np.asarray(rows, np.int32), lay.d] if rows else jnp.zeros(0, z.dtype)
-    return ONNParams(
-        w=neurons[..., 0],
-        v1=neurons[..., 1],
-        v2=neurons[..., 2],
-        bias=z[:, lay.bias],
-        d=d.reshape(spec.num_edges),
-    )
+    rows = np.asarray([edge_of.index(e) for e in range(spec.num_edges)], np.int32)
+    return jnp.concatenate([z[:, :b].reshape(-1), z[rows, b]])
+
+
+def flat_to_joints(spec: NetworkSpec, theta: Array) -> Array:
+    """Inverse of :func:`joints_to_flat` on its image: ``(P,)`` to ``(J, 3 N + 2)``,
+    with ``D = 0`` at a joint without an incoming edge."""
+    theta = jnp.asarray(theta)
+    jn, b, ne = spec.num_joints, 3 * spec.neurons_per_joint + 1, spec.num_edges
+    edge_of = np.asarray(spec.incoming_edge())
+    d_full = jnp.concatenate([theta[jn * b :], jnp.zeros(1, theta.dtype)])
+    shifts = d_full[np.where(edge_of >= 0, edge_of, ne)]
+    return jnp.concatenate([theta[: jn * b].reshape(jn, b), shifts[:, None]], axis=1)
+
+
+def joints_to_params(spec: NetworkSpec, z: Array) -> ONNParams:
+    """Network parameters from every joint's coordinates ``z (J, 3 N + 2)``
+    (:func:`joints_to_flat`, then :func:`unravel_params`)."""
+    return unravel_params(spec, joints_to_flat(spec, z))
