@@ -167,14 +167,14 @@ def test_bad_rollout_input_raises(case):
         rollout(case["biped"], oj.NetworkSpec.biped(dt=0.005), case["p"], 10)
 
 
-def test_rollouts_in_chunks_are_the_rollouts_of_one_call(case):
-    """``chunk`` (the CPU's default below a jaxlib deadlock) splits the batch into
+def test_rollouts_in_several_calls_are_the_rollouts_of_one_call(case):
+    """``max_batch`` (the CPU's default below a jaxlib deadlock) splits the batch into
     calls of one shape, the last padded: each rollout's results are those of the
     single call, to float32 rounding while the trajectories stay close (the first
     20 steps; chaos after contacts may part them later), and the padding is cut."""
     metrics, (qpos, setpoints) = rollout(
         case["biped"], SPEC, case["p"], STEPS, case["g"], case["push"],
-        record=True, chunk=3,
+        record=True, max_batch=3,
     )  # fmt: skip
     assert qpos.shape == case["qpos"].shape and metrics.score.shape == (8,)
     np.testing.assert_allclose(qpos[:, :20], case["qpos"][:, :20], rtol=0, atol=1e-5)
@@ -182,8 +182,8 @@ def test_rollouts_in_chunks_are_the_rollouts_of_one_call(case):
         setpoints[:, :20], case["setpoints"][:, :20], rtol=0, atol=1e-5
     )
     np.testing.assert_array_equal(metrics.fell, case["metrics"].fell)
-    with pytest.raises(ValueError, match="chunk"):
-        rollout(case["biped"], SPEC, case["p"], 5, chunk=0)
+    with pytest.raises(ValueError, match="max_batch"):
+        rollout(case["biped"], SPEC, case["p"], 5, max_batch=0)
 
 
 def test_both_engines_start_where_they_are_told(case):

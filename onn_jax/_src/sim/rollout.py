@@ -496,7 +496,7 @@ def rollout(
     *,
     record: bool = False,
     task=None,
-    chunk: int | None = None,
+    max_batch: int | None = None,
     start: Start | None = None,
 ):
     """Closed-loop MJX rollouts of a batch of controllers on a robot.
@@ -517,8 +517,8 @@ def rollout(
       task: a hashable reward of the state after every control step, summed into
         ``task_return`` (the control suite's walker:
         :class:`onn_jax.suite.WalkerTask`); see :func:`mjx_engine`.
-      chunk: at most this many rollouts a compiled call (None: all of them, or
-        :data:`CPU_CHUNK` where the parameters are on a CPU); the results are the
+      max_batch: at most this many rollouts a compiled call (None: all of them, or
+        :data:`CPU_MAX_BATCH` where the parameters are on a CPU); the results are the
         same, concatenated.
       start: each rollout's initial state (:class:`Start`, fields ``(B, n)`` or
         shared ``(n,)``); None: ``robot.qpos0`` at rest.
@@ -531,20 +531,20 @@ def rollout(
     push = Push.none() if push is None else push
     push = Push(*(jnp.broadcast_to(jnp.asarray(x), (batch,)) for x in push))
     start = Start.of(robot, start, batch)
-    if chunk is None:
-        chunk = CPU_CHUNK if _on_cpu(params.w) else batch
-    if isinstance(chunk, bool) or int(chunk) != chunk or chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    if max_batch is None:
+        max_batch = CPU_MAX_BATCH if _on_cpu(params.w) else batch
+    if isinstance(max_batch, bool) or int(max_batch) != max_batch or max_batch < 1:
+        raise ValueError(f"max_batch must be a positive integer, got {max_batch!r}")
     warp = robot.mjx_model.impl == mjx.Impl.WARP
     static = (spec, config, int(num_steps), bool(record), robot.map)
     model = (robot.model if warp else None, task, robot.mjx_model)
-    if batch <= chunk:
+    if batch <= max_batch:
         return _rollout_jit(*static, *model, params, gains, push, start)
     parts = []
-    for first in range(0, batch, int(chunk)):
-        # The last chunk is padded with copies of the last rollout: one shape, one
+    for first in range(0, batch, int(max_batch)):
+        # The last call is padded with copies of the last rollout: one shape, one
         # compile.
-        rows = np.minimum(np.arange(first, first + int(chunk)), batch - 1)
+        rows = np.minimum(np.arange(first, first + int(max_batch)), batch - 1)
         inputs = (params, gains, push, start)
         inputs = jax.tree.map(lambda x, rows=rows: x[rows], inputs)
         parts.append(_rollout_jit(*static, *model, *inputs))
@@ -560,6 +560,6 @@ def _on_cpu(x) -> bool:
     return all(d.platform == "cpu" for d in devices())
 
 
-# On a CPU, rollouts go through in chunks: jaxlib's CPU LAPACK kernels can deadlock
-# in MJX's batched Cholesky at about a thousand worlds in one call.
-CPU_CHUNK = 512
+# On a CPU, rollouts go through in calls of at most this many: jaxlib's CPU LAPACK
+# kernels can deadlock in MJX's batched Cholesky at about a thousand worlds a call.
+CPU_MAX_BATCH = 512
