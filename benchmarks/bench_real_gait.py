@@ -38,10 +38,8 @@ from _problem import evosax_pso, flat_box
 from _timing import write_result
 
 import onn_jax as oj
+from onn_jax import TrainConfig, train
 from onn_jax._src.gaits.synthetic import gait_like
-from onn_jax._src.training.config import TrainConfig
-from onn_jax._src.training.driver import train
-from onn_jax._src.training.problem import frequency_bands, harmonic_start, joint_bounds
 from onn_jax.fitness import harmonic_fit
 from onn_jax.gaits import (
     RECORDINGS,
@@ -51,6 +49,7 @@ from onn_jax.gaits import (
     resample,
 )
 from onn_jax.network import joints_to_params
+from onn_jax.training import frequency_bands, harmonic_start, joint_bounds
 
 GENERATIONS = 340  # the default stages' iterations: bias 20 + neurons 300 + d 20
 PARTICLES = 64

@@ -52,10 +52,9 @@ from _problem import (
 from _timing import write_result
 
 import onn_jax as oj
-from onn_jax._src.training.config import TrainConfig
-from onn_jax._src.training.driver import train
-from onn_jax._src.training.problem import frequency_bands, joint_bounds
+from onn_jax import TrainConfig, train
 from onn_jax.gaits import nao_walk, steady_cycles
+from onn_jax.training import frequency_bands, joint_bounds
 
 SAMPLES = 32  # time steps of the sampled-time Gauss-Newton natural gradient
 

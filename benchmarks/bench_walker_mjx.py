@@ -39,7 +39,7 @@ import mujoco
 sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
-from onn_jax._src.sim import suite
+from onn_jax import suite
 from onn_jax.sim import load_controller, make_robot, rollout, rollout_cpu
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")

@@ -44,7 +44,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import environment, write_result
 
 import onn_jax as oj
-from onn_jax._src.sim import suite
+from onn_jax import suite
 from onn_jax.gaits import teaching_signal
 from onn_jax.sim import (
     WalkTrainConfig,

@@ -1,5 +1,7 @@
 """Training a network on a teaching signal: Algorithm 1's stages as one compiled
-loop (:func:`train`), many trainings at once (:func:`sweep`), checkpoints.
+loop (:func:`train`), many trainings at once (:func:`sweep`), checkpoints, and the
+search box a run uses (:func:`joint_bounds` of :func:`frequency_bands`, with the
+:func:`harmonic_start`), for other optimisers to search the same one.
 
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
@@ -18,6 +20,11 @@ from onn_jax._src.training.config import (
     ablation,
 )
 from onn_jax._src.training.driver import SweepResult, TrainResult, sweep, train
+from onn_jax._src.training.problem import (
+    frequency_bands,
+    harmonic_start,
+    joint_bounds,
+)
 
 __all__ = [
     "ABLATIONS",
@@ -29,6 +36,9 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "ablation",
+    "frequency_bands",
+    "harmonic_start",
+    "joint_bounds",
     "sweep",
     "train",
 ]

@@ -130,9 +130,6 @@ BENCHMARKS_ON_INTERNALS = {
     "bench_real_gait.py",
     "bench_scaling.py",
     "bench_simulate.py",
-    "bench_time_to_target.py",
-    "bench_walker_mjx.py",
-    "bench_walker_suite.py",
 }
 
 
