@@ -87,23 +87,30 @@ def o_function(a: ArrayLike, c: ArrayLike) -> Array:
     everywhere; ``jax.grad`` agrees with :func:`o_function_dc` away from the half-period
     boundaries.
     """
-    p, s = half_period(c)
-    ph = p * p
-    return s * a * (1.0 - ph * (C1 - ph * C2))
+    return _eq5(a, *half_period(c))
 
 
 def o_function_dc(a: ArrayLike, c: ArrayLike) -> Array:
     """Eq. 15-16: the analytic ``dO/dc = s a Psi (4 C2 Psi^2 - 1)``. Elementwise."""
-    p, s = half_period(c)
-    return s * a * p * (4.0 * C2 * p * p - 1.0)
+    return _eq15(a, *half_period(c))
 
 
 def o_function_and_dc(a: ArrayLike, c: ArrayLike) -> tuple[Array, Array]:
     """Eq. 5 and Eq. 15-16 together, ``(O(a, c), dO/dc)``, from one half period (the
     inner loop of a kernel that needs both). Elementwise."""
     p, s = half_period(c)
+    return _eq5(a, p, s), _eq15(a, p, s)
+
+
+def _eq5(a, p, s):
+    """``O = s a (1 - Phi (C1 - Phi C2))`` with ``Phi = Psi^2`` of one half period."""
     ph = p * p
-    return s * a * (1.0 - ph * (C1 - ph * C2)), s * a * p * (4.0 * C2 * ph - 1.0)
+    return s * a * (1.0 - ph * (C1 - ph * C2))
+
+
+def _eq15(a, p, s):
+    """``dO/dc = s a Psi (4 C2 Psi^2 - 1)`` of one half period."""
+    return s * a * p * (4.0 * C2 * p * p - 1.0)
 
 
 class NeuronState(NamedTuple):

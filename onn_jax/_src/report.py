@@ -19,6 +19,14 @@ import numpy as np
 from onn_jax._src.fitness import harmonic_fit, harmonic_spectrum, overall_rmse
 
 
+def yardstick(t, y, period: float, data_period: float, num_neurons: int):
+    """``(fits, best)``: the harmonic fit's RMSE per joint ``(J,)`` (rad) at the
+    period in use and at the data's own, by period, and the better of the two, the
+    yardstick's (module docstring)."""
+    fits = {p: harmonic_fit(t, y, p, num_neurons)[1] for p in {period, data_period}}
+    return fits, min(fits, key=lambda p: float(overall_rmse(fits[p])))
+
+
 def fit_report(
     rmse_per_joint, t, y, period: float, data_period: float, num_neurons: int,
     joint_names,
@@ -28,8 +36,7 @@ def fit_report(
     beyond ``num_neurons`` harmonics. JSON-ready (floats and lists)."""
     n = num_neurons
     rmse_per_joint = np.asarray(rmse_per_joint, np.float64)
-    fits = {p: harmonic_fit(t, y, p, n)[1] for p in {period, data_period}}
-    yard_period = min(fits, key=lambda p: float(overall_rmse(fits[p])))
+    fits, yard_period = yardstick(t, y, period, data_period, n)
     yard = fits[yard_period]
     yard_all = float(overall_rmse(yard))
     rmse = float(overall_rmse(rmse_per_joint))

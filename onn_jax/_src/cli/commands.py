@@ -115,11 +115,8 @@ def train_config(args, **more):
     command offers (``options.add_config_options``), by name, and ``more``."""
     from onn_jax._src.training.config import TrainConfig, config_options
 
-    given = {f.name: getattr(args, f.name, _ABSENT) for _, f in config_options()}
-    return TrainConfig(**{k: v for k, v in given.items() if v is not _ABSENT}, **more)
-
-
-_ABSENT = object()  # a field this command does not offer
+    fields = [f.name for _, f in config_options() if hasattr(args, f.name)]
+    return TrainConfig(**{name: getattr(args, name) for name in fields}, **more)
 
 
 def say_signal(args, spec, signal, needed) -> None:
@@ -259,11 +256,14 @@ def sweep(args: argparse.Namespace) -> int:
         if target is None:  # the yardstick: a start near it, training below it
             if signal.period is None:
                 raise ValueError("--target: no period for the yardstick; give one")
-            from onn_jax._src.fitness import harmonic_fit, overall_rmse
+            from onn_jax._src.fitness import overall_rmse
+            from onn_jax._src.report import yardstick
 
             n = spec.neurons_per_joint
-            _, per_joint = harmonic_fit(signal.t, signal.y, signal.period, n)
-            target = float(overall_rmse(per_joint))
+            fits, best = yardstick(
+                signal.t, signal.y, signal.period, signal.data_period, n
+            )
+            target = float(overall_rmse(fits[best]))
             if not args.quiet:
                 print(
                     f"target: {target:.4g} rad, the least-squares fit of a bias and "

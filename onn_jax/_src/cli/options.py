@@ -120,9 +120,10 @@ def add_config_options(parser, names, *, more_help=None, **defaults) -> None:
 
 
 def add_training_arguments(
-    parser, *, out: str, particles: int, stages: str, walking: bool = False
+    parser, *, out: str, walking: bool = False, **defaults
 ) -> None:
-    """The options `train` and `sweep` share: data, network, swarm and estimator."""
+    """The options `train` and `sweep` share: data, network, swarm and estimator;
+    ``defaults``, by field name, where a command's differ from TrainConfig's."""
     parser.add_argument(
         "--trajectory",
         metavar="FILE",
@@ -147,8 +148,7 @@ def add_training_arguments(
             "fisher_samples",
             "ng_kernel",
         ),
-        num_particles=particles,
-        stages=stages,
+        **defaults,
         more_help={
             "estimator": "; the walking stage of --fitness mjx has eNAC with enac, "
             "else none"
@@ -273,13 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(Algorithm 1) and write metrics.json, params.npz, history.csv, fit.png, "
         "learning_curve.png and checkpoint.npz to --out.",
     )
-    add_training_arguments(
-        tr,
-        out="demo/train",
-        particles=64,
-        stages="bias:20,neurons:300,d:20",
-        walking=True,
-    )
+    add_training_arguments(tr, out="demo/train", walking=True)
     tr.add_argument(
         "--pso",
         choices=("constriction", "paper"),
@@ -448,7 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
         "sweep.json with the final RMSE and the iterations to --target.",
     )
     add_training_arguments(
-        sw, out="demo/sweep", particles=32, stages="bias:10,neurons:100"
+        sw, out="demo/sweep", num_particles=32, stages="bias:10,neurons:100"
     )
     sw.add_argument(
         "--seeds", type=POSITIVE_INT, default=2, help="seeds for each setting"

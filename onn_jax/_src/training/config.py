@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -30,9 +31,9 @@ STAGES = ("bias", "neurons", "d")
 
 def _field(default, help, *, flag=None, choices=None, low=None, above=None, **cli):
     """A :class:`TrainConfig` field with its one-line ``help`` and what it accepts
-    (``choices``, ``>= low``, ``> above``): ``__post_init__`` checks the choices, and
-    the command line makes the option ``flag`` of it (:func:`config_options`), with
-    ``cli`` passed on to argparse (``metavar``)."""
+    (``choices``, ``>= low``, ``> above``): ``__post_init__`` checks those
+    (:func:`_check_field`), and the command line makes the option ``flag`` of them
+    (:func:`config_options`), with ``cli`` passed on to argparse (``metavar``)."""
     meta = dict(help=help, flag=flag, choices=choices, low=low, above=above, cli=cli)
     return dataclasses.field(default=default, metadata=meta)
 
@@ -161,36 +162,19 @@ class TrainConfig:
     )
 
     def __post_init__(self):
-        if self.num_particles < 1:
-            raise ValueError(f"num_particles must be >= 1, got {self.num_particles}")
+        for field in dataclasses.fields(self):
+            _check_field(field, getattr(self, field.name))
         for name, iters in self.stages:
             if name not in (*STAGES, "all"):
                 raise ValueError(f"unknown stage {name!r}: use bias, neurons, d or all")
             if int(iters) != iters or iters < 0:
                 raise ValueError(f"stage {name!r} needs iterations >= 0, got {iters}")
-        for field in dataclasses.fields(self):
-            choices = field.metadata.get("choices")
-            if choices and getattr(self, field.name) not in choices:
-                *rest, last = (repr(c) for c in choices)
-                raise ValueError(
-                    f"{field.name} must be {', '.join(rest)} or {last}, got "
-                    f"{getattr(self, field.name)!r}"
-                )
         if self.ng_kernel == "fused" and self.estimator != "exact":
             raise ValueError(
                 f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
             )
-        if not (self.sigma > 0 and math.isfinite(self.sigma)):
-            raise ValueError(f"sigma must be positive, got {self.sigma}")
-        if self.damping < 0 or self.chunk < 1 or self.patience < 1:
-            raise ValueError("damping must be >= 0, chunk and patience >= 1")
-        if self.fisher_samples is not None and (
-            int(self.fisher_samples) != self.fisher_samples or self.fisher_samples < 1
-        ):
-            raise ValueError(
-                f"fisher_samples must be a positive integer or None, got "
-                f"{self.fisher_samples!r}"
-            )
+        if self.damping < 0 or self.chunk < 1:
+            raise ValueError("damping must be >= 0 and chunk >= 1")
         if self.v1_range is not None and not 0 <= self.v1_range[0] < self.v1_range[1]:
             raise ValueError(
                 f"v1_range must satisfy 0 <= low < high, got {self.v1_range}"
@@ -222,6 +206,37 @@ class TrainConfig:
             np.int32(min(self.patience, 2**31 - 1)),
             np.float32(self.stall_tol),
         )
+
+
+def _check_field(field: dataclasses.Field, value) -> None:
+    """Raise ValueError unless ``value`` is what ``field``'s metadata accepts (None
+    passes where it is the default)."""
+    meta = field.metadata
+    if value is None and field.default is None:
+        return
+    if meta.get("choices"):
+        if value not in meta["choices"]:
+            *rest, last = (repr(c) for c in meta["choices"])
+            raise ValueError(
+                f"{field.name} must be {', '.join(rest)} or {last}, got {value!r}"
+            )
+        return
+    low, above = meta.get("low"), meta.get("above")
+    if low is None and above is None:
+        return
+    integer = field.type.startswith("int")
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and (not integer or int(value) == value)
+    ok = ok and (low is None or value >= low) and (above is None or value > above)
+    if not ok:
+        if integer and low == 1:
+            what = "a positive integer"
+        elif above == 0:
+            what = "positive"
+        else:
+            what = f">= {low}" if above is None else f"> {above}"
+        none = " or None" if field.default is None else ""
+        raise ValueError(f"{field.name} must be {what}{none}, got {value!r}")
 
 
 def config_options(names=None) -> list[tuple[str, dataclasses.Field]]:
