@@ -30,7 +30,6 @@ from onn_jax.sim import (
     RolloutConfig,
     make_biped,
     rollout,
-    rollout_cpu,
     walker_params,
 )
 
@@ -123,7 +122,9 @@ def _time_sizes(args, biped, spec, params, gains, config, impl) -> list[dict]:
         on_cpu = jax.default_backend() == "cpu" and impl == args.impl[0]
         if on_cpu and size <= args.cpu_max:
             start = time.perf_counter()
-            rollout_cpu(biped, spec, batch_p, args.steps, batch_g, config=config)
+            rollout(
+                biped, spec, batch_p, args.steps, batch_g, config=config, engine="cpu"
+            )
             run_s = time.perf_counter() - start
             row = {
                 "backend_engine": "mujoco_c",

@@ -1,5 +1,5 @@
 """Throughput of the control suite walker's closed-loop rollouts on MJX: what one
-swarm iteration of ``bench_walker_suite.py --backend mjx`` costs.
+swarm iteration of ``bench_walker_suite.py --engine mjx`` costs.
 
 ``B`` rollouts of the committed walk controller (``--controller``, with its run's PD
 gains), ``--steps`` control steps of ten 2.5 ms physics steps, the task's reward
@@ -40,7 +40,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 
 from onn_jax import suite
-from onn_jax.sim import load_controller, make_robot, rollout, rollout_cpu
+from onn_jax.sim import load_controller, make_robot, rollout
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
@@ -178,7 +178,14 @@ def c_engine_row(robot, spec, params, gains, task, case) -> dict:
     setting), the peer of a CPU machine's MJX rows. Its controller step is jitted for
     the batch on the first call, so the second is timed."""
     run = functools.partial(
-        rollout_cpu, robot, spec, params, case["control_steps"], gains, task=task
+        rollout,
+        robot,
+        spec,
+        params,
+        case["control_steps"],
+        gains,
+        task=task,
+        engine="cpu",
     )
     start = time.perf_counter()
     run()

@@ -9,7 +9,7 @@ own evaluation.
    controller's feedback gains.
 2. The swarm in the loop (:func:`onn_jax.sim.learn.train_walking`) on the task's
    return computed inside the rollout (:class:`onn_jax.sim.suite.WalkerTask`), from
-   the walker's standing pose, ``--horizon`` control steps a rollout; ``--backend
+   the walker's standing pose, ``--horizon`` control steps a rollout; ``--engine
    cpu`` (MuJoCo's C engine, the CPU machine) or ``mjx``. ``--estimator enac`` adds
    NG-PSO's natural-gradient term (eNAC from ``--ng-episodes`` perturbed rollouts a
    particle, ``M + 1`` times the rollouts); the default ``none`` is plain PSO.
@@ -47,6 +47,7 @@ import onn_jax as oj
 from onn_jax import suite
 from onn_jax.gaits import teaching_signal
 from onn_jax.sim import (
+    ENGINES,
     WalkTrainConfig,
     load_controller,
     make_robot,
@@ -122,7 +123,7 @@ def main(argv=None) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--impl", choices=("jax", "warp"), default="jax",
-        help="MJX's implementation for --backend mjx (warp: the warp extra)",
+        help="MJX's implementation for --engine mjx (warp: the warp extra)",
     )  # fmt: skip
     parser.add_argument("--model", default=None, help="the walker's MJCF file")
     parser.add_argument(
@@ -130,7 +131,7 @@ def main(argv=None) -> None:
     )
     parser.add_argument("--skip-evaluation", action="store_true")
     parser.add_argument("--evaluate", default=None, help="a result JSON to evaluate")
-    parser.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
+    parser.add_argument("--engine", choices=ENGINES, default="cpu")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-limit", type=float, default=None, help="s of the swarm")
@@ -139,8 +140,8 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.estimator == "enac" and args.ng_episodes < 2:
         parser.error("--ng-episodes must be >= 2 with --estimator enac")
-    if args.impl == "warp" and args.backend != "mjx":
-        parser.error("--impl warp goes with --backend mjx")
+    if args.impl == "warp" and args.engine != "mjx":
+        parser.error("--impl warp goes with --engine mjx")
     if args.init and args.gains_from:
         parser.error("--gains-from goes with an imitation, not with --init")
     for name in ("solver_iterations", "ls_iterations"):
@@ -166,7 +167,7 @@ def main(argv=None) -> None:
         walk = WalkTrainConfig(
             num_particles=args.particles, iterations=args.iterations,
             horizon=args.horizon * spec.dt, init_spread=args.init_spread,
-            backend=args.backend, reflex_range=args.reflex_range, starts=args.starts,
+            engine=args.engine, reflex_range=args.reflex_range, starts=args.starts,
             start_noise=args.start_noise, estimator=args.estimator,
             num_episodes=args.ng_episodes,
         )  # fmt: skip
@@ -241,7 +242,7 @@ def main(argv=None) -> None:
     if walk.iterations:
         print(f"{walk.method}: {walk.num_particles} controllers{copies}, each scored "
               f"over {1 + walk.starts} rollouts of {args.horizon} control steps on "
-              f"{walk.backend}; the first iteration compiles", flush=True)  # fmt: skip
+              f"{walk.engine}; the first iteration compiles", flush=True)  # fmt: skip
     began = time.perf_counter()
 
     def progress(iteration, best):
@@ -285,7 +286,7 @@ def main(argv=None) -> None:
             "kd": args.kd,
             "fall_height_m": args.fall_height,
             "solver": {
-                "impl": args.impl if args.backend == "mjx" else None,
+                "impl": args.impl if args.engine == "mjx" else None,
                 "iterations": int(model.opt.iterations),
                 "ls_iterations": int(model.opt.ls_iterations),
             },

@@ -11,13 +11,14 @@
    forwards or backwards at even odds; the largest ``F`` that at least 90% of the
    rollouts survive walking, open and closed loop (``largest_push_90``).
 
-``--backend cpu`` runs MuJoCo's C engine (the CPU machine); ``mjx`` the MJX rollouts.
+``--engine cpu`` runs MuJoCo's C engine (the CPU machine); ``mjx`` the MJX rollouts.
 Results go to ``benchmarks/results/walker_<backend>_<device>.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import time
@@ -31,11 +32,11 @@ from _timing import write_result
 
 import onn_jax as oj
 from onn_jax.sim import (
+    ENGINES,
     Push,
     load_controller,
     make_biped,
     rollout,
-    rollout_cpu,
     walker_params,
 )
 
@@ -49,7 +50,7 @@ def main(argv=None) -> None:
         "--largest", type=float, nargs="*", default=[], help="fixed push sizes, N"
     )
     parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--backend", choices=("cpu", "mjx"), default="cpu")
+    parser.add_argument("--engine", choices=ENGINES, default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
@@ -58,7 +59,7 @@ def main(argv=None) -> None:
     spec = oj.NetworkSpec.biped()
     biped = make_biped(oj.closed_form(spec, params, jnp.zeros(1))[0])
     steps = round(args.seconds / spec.dt)
-    run = rollout_cpu if args.backend == "cpu" else rollout
+    run = functools.partial(rollout, engine=args.engine)
 
     def batch(n, open_loop=False):
         g = jax.tree.map(jnp.zeros_like, gains) if open_loop else gains
@@ -118,7 +119,7 @@ def main(argv=None) -> None:
         "walker",
         {
             "controller": args.params or "onn_jax/_src/sim/data/walker.npz",
-            "backend_engine": args.backend,
+            "backend_engine": args.engine,
             "seed": args.seed,
             "largest_push_90": largest if args.largest else None,
             "largest_tried_n": sorted(args.largest),

@@ -6,7 +6,7 @@ unpushed) per particle, the same pushes for every particle and iteration (common
 random numbers, drawn from ``--seed``, never from the evaluation seed of
 ``eval_walker.py``). The swarm is ``--particles`` wide, so one iteration simulates
 ``particles x (pushes + 1)`` walks of ``--horizon`` seconds: sized for the GPU machine
-with ``--backend mjx``, or small on the CPU with ``--backend cpu``. ``--estimator enac``
+with ``--engine mjx``, or small on the CPU with ``--engine cpu``. ``--estimator enac``
 adds NG-PSO's natural-gradient term (eNAC from ``--ng-episodes`` perturbed walks a
 particle, ``M + 1`` times the walks an iteration); the default ``none`` is plain PSO.
 
@@ -32,6 +32,7 @@ from _timing import environment
 import onn_jax as oj
 from onn_jax.gaits import steady_cycles
 from onn_jax.sim import (
+    ENGINES,
     RolloutConfig,
     WalkTrainConfig,
     load_controller,
@@ -60,7 +61,7 @@ def main(argv=None) -> None:
         "--w-fall", type=float, default=RolloutConfig.w_fall,
         help="m of score a fall costs (the walking score's weight)",
     )  # fmt: skip
-    parser.add_argument("--backend", choices=("cpu", "mjx"), default="mjx")
+    parser.add_argument("--engine", choices=ENGINES, default="mjx")
     parser.add_argument(
         "--estimator", choices=("none", "enac"), default="none",
         help="enac: NG-PSO's natural-gradient term (none: plain PSO)",
@@ -85,7 +86,7 @@ def main(argv=None) -> None:
             iterations=args.iterations,
             horizon=args.horizon,
             init_spread=args.init_spread,
-            backend=args.backend,
+            engine=args.engine,
             pushes=args.pushes,
             push_force=args.push_force,
             reflex_range=args.reflex_range,

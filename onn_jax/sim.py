@@ -1,5 +1,6 @@
 """Robots in MuJoCo: any MJCF through a mapping, the built-in biped, closed-loop
-rollouts on MJX or MuJoCo's C engine, learning to walk, rendering.
+rollouts on MJX or MuJoCo's C engine (one ``rollout``, engines behind one ``reset`` /
+``step`` contract), learning to walk, rendering.
 
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
@@ -11,7 +12,13 @@ from onn_jax._src.sim.controller import (
     walking_gait,
 )
 from onn_jax._src.sim.cpu import (
-    rollout_cpu,
+    CEngine,
+)
+from onn_jax._src.sim.engine import (
+    Action,
+    MJXEngine,
+    Observation,
+    State,
 )
 from onn_jax._src.sim.inputs import (
     FeedbackGains,
@@ -19,7 +26,6 @@ from onn_jax._src.sim.inputs import (
     Start,
 )
 from onn_jax._src.sim.learn import (
-    WalkTrainConfig,
     WalkTrainResult,
     train_walking,
 )
@@ -46,22 +52,32 @@ from onn_jax._src.sim.robot import (
     robot_map,
 )
 from onn_jax._src.sim.rollout import (
+    ENGINES,
     RolloutConfig,
     WalkMetrics,
     make_biped,
     rollout,
 )
+from onn_jax._src.training.config import (
+    WalkTrainConfig,
+)
 
 __all__ = [
+    "ENGINES",
+    "Action",
     "BipedConfig",
+    "CEngine",
     "FeedbackGains",
+    "MJXEngine",
     "MappingError",
+    "Observation",
     "Push",
     "RenderUnavailable",
     "Robot",
     "RobotMap",
     "RolloutConfig",
     "Start",
+    "State",
     "WalkMetrics",
     "WalkTrainConfig",
     "WalkTrainResult",
@@ -76,7 +92,6 @@ __all__ = [
     "render_frames",
     "robot_map",
     "rollout",
-    "rollout_cpu",
     "save_controller",
     "save_gif",
     "save_png",

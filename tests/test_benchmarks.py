@@ -194,7 +194,7 @@ def test_walking_benchmarks_refuse_a_bad_swarm_setting_in_one_line(
     "argv, says",
     [
         (["--ls-iterations", "0"], "--ls-iterations must be >= 1"),
-        (["--impl", "warp", "--backend", "cpu"], "--impl warp goes with --backend mjx"),
+        (["--impl", "warp", "--engine", "cpu"], "--impl warp goes with --engine mjx"),
     ],
 )
 def test_the_walker_benchmark_refuses_a_bad_physics_setting(argv, says, capsys):

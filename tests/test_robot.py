@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax import cli
+from onn_jax import cli, fitness
 from onn_jax._src.sim.model import biped_mapping, biped_model, biped_xml, standing_qpos
 from onn_jax._src.sim.rollout import actuator_power, control
 from onn_jax.sim import (
@@ -23,7 +23,6 @@ from onn_jax.sim import (
     make_robot,
     robot_map,
     rollout,
-    rollout_cpu,
     save_controller,
     walker_params,
 )
@@ -111,7 +110,7 @@ def test_the_hopper_runs_through_the_same_path_on_both_engines():
     assert robot.map.num_outputs == 2 and robot.map.num_sensors == 2
     n = 40  # 0.4 s
     m_jax, (qpos, setpoints) = rollout(robot, SPEC, params, n, gains, record=True)
-    m_c, qpos_c = rollout_cpu(robot, SPEC, params, n, gains, record=True)
+    m_c, (qpos_c, _) = rollout(robot, SPEC, params, n, gains, engine="cpu", record=True)
     assert qpos.shape == (3, n, robot.model.nq) and setpoints.shape == (3, n, 2)
     assert np.all(np.isfinite(qpos)) and np.all(np.asarray(m_jax.effort) > 0)
     # float32 MJX against the float64 C engine: float32 rounding (6e-8 a step and
@@ -126,9 +125,8 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     ``clip(offset + scale (free output + K_q s))`` with ``s`` the signals of the
     state the step starts from: here joint coordinates, read off the recorded
     trajectory (the C engine's float64 states)."""
-    from onn_jax._src.sim.cpu import c_engine
     from onn_jax._src.sim.rollout import RolloutConfig, closed_loop, prepare_rollout
-    from onn_jax.sim import Push, Start
+    from onn_jax.sim import CEngine, Push, Start
 
     mapping = copy.deepcopy(MAP)
     mapping["outputs"][0].update(scale=0.8, offset=0.1)
@@ -141,10 +139,9 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     n = 30
     config = RolloutConfig()
     params, gains = prepare_rollout(SPEC, config, robot, params, n, gains)
-    engine = c_engine(robot, Start.of(robot, None, 2, host=True), None, None)
     _, (qpos, setpoints) = closed_loop(
         SPEC, config, robot.map, params, gains, Push(*(jnp.zeros(2),) * 3), n,
-        *reversed(engine),
+        CEngine(robot), Start.of(robot, None, 2, host=True),
         record=True, scan=False,
     )  # fmt: skip
     before = np.concatenate([np.broadcast_to(robot.qpos0, (2, 1, robot.model.nq)),
@@ -186,7 +183,7 @@ def test_train_walking_moves_the_reflex_only_inside_its_range():
     for width in (0.0, 0.3):
         cfg = WalkTrainConfig(
             num_particles=4, iterations=2, horizon=0.2, init_spread=1.0,
-            backend="cpu", reflex_range=width,
+            engine="cpu", reflex_range=width,
         )  # fmt: skip
         res = train_walking(
             jax.random.key(1), robot, SPEC, one[0], t, y, cfg, gains=one[1]
@@ -200,7 +197,7 @@ def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
     """The fitness of particle 0 (the start controller, scored before any move) is
     the mean over one walk from rest, the pushed walks and the walks from noisy
     starts, here rebuilt from the documented draws, plus lambda times the RMSE."""
-    from onn_jax.sim import Push, Start, WalkTrainConfig, rollout_cpu, train_walking
+    from onn_jax.sim import Push, Start, WalkTrainConfig, train_walking
 
     params, gains = _controllers(1)
     one = jax.tree.map(operator.itemgetter(0), (params, gains))
@@ -209,7 +206,7 @@ def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
     t = jnp.linspace(0.0, 1.0, 101)
     y = oj.closed_form(SPEC, one[0], t) + 0.1
     cfg = WalkTrainConfig(
-        num_particles=1, iterations=0, horizon=0.3, backend="cpu", pushes=2,
+        num_particles=1, iterations=0, horizon=0.3, engine="cpu", pushes=2,
         push_force=30.0, starts=3, start_noise=0.05, imitation_weight=2.0,
     )  # fmt: skip
     key = jax.random.key(4)
@@ -225,14 +222,41 @@ def test_train_walking_scores_the_rest_pushed_and_noisy_start_episodes():
     # The particle's controller: gains averaged over each joint's neurons, as packed.
     best = (res.params, res.gains)
     many = jax.tree.map(lambda x: jnp.repeat(x[None], 6, axis=0), best)
-    m = rollout_cpu(
+    m = rollout(
         robot, SPEC, many[0], 30, many[1], pushed._replace(force=force),
-        start=Start(qpos, qvel),
+        engine="cpu", start=Start(qpos, qvel),
     )  # fmt: skip
     rmse = 0.1  # the network's outputs against themselves plus 0.1
     want = float(np.mean(m.score)) - 2.0 * rmse
     assert res.score == pytest.approx(want, abs=1e-5)
     assert len(set(np.round(np.asarray(m.score), 6))) > 1  # the episodes differ
+
+
+@pytest.mark.slow
+def test_walk_training_on_mjx_runs_compiled_and_rollout_reproduces_its_score():
+    """On MJX a walking iteration is one compiled call;
+    the best controller's rollout from the same start scores what training reported:
+    the same float32 physics, the reported score the negated fitness with the RMSE."""
+    from onn_jax.sim import WalkTrainConfig, train_walking
+
+    params, gains = _controllers(1)
+    one = jax.tree.map(operator.itemgetter(0), (params, gains))
+    out0 = oj.closed_form(SPEC, one[0], jnp.zeros(1))
+    robot = make_robot(HOPPER, MAP, setpoints=np.asarray(out0[0]))
+    t = jnp.linspace(0.0, 1.0, 101)
+    y = oj.closed_form(SPEC, one[0], t) + 0.1
+    cfg = WalkTrainConfig(num_particles=3, iterations=2, horizon=0.3, engine="mjx")
+    seen = []
+    res = train_walking(
+        jax.random.key(1), robot, SPEC, one[0], t, y, cfg, gains=one[1],
+        callback=lambda it, best: seen.append((it, best)),
+    )  # fmt: skip
+    assert [it for it, _ in seen] == [1, 2]
+    assert seen[1][1] <= seen[0][1]  # a best never worsens
+    best = jax.tree.map(lambda x: x[None], (res.params, res.gains))
+    m = rollout(robot, SPEC, best[0], 30, best[1], engine="mjx")
+    rmse = float(fitness.rmse(oj.closed_form(SPEC, res.params, t) - y))
+    assert res.score == pytest.approx(float(m.score[0]) - rmse, abs=1e-4)
 
 
 def test_forward_through_a_sensor_is_mujocos_framepos_a_physics_step_behind():
@@ -246,7 +270,9 @@ def test_forward_through_a_sensor_is_mujocos_framepos_a_physics_step_behind():
     )
     robot = make_robot(HOPPER, by_sensor)
     n = 20
-    metrics, qpos = rollout_cpu(robot, spec, params, n, gains, record=True)
+    metrics, (qpos, _) = rollout(
+        robot, spec, params, n, gains, engine="cpu", record=True
+    )
     assert not np.any(metrics.fell)
     want = qpos[:, n - 2, 0] - robot.qpos0[0]
     np.testing.assert_allclose(metrics.distance, want, atol=1e-6)  # float32 sums
@@ -367,7 +393,7 @@ def test_cli_rollout_of_the_biped_given_as_a_file_equals_the_built_in(tmp_path):
     controller = tmp_path / "walker.npz"
     save_controller(str(controller), *walker_params())
     common = ["rollout", "--params", str(controller), "--seconds", "0.5"]
-    common += ["--backend", "cpu", "--quiet"]
+    common += ["--engine", "cpu", "--quiet"]
     assert cli.main([*common, "--out", str(tmp_path / "a")]) == 0
     robot = ["--robot", str(xml), "--map", str(path)]
     assert cli.main([*common, *robot, "--out", str(tmp_path / "b")]) == 0

@@ -18,7 +18,6 @@ from onn_jax.sim import (
     Start,
     make_biped,
     rollout,
-    rollout_cpu,
     walker_params,
 )
 
@@ -126,7 +125,9 @@ def test_combined_score_orders_a_walker_above_a_faller(case):
 def test_mjx_and_the_c_engine_agree_on_a_short_horizon(case):
     n = 50  # 0.5 s
     sub = jax.tree.map(lambda x: x[:2], (case["p"], case["g"]))
-    _, qpos = rollout_cpu(case["biped"], SPEC, sub[0], n, sub[1], record=True)
+    _, (qpos, _) = rollout(
+        case["biped"], SPEC, sub[0], n, sub[1], engine="cpu", record=True
+    )
     # float32 MJX against the float64 C engine, contacts and all: 1e-2 rad.
     np.testing.assert_allclose(case["qpos"][:2, :n, 3:], qpos[:, :, 3:], atol=1e-2)
     np.testing.assert_allclose(case["qpos"][:2, :n, :3], qpos[:, :, :3], atol=5e-3)
@@ -141,18 +142,58 @@ def test_mjx_warp_meets_the_c_engine_as_the_jax_implementation_does(case):
     pose = oj.closed_form(SPEC, walker_params()[0], jnp.zeros(1))[0]
     warp = make_biped(pose, impl="warp")
     _, (qpos, _) = rollout(warp, SPEC, sub[0], n, sub[1], record=True)
-    _, c_qpos = rollout_cpu(case["biped"], SPEC, sub[0], n, sub[1], record=True)
+    _, (c_qpos, _) = rollout(
+        case["biped"], SPEC, sub[0], n, sub[1], engine="cpu", record=True
+    )
     # The bounds of test_mjx_and_the_c_engine_agree_on_a_short_horizon.
     np.testing.assert_allclose(np.asarray(qpos)[:, :, 3:], c_qpos[:, :, 3:], atol=1e-2)
     np.testing.assert_allclose(np.asarray(qpos)[:, :, :3], c_qpos[:, :, :3], atol=5e-3)
+
+
+def test_both_engines_keep_the_reset_step_contract_and_agree_on_a_step():
+    """``reset(start)`` and ``step(state, action)`` on MJX and the C engine: the same
+    observation layout, ``done`` from the mapping's fall band (a start below it is
+    done at once), the forward coordinate, and the same standing state after one
+    control step (float32 against float64 physics over 10 ms of contacts: 1e-4; the
+    torso pushed into the floor is an ill-conditioned contact, checked for ``done``
+    only)."""
+    from onn_jax.sim import Action, CEngine, MJXEngine, State
+
+    params, _ = walker_params()
+    biped = make_biped(oj.closed_form(SPEC, params, jnp.zeros(1))[0])
+    rest = Start.rest(biped)
+    low = np.array(rest.qpos)
+    low[1] = 0.1  # the torso under the height band's 0.22 m
+    start = Start(np.stack([rest.qpos, low]), np.zeros((2, biped.model.nv)))
+    ctrl = np.tile(np.asarray(biped.qpos0)[3:], (2, 1))  # hold the pose
+    action = Action(ctrl, np.asarray([0.0, 0.0]))
+    mjx_engine = MJXEngine(biped.mjx_model, biped.map)
+    host = Start(*(np.asarray(x, np.float64) for x in start))
+    states = {}
+    for name, engine, first in (
+        ("mjx", mjx_engine, Start(*(jnp.asarray(x, jnp.float32) for x in start))),
+        ("cpu", CEngine(biped), host),
+    ):
+        reset, step = engine.reset, engine.step
+        if name == "mjx":
+            reset, step = jax.jit(reset), jax.jit(step)
+        s0 = reset(first)
+        assert isinstance(s0, State) and s0.obs.qpos.shape == (2, biped.model.nq)
+        np.testing.assert_array_equal(np.asarray(s0.done), [False, True])
+        np.testing.assert_allclose(np.asarray(s0.metrics["forward"]), rest.qpos[0])
+        np.testing.assert_array_equal(np.asarray(s0.reward), 0.0)
+        states[name] = step(s0, action)
+    np.testing.assert_allclose(
+        np.asarray(states["mjx"].obs.qpos[0]), states["cpu"].obs.qpos[0], atol=1e-4
+    )
 
 
 def test_c_engine_zero_gains_equal_no_gains():
     params, _ = walker_params()
     p = _stack([params, params])
     biped = make_biped(oj.closed_form(SPEC, params, jnp.zeros(1))[0])
-    a = rollout_cpu(biped, SPEC, p, 30)
-    b = rollout_cpu(biped, SPEC, p, 30, FeedbackGains.zeros(SPEC, (2,)))
+    a = rollout(biped, SPEC, p, 30, engine="cpu")
+    b = rollout(biped, SPEC, p, 30, FeedbackGains.zeros(SPEC, (2,)), engine="cpu")
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
 
@@ -198,19 +239,23 @@ def test_both_engines_start_where_they_are_told(case):
     )  # fmt: skip
     n = 50
     sub = jax.tree.map(lambda x: x[:2], (case["p"], case["g"], start))
-    _, c_qpos = rollout_cpu(biped, SPEC, sub[0], n, sub[1], record=True, start=sub[2])
+    _, (c_qpos, _) = rollout(
+        biped, SPEC, sub[0], n, sub[1], engine="cpu", record=True, start=sub[2]
+    )
     # As test_mjx_and_the_c_engine_agree_on_a_short_horizon.
     np.testing.assert_allclose(qpos[:2, :n, 3:], c_qpos[:, :, 3:], atol=1e-2)
     np.testing.assert_allclose(qpos[:2, :n, :3], c_qpos[:, :, :3], atol=5e-3)
     assert np.max(np.abs(qpos[:2, :n] - case["qpos"][:2, :n])) > 2e-2
     # The rest start given explicitly is the default, exactly.
     rest = Start.rest(biped)
-    a = rollout_cpu(biped, SPEC, sub[0], 20, sub[1])
-    b = rollout_cpu(biped, SPEC, sub[0], 20, sub[1], start=rest)
+    a = rollout(biped, SPEC, sub[0], 20, sub[1], engine="cpu")
+    b = rollout(biped, SPEC, sub[0], 20, sub[1], engine="cpu", start=rest)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
     with pytest.raises(ValueError, match=r"start.qvel must have shape \(9,\)"):
-        rollout_cpu(biped, SPEC, sub[0], 5, start=Start(rest.qpos, np.zeros(4)))
+        rollout(
+            biped, SPEC, sub[0], 5, engine="cpu", start=Start(rest.qpos, np.zeros(4))
+        )
 
 
 def test_noisy_starts_stay_in_their_box_and_leave_quaternions_unit():
@@ -298,7 +343,7 @@ def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
     argv = ["train", "--out", str(out), "--particles", "8"]
     argv += ["--stages", "bias:4,neurons:12,d:4", "--quiet", "--fitness", "mjx"]
     argv += ["--walk-particles", "2", "--walk-iterations", "1"]
-    argv += ["--walk-horizon", "0.2", "--backend", "cpu", "--walk-starts", "1"]
+    argv += ["--walk-horizon", "0.2", "--engine", "cpu", "--walk-starts", "1"]
     argv += ["--walk-reflex-range", "0.1", "--walk-fall-weight", "2"]
     assert cli.main(argv) == 0
     info = json.loads((out / "controller.json").read_text())
@@ -307,7 +352,7 @@ def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
     assert info["scoring"]["w_fall"] == 2.0
     ro = tmp_path / "ro"
     argv = ["rollout", "--params", str(out / "controller.npz"), "--out", str(ro)]
-    argv += ["--seconds", "0.3", "--rollouts", "2", "--push", "5", "--backend", "cpu"]
+    argv += ["--seconds", "0.3", "--rollouts", "2", "--push", "5", "--engine", "cpu"]
     assert cli.main(argv + ["--start-noise", "0.01"]) == 0
     summary = json.loads((ro / "rollout.json").read_text())
     assert summary["rollouts"] == 2 and 0.0 <= summary["share_walking"] <= 1.0
@@ -324,23 +369,23 @@ def test_walk_training_scores_the_enac_episodes_only_with_the_ng_term(
 ):
     """Plain PSO scores the swarm once an iteration; NG-PSO (``"enac"``) scores ``M``
     perturbed copies of every particle first. The best only improves either way."""
-    from onn_jax._src.sim import cpu
+    from onn_jax._src.sim import learn
     from onn_jax.sim import WalkTrainConfig, train_walking, walking_gait
 
     batches = []
 
     def counting(robot, spec, params, *args, **kwargs):
         batches.append(params.w.shape[0])
-        return rollout_cpu(robot, spec, params, *args, **kwargs)
+        return rollout(robot, spec, params, *args, **kwargs)
 
-    monkeypatch.setattr(cpu, "rollout_cpu", counting)
+    monkeypatch.setattr(learn, "rollout", counting)
     params, gains = walker_params()
     biped = make_biped(np.asarray(oj.closed_form(SPEC, params, jnp.zeros(1)))[0])
     gait = walking_gait()
     t = jnp.asarray(gait.t[:20])
     config = WalkTrainConfig(
         num_particles=3, iterations=2, horizon=0.1, estimator=estimator,
-        num_episodes=2, backend="cpu",
+        num_episodes=2, engine="cpu",
     )  # fmt: skip
     assert config.method == ("NG-PSO" if estimator == "enac" else "PSO")
     y = jnp.asarray(gait.joints[:20])

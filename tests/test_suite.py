@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import onn_jax as oj
-from onn_jax.sim import make_robot, rollout, rollout_cpu, walker_params
+from onn_jax.sim import make_robot, rollout, walker_params
 
 pytest.importorskip("dm_control")
 from dm_control import suite as dm_suite
@@ -71,7 +71,7 @@ def test_a_training_fall_height_stops_the_return_where_the_torso_drops(walker):
     p = jax.tree.map(lambda x: x[None], params)
     task = suite.WalkerTask.of(model, "stand")
     n = 60
-    m, qpos = rollout_cpu(robot, SPEC, p, n, task=task, record=True)
+    m, (qpos, _) = rollout(robot, SPEC, p, n, engine="cpu", task=task, record=True)
     height, pitch = [], []
     for q in qpos[0]:
         data.qpos[:] = q
@@ -81,7 +81,7 @@ def test_a_training_fall_height_stops_the_return_where_the_torso_drops(walker):
     down = np.nonzero((np.asarray(height) <= 1.1) | (np.abs(pitch) >= 1.0))[0]
     assert bool(m.fell[0]) and len(down) > 0
     assert float(m.time_alive[0]) == pytest.approx(down[0] * SPEC.dt)
-    free = rollout_cpu(walker[1], SPEC, p, n, task=task)
+    free = rollout(walker[1], SPEC, p, n, engine="cpu", task=task)
     assert float(free.task_return[0]) > float(m.task_return[0])
 
 
@@ -165,7 +165,7 @@ def test_the_controller_in_dm_control_equals_the_c_engine_loop_and_mjx(walker):
     n = 40
     dm = suite.evaluate(SPEC, params, gains, protocol="upright", episodes=1,
                         steps=n, noise=0.0)  # fmt: skip
-    c = rollout_cpu(robot, SPEC, one[0], n, one[1], task=task)
+    c = rollout(robot, SPEC, one[0], n, one[1], engine="cpu", task=task)
     np.testing.assert_allclose(c.task_return, dm.returns, rtol=1e-5)  # float32 sums
     assert 0 < float(dm.returns[0]) <= n
     # MJX closes the same loop: a return of the same kind, not the same to float32

@@ -110,13 +110,21 @@ def network_and_signal(args):
     return sized, signal, needed
 
 
-def train_config(args, **more):
-    """The :class:`onn_jax.TrainConfig` of a command's options: every field that the
-    command offers (``options.add_config_options``), by name, and ``more``."""
-    from onn_jax._src.training.config import TrainConfig, config_options
+def config_from(cls, args, prefix="", **more):
+    """The config dataclass ``cls`` of a command's options: every field that the
+    command offers (``options.add_config_options``, under ``prefix``), by name, and
+    ``more``."""
+    from onn_jax._src import fields
 
-    fields = [f.name for _, f in config_options() if hasattr(args, f.name)]
-    return TrainConfig(**{name: getattr(args, name) for name in fields}, **more)
+    offered = [f.name for _, f in fields.options(cls) if hasattr(args, prefix + f.name)]
+    return cls(**{name: getattr(args, prefix + name) for name in offered}, **more)
+
+
+def train_config(args, **more):
+    """The :class:`onn_jax.TrainConfig` of a command's options (:func:`config_from`)."""
+    from onn_jax._src.training.config import TrainConfig
+
+    return config_from(TrainConfig, args, **more)
 
 
 def say_signal(args, spec, signal, needed) -> None:

@@ -93,15 +93,19 @@ def add_robot_arguments(parser) -> None:
     )
 
 
-def add_config_options(parser, names, *, more_help=None, **defaults) -> None:
-    """The options of the :class:`onn_jax.TrainConfig` fields ``names``, written from
-    the fields themselves: flag, help, default (``defaults`` gives a command's own),
-    and a type that checks the field's choices or range. Each lands in ``args`` under
-    the field's name, so :func:`commands.train_config` reads them back by name."""
-    from onn_jax._src.training.config import config_options
+def add_config_options(
+    parser, names, *, cls=None, prefix="", lead="", more_help=None, **defaults
+) -> None:
+    """The options of the config dataclass ``cls``'s fields ``names`` (default
+    :class:`onn_jax.TrainConfig`), written from the fields themselves: flag, help
+    (after ``lead``), default (``defaults`` gives a command's own), and a type that
+    checks the field's choices or range. Each lands in ``args`` under ``prefix`` and
+    the field's name, so :func:`commands.config_from` reads them back by name."""
+    from onn_jax._src import fields
+    from onn_jax._src.training.config import TrainConfig
 
     more_help = more_help or {}
-    for flag, field in config_options(names):
+    for flag, field in fields.options(TrainConfig if cls is None else cls, names):
         meta = field.metadata
         default = defaults.get(field.name, field.default)
         kwargs = dict(meta["cli"])
@@ -115,8 +119,10 @@ def add_config_options(parser, names, *, more_help=None, **defaults) -> None:
             kind = int if field.type.startswith("int") else float
             kwargs["type"] = _number(kind, low=meta["low"], above=meta["above"])
             kwargs.setdefault("metavar", flag[2:].upper().replace("-", "_"))
-        help = meta["help"] + more_help.get(field.name, "")
-        parser.add_argument(flag, dest=field.name, default=default, help=help, **kwargs)
+        help = lead + meta["help"] + more_help.get(field.name, "")
+        parser.add_argument(
+            flag, dest=prefix + field.name, default=default, help=help, **kwargs
+        )
 
 
 def add_training_arguments(
@@ -320,65 +326,16 @@ def build_parser() -> argparse.ArgumentParser:
         "Pallas kernel on a GPU), or (mjx) RMSE first and then the walking score of "
         "MJX rollouts (writes controller.npz)",
     )
-    tr.add_argument(
-        "--walk-particles",
-        type=POSITIVE_INT,
-        default=16,
-        help="--fitness mjx: controllers a walking generation",
-    )
-    tr.add_argument(
-        "--walk-iterations",
-        type=COUNT,
-        default=20,
-        help="--fitness mjx: walking generations",
-    )
-    tr.add_argument(
-        "--walk-horizon",
-        type=POSITIVE,
-        default=10.0,
-        help="--fitness mjx: simulated time of each rollout (s)",
-    )
-    tr.add_argument(
-        "--walk-pushes",
-        type=COUNT,
-        default=0,
-        help="--fitness mjx: pushed rollouts a controller",
-    )
-    tr.add_argument(
-        "--walk-push-force",
-        type=NON_NEGATIVE,
-        default=10.0,
-        help="--fitness mjx: largest push on the torso (N)",
-    )
-    tr.add_argument(
-        "--walk-starts",
-        type=COUNT,
-        default=0,
-        help="--fitness mjx: rollouts a controller from noisy standing starts",
-    )
-    tr.add_argument(
-        "--walk-start-noise",
-        type=NON_NEGATIVE,
-        default=0.01,
-        help="--fitness mjx: uniform noise of those starts (+- rad or m, and /s)",
-    )
-    tr.add_argument(
-        "--walk-reflex-range",
-        type=NON_NEGATIVE,
-        default=0.0,
-        help="--fitness mjx: box half-width of the set-point reflex (0: not trained)",
+    from onn_jax._src.training.config import WalkTrainConfig
+
+    add_config_options(
+        tr, None, cls=WalkTrainConfig, prefix="walk_", lead="--fitness mjx: "
     )
     tr.add_argument(
         "--walk-fall-weight",
         type=NON_NEGATIVE,
         default=1.0,
         help="--fitness mjx: what a fall costs in the walking score (m)",
-    )
-    tr.add_argument(
-        "--backend",
-        choices=("mjx", "cpu"),
-        default="mjx",
-        help="--fitness mjx: physics engine, MJX or MuJoCo's C engine",
     )
     add_robot_arguments(tr)
     tr.set_defaults(func=commands.train)
@@ -419,12 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(+- rad or m, and /s; 0: the robot's pose at rest)",
     )
     ro.add_argument("--open-loop", action="store_true", help="feedback gains to zero")
-    ro.add_argument(
-        "--backend",
-        choices=("mjx", "cpu"),
-        default="mjx",
-        help="physics engine: MJX or MuJoCo's C engine",
-    )
+    add_config_options(ro, ("engine",), cls=WalkTrainConfig, prefix="walk_")
     ro.add_argument(
         "--seed", type=SEED, default=0, help="PRNG seed of the pushes and starts"
     )

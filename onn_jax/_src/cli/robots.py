@@ -55,24 +55,20 @@ def train_walking(args, spec, params, t, y) -> int:
     import jax.numpy as jnp
     import numpy as np
 
+    from onn_jax._src.cli.commands import config_from
     from onn_jax._src.network import closed_form
-    from onn_jax._src.sim.learn import WalkTrainConfig, train_walking
+    from onn_jax._src.sim.learn import train_walking
     from onn_jax._src.sim.rollout import RolloutConfig
+    from onn_jax._src.training.config import WalkTrainConfig
 
-    config = WalkTrainConfig(
-        num_particles=args.walk_particles, iterations=args.walk_iterations,
-        horizon=args.walk_horizon,
-        estimator="enac" if args.estimator == "enac" else "none",
-        backend=args.backend, pushes=args.walk_pushes,
-        push_force=args.walk_push_force, starts=args.walk_starts,
-        start_noise=args.walk_start_noise, reflex_range=args.walk_reflex_range,
-    )  # fmt: skip
+    estimator = "enac" if args.estimator == "enac" else "none"
+    config = config_from(WalkTrainConfig, args, "walk_", estimator=estimator)
     scoring = RolloutConfig(w_fall=args.walk_fall_weight)
     robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
     if not args.quiet:
         print(
             f"walking {config.method}: {config.num_particles} controllers a "
-            f"generation, {config.horizon:g} s rollouts on {config.backend} (the first "
+            f"generation, {config.horizon:g} s rollouts on {config.engine} (the first "
             "generation compiles; about a minute on a 2-core CPU)", file=sys.stderr,
         )  # fmt: skip
 
@@ -113,7 +109,7 @@ ROLLOUT_FIELDS = {
     "seconds": ("s", "simulated time of each rollout"),
     "push_max_n": ("N", "largest random push on the torso (0: none)"),
     "start_noise": ("", "noise on the initial coordinates and velocities (0: none)"),
-    "backend": ("", "physics engine: MJX or MuJoCo's C engine"),
+    "engine": ("", "physics engine: MJX or MuJoCo's C engine"),
     "open_loop": ("", "feedback gains set to zero"),
     "share_walking": ("", "share of rollouts that never fell and moved forward"),
     "mean_speed_m_s": ("m/s", "forward travel over the simulated time"),
@@ -135,7 +131,6 @@ def rollout(args: argparse.Namespace) -> int:
 
     from onn_jax._src.network import NetworkSpec, closed_form
     from onn_jax._src.sim.controller import load_controller, walker_params
-    from onn_jax._src.sim.cpu import rollout_cpu
     from onn_jax._src.sim.inputs import Push, Start
     from onn_jax._src.sim.rollout import rollout
 
@@ -175,11 +170,14 @@ def rollout(args: argparse.Namespace) -> int:
     if args.start_noise > 0:
         start = Start.noisy(k_start, robot, n, args.start_noise)
     with write.output_directory(args.out) as out:
-        text = f"{n} rollout{'s' * (n > 1)} of {args.seconds:g} s on {args.backend}"
-        engine, verb = (rollout_cpu, "running") if args.backend == "cpu" else (
-            rollout, "compiling and running")  # fmt: skip
+        engine = args.walk_engine
+        text = f"{n} rollout{'s' * (n > 1)} of {args.seconds:g} s on {engine}"
+        verb = "running" if engine == "cpu" else "compiling and running"
         with console.step(f"{verb} {text}", args.quiet):
-            metrics = engine(robot, spec, batch[0], steps, batch[1], push, start=start)
+            metrics = rollout(
+                robot, spec, batch[0], steps, batch[1], push, engine=engine,
+                start=start,
+            )  # fmt: skip
         table = {
             k: np.asarray(v, np.float64)
             for k, v in metrics._asdict().items()
@@ -191,7 +189,7 @@ def rollout(args: argparse.Namespace) -> int:
             "seconds": args.seconds,
             "push_max_n": args.push,
             "start_noise": args.start_noise,
-            "backend": args.backend,
+            "engine": engine,
             "open_loop": bool(args.open_loop),
             "share_walking": float(np.mean(walking)),
             "mean_speed_m_s": float(np.mean(table["distance"] / args.seconds)),
@@ -219,9 +217,10 @@ def rollout(args: argparse.Namespace) -> int:
                 "rendering the first rollout on the C engine", args.quiet
             ):
                 first = None if start is None else Start(*(x[:1] for x in start))
-                _, qpos = rollout_cpu(
-                    robot, spec, one[0], steps, one[1], record=True, start=first
-                )
+                _, (qpos, _) = rollout(
+                    robot, spec, one[0], steps, one[1], engine="cpu", record=True,
+                    start=first,
+                )  # fmt: skip
                 frames = render_frames(robot.model, qpos[0], every=every)
             times = np.arange(len(frames)) * every * spec.dt
             for path in write.write_frames(

@@ -24,7 +24,6 @@ regression of :func:`natural_gradient.enac_regression`. That term is
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import NamedTuple
 
@@ -46,70 +45,7 @@ from onn_jax._src.pso import CLIP, Bounds, PSOHyperparams
 from onn_jax._src.sim.inputs import FeedbackGains, Push, Start
 from onn_jax._src.sim.robot import Robot
 from onn_jax._src.sim.rollout import RolloutConfig, rollout
-
-
-@dataclasses.dataclass(frozen=True)
-class WalkTrainConfig:
-    """Settings of :func:`train_walking`.
-
-    Attributes:
-      num_particles: swarm size.
-      iterations: swarm iterations.
-      horizon: rollout length (s).
-      init_spread: initial particles uniform in ``theta* +- init_spread r``.
-      estimator: ``"enac"`` (parameter-noise eNAC, ``num_episodes`` rollouts a
-        particle and iteration) or ``"none"`` (plain PSO).
-      num_episodes, sigma: eNAC episodes and noise (a fraction of ``r``).
-      imitation_weight: ``lambda`` of the RMSE term (m/rad).
-      backend: ``"mjx"`` or ``"cpu"`` (MuJoCo's C engine).
-      reflex_range: half-width of the set-point reflex gains' box (network output
-        units per sensor unit; 0 keeps the reflex fixed).
-      pushes, push_force: score every particle as the mean over one unpushed
-        rollout and ``pushes`` rollouts with random pushes up to ``push_force`` (N,
-        0.1 s), one fixed set for the whole run (common random numbers, so that
-        personal bests stay comparable); 0 pushes: a single unpushed rollout.
-      starts, start_noise: and ``starts`` unpushed rollouts from the robot's pose
-        with uniform noise ``+-start_noise`` on every joint coordinate and velocity
-        (:meth:`sim.inputs.Start.noisy`), also one fixed set: a controller
-        tuned to the one trajectory from the exact pose is not rewarded.
-    """
-
-    num_particles: int = 16
-    iterations: int = 20
-    horizon: float = 10.0
-    init_spread: float = 0.3
-    estimator: str = "none"
-    num_episodes: int = 8
-    sigma: float = 0.1
-    imitation_weight: float = 1.0
-    backend: str = "mjx"
-    pushes: int = 0
-    push_force: float = 10.0
-    reflex_range: float = 0.0
-    starts: int = 0
-    start_noise: float = 0.01
-
-    def __post_init__(self):
-        if self.num_particles < 1 or self.iterations < 0:
-            raise ValueError("num_particles must be >= 1 and iterations >= 0")
-        if self.horizon <= 0:
-            raise ValueError(f"horizon must be positive, got {self.horizon}")
-        if self.estimator not in ("enac", "none"):
-            raise ValueError(
-                f"estimator must be 'enac' or 'none', got {self.estimator!r}"
-            )
-        if self.backend not in ("mjx", "cpu"):
-            raise ValueError(f"backend must be 'mjx' or 'cpu', got {self.backend!r}")
-        for name in ("pushes", "push_force", "reflex_range", "starts", "start_noise"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.estimator == "enac" and self.num_episodes < 2:
-            raise ValueError("eNAC needs num_episodes >= 2")
-
-    @property
-    def method(self) -> str:
-        """``"NG-PSO"`` with the natural-gradient term (eNAC), else ``"PSO"``."""
-        return "NG-PSO" if self.estimator == "enac" else "PSO"
+from onn_jax._src.training.config import WalkTrainConfig
 
 
 class WalkTrainResult(NamedTuple):
@@ -180,7 +116,7 @@ def train_walking(
     params: ONNParams,
     t,
     y_teach,
-    config: WalkTrainConfig = WalkTrainConfig(),
+    config: WalkTrainConfig | None = None,
     hp: PSOHyperparams | None = None,
     gains: FeedbackGains | None = None,
     rollout_config: RolloutConfig | None = None,
@@ -198,10 +134,13 @@ def train_walking(
     parameter-noise policy (:func:`parameter_noise_enac`), which is already a step in
     the box's units; with ``estimator="none"`` there is no direction.
     ``callback(iteration, best_fitness)`` after every iteration; a true return value
-    stops the run there (a time budget, say), with the best found so far. ``task``:
+    stops the run there (a time budget, say), with the best found so far. On MJX an
+    iteration (the eNAC episodes, the swarm's move, every rollout, the bookkeeping)
+    is one compiled call; on the C engine the physics runs from the host. ``task``:
     a reward of the state (:class:`onn_jax.suite.WalkerTask`); with one, the
     task's return replaces the walking score in the fitness.
     """
+    config = WalkTrainConfig() if config is None else config
     rcfg = RolloutConfig() if rollout_config is None else rollout_config
     hp = PSOHyperparams.constriction(c3=0.5) if hp is None else hp
     num_sensors = robot.map.num_sensors
@@ -232,28 +171,39 @@ def train_walking(
         p, g = jax.tree.map(lambda x: jnp.repeat(x, reps, axis=0), (p1, g1))
         pushes = Push(*(jnp.tile(x, num) for x in push))
         starts = Start(*(jnp.tile(x, (num, 1)) for x in start))
-        run = rollout
-        if config.backend == "cpu":
-            from onn_jax._src.sim.cpu import rollout_cpu as run
-        m = run(robot, spec, p, steps, g, pushes, config=rcfg, task=task, start=starts)
+        m = rollout(
+            robot, spec, p, steps, g, pushes, config=rcfg, engine=config.engine,
+            task=task, start=starts,
+        )  # fmt: skip
         measure = m.score if task is None else m.task_return
         score = jnp.mean(jnp.asarray(measure).reshape(num, reps), axis=1)
         imit = rmse(closed_form(spec, p1, t) - y_teach, axis=(-2, -1))
         return -score + config.imitation_weight * imit
 
-    n = config.num_particles
-    noise = jax.random.uniform(k_init, (n, centre.size), minval=-1.0, maxval=1.0)
-    position = centre + config.init_spread * r * noise.at[0].set(0.0)
-    state = pso.init(position, fitness(position))
-    history = []
-    for it in range(config.iterations):
-        key, k_move, k_ng = jax.random.split(key, 3)
+    swarm = pso.PSO(config.num_particles, bounds)
+
+    def generation(key, state):
+        """One iteration of the swarm: the eNAC direction, Eq. 8-9, the fitness and
+        the bookkeeping."""
+        k_move, k_ng = jax.random.split(key)
         direction = None
         if config.estimator == "enac":
             direction = parameter_noise_enac(k_ng, fitness, state.position, r, config)
-        pos, state = pso.ask(k_move, state, hp, bounds, direction)
-        state = pso.tell(state, pos, fitness(pos))
-        history.append(float(state.gbest_fitness))
+        pos, state = swarm.ask(k_move, state, hp, direction)
+        return swarm.tell(pos, fitness(pos), state)
+
+    if config.engine == "mjx":  # traceable physics: one compiled generation
+        generation = jax.jit(generation)
+    noise = jax.random.uniform(
+        k_init, (config.num_particles, centre.size), minval=-1.0, maxval=1.0
+    )
+    position = centre + config.init_spread * r * noise.at[0].set(0.0)
+    state = swarm.init(position, fitness(position))
+    history = []
+    for it in range(config.iterations):
+        key, k_gen = jax.random.split(key)
+        state, metrics = generation(k_gen, state)
+        history.append(float(metrics.best_fitness))
         if callback is not None and callback(it + 1, history[-1]):
             break
     best_p, best_g = unpack(spec, state.gbest, num_sensors, fixed)

@@ -1,4 +1,5 @@
-"""Batched closed-loop rollouts of ONN controllers on a robot, in MuJoCo MJX.
+"""Batched closed-loop rollouts of ONN controllers on a robot, on MJX or MuJoCo's C
+engine.
 
 A robot is an MJCF model with a mapping (:mod:`sim.robot`); the project's
 planar biped is one (:func:`make_biped`). Each control step ``k`` (period ``dt =
@@ -9,7 +10,7 @@ spec.dt``, ``substeps`` physics steps inside), for the mapped joints ``q``:
     I_k    = clip(I_{k-1} + (q*_k - q_k) dt, +-I_max)           integral of the PID
     u_k    = q*_k + (ki / kp_servo) I_k                         position servos, or
     u_k    = kp (q*_k - q_k) - kd qdot_k + ki I_k               torque motors
-    physics: substeps of mjx.step with ctrl = clip(u_k, ctrlrange)
+    physics: substeps of the engine with ctrl = clip(u_k, ctrlrange)
     s_k    = the mapped sensors' values, scaled (the biped: gyro pitch rate in
              rad/s, each sole's force over m g)
     P_x    = sum_s K_x[s] s_k  for x in (a, b, c)              sensory inputs, (J, N)
@@ -22,10 +23,11 @@ hips, say), from the signals of the state the step starts from (``s_{-1}``: the
 initial state's). Zero gains are the open loop exactly. Only running scalars leave
 the scan (:class:`WalkMetrics`); the stacked ``Data`` never does.
 
-The loop is written once, :func:`closed_loop`: an engine is a reset and a control
-step (:func:`mjx_engine` here, :func:`sim.cpu.c_engine` for MuJoCo's C
-engine), and the controller's side, the set points, the PID, the sensors' inputs and
-the measures, is the same code for both.
+The loop is written once, :func:`closed_loop`, against the engine contract of
+:mod:`sim.engine` (``reset(start)``, ``step(state, action)``): the controller's side,
+the set points, the PID, the sensors' inputs and the measures, is the same code for
+MJX, MuJoCo's C engine and dm_control; :func:`rollout` is the one entry point for the
+first two.
 
 Walking fitness (docs/simulation.md): a rollout falls when one of the mapping's
 conditions fails (the biped: its torso height or pitch leaves its band) or the state
@@ -55,13 +57,15 @@ from mujoco import mjx
 
 from onn_jax._src.dynamics import network_init, network_output, network_step
 from onn_jax._src.network import NetworkSpec, ONNParams
+from onn_jax._src.sim.engine import Action, MJXEngine, Observation, State
 from onn_jax._src.sim.inputs import FeedbackGains, Push, Start, feedback_inputs
 from onn_jax._src.sim.model import (
     BipedConfig,
     biped_mapping,
     biped_model,
 )
-from onn_jax._src.sim.robot import G, Robot, RobotMap, holding, make_robot
+from onn_jax._src.sim.robot import G, Robot, RobotMap, make_robot
+from onn_jax._src.training.config import ENGINES
 
 
 class WalkMetrics(NamedTuple):
@@ -189,16 +193,6 @@ class Accumulator(NamedTuple):
     task_return: Array
 
 
-class Observation(NamedTuple):
-    """What an engine gives back after a control step: ``qpos (B, nq)``, ``qvel (B,
-    nv)``, ``sensordata (B, ns)`` and, with a task, its ``reward (B,)``."""
-
-    qpos: Array
-    qvel: Array
-    sensordata: Array
-    reward: Array | None = None
-
-
 class ControlState(NamedTuple):
     """The controller's side of a batch of rollouts: the network states, the PID
     integral ``(B, J)`` and the running measures."""
@@ -206,25 +200,6 @@ class ControlState(NamedTuple):
     net: object
     integral: Array
     acc: Accumulator
-
-
-def is_alive(rmap: RobotMap, qpos, sensordata) -> Array:
-    """Not fallen, for ``qpos (..., nq)`` and ``sensordata (..., ns)``: finite, and
-    every fall condition's value strictly inside its range."""
-    alive = jnp.all(jnp.isfinite(qpos), axis=-1)
-    alive &= jnp.all(jnp.isfinite(sensordata), axis=-1)
-    for source, index, lo, hi in rmap.fall:
-        value = (qpos if source == "qpos" else sensordata)[..., index]
-        alive &= (value > lo) & (value < hi)
-    return alive
-
-
-def forward_position(rmap: RobotMap, qpos, sensordata) -> Array:
-    """``(...,)``: the mapping's forward coordinate (a slide joint, or a position
-    along its axis)."""
-    source, index, axis = rmap.forward
-    values = (qpos if source == "qpos" else sensordata)[..., jnp.asarray(index)]
-    return values @ jnp.asarray(axis, values.dtype)
 
 
 def finish_metrics(
@@ -293,17 +268,16 @@ def _joints(rmap: RobotMap, obs: Observation):
 
 def _signals(rmap: RobotMap, obs: Observation) -> Array:
     """The mapped signals ``(B, S)`` of an observation, float32."""
-    qpos, qvel, sensordata = (jnp.asarray(x, jnp.float32) for x in obs[:3])
+    qpos, qvel, sensordata = (jnp.asarray(x, jnp.float32) for x in obs)
     return sensor_signals(rmap, qpos, qvel, sensordata)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _act(spec, rmap, params, gains, push, ctl: ControlState, obs: Observation, k):
-    """Set points ``(B, J)``, the actuators' controls ``ctrl (B, nu)`` and ``u (B,
-    J)``, and the push force ``(B,)`` of control step ``k``, with the integral they
+    """The set points ``(B, J)``, the engine's :class:`Action` and the mapped
+    actuators' controls ``u (B, J)`` of control step ``k``, with the integral they
     leave."""
     lo, hi = _per_output(rmap, "setpoint_lo"), _per_output(rmap, "setpoint_hi")
-
     scale, offset = _per_output(rmap, "out_scale"), _per_output(rmap, "out_offset")
 
     def one(p, reflex, net, s, q, qdot, integral, force, start, duration):
@@ -320,82 +294,80 @@ def _act(spec, rmap, params, gains, push, ctl: ControlState, obs: Observation, k
         params, gains.setpoint, ctl.net, s, q, qdot, ctl.integral, *push
     )
     ctrl = jnp.zeros((u.shape[0], rmap.nu), u.dtype).at[:, list(rmap.actuator)].set(u)
-    return setpoint, ctrl, u, force, ctl._replace(integral=integral)
+    return setpoint, Action(ctrl, force), u, ctl._replace(integral=integral)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _observe(spec, config, rmap, params, gains, ctl, setpoint, u, before, after):
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _observe(spec, rmap, params, gains, ctl, setpoint, u, before: Observation, after):
     """The network states after a control step, with the sensors' inputs, and the
-    measures with this step counted where the rollout is still up."""
+    measures with this step counted where the rollout is still up; ``after`` is the
+    engine's :class:`State` without its ``data``."""
     q, _ = _joints(rmap, before)
-    qpos, sensordata = (jnp.asarray(x, jnp.float32) for x in (after[0], after[2]))
-    signals = _signals(rmap, after)
 
     def step(p, g, net, s):
         return network_step(spec, p, net, feedback_inputs(g, s))
 
-    net = jax.vmap(step)(params, gains, ctl.net, signals)
+    net = jax.vmap(step)(params, gains, ctl.net, _signals(rmap, after.obs))
     acc = ctl.acc
-    alive = acc.alive & is_alive(rmap, qpos, sensordata)
-    q_after, qdot_after = _joints(rmap, after)
+    alive = acc.alive & ~after.done
+    q_after, qdot_after = _joints(rmap, after.obs)
     power = jnp.sum(actuator_power(rmap, u, q_after, qdot_after), axis=-1)
     acc = Accumulator(
         alive=alive,
         steps=acc.steps + alive,
-        x_last=jnp.where(alive, forward_position(rmap, qpos, sensordata), acc.x_last),
+        x_last=jnp.where(alive, after.metrics["forward"], acc.x_last),
         sq_err=jnp.where(
             alive, acc.sq_err + jnp.sum((setpoint - q) ** 2, -1), acc.sq_err
         ),
         effort=jnp.where(alive, acc.effort + power * spec.dt, acc.effort),
-        task_return=acc.task_return
-        if after.reward is None
-        else jnp.where(alive, acc.task_return + after.reward, acc.task_return),
+        task_return=jnp.where(alive, acc.task_return + after.reward, acc.task_return),
     )
     return ControlState(net, ctl.integral, acc)
 
 
-def controller_start(spec, rmap: RobotMap, params, obs: Observation) -> ControlState:
+def controller_start(spec, params, state: State) -> ControlState:
     """The controller's side at the start: the networks' initial states, a zero
-    integral and the measures at zero, from the engine's first observation."""
+    integral and the measures at zero, from the engine's reset."""
     batch = params.w.shape[0]
     net = jax.vmap(lambda p: network_init(spec, p))(params)
-    x0 = forward_position(
-        rmap, *(jnp.asarray(x, jnp.float32) for x in (obs.qpos, obs.sensordata))
-    )
     zero = jnp.zeros(batch, jnp.float32)
     acc = Accumulator(
-        jnp.ones(batch, bool), jnp.zeros(batch, jnp.int32), x0, zero, zero, zero
-    )
-    return ControlState(net, jnp.zeros((batch, rmap.num_outputs), jnp.float32), acc)
+        jnp.ones(batch, bool), jnp.zeros(batch, jnp.int32),
+        state.metrics["forward"], zero, zero, zero,
+    )  # fmt: skip
+    integral = jnp.zeros((batch, spec.num_joints), jnp.float32)
+    return ControlState(net, integral, acc)
 
 
 def closed_loop(
-    spec, config, rmap, params, gains, push, num_steps, physics, start, *, record, scan
+    spec, config, rmap, params, gains, push, num_steps, engine, start, *, record, scan
 ):
     """The rollout loop of every engine, written once (module docstring).
 
-    An engine is ``start = (state, Observation)``, its reset of ``B`` rollouts, and
-    ``physics(state, ctrl (B, nu), force (B,)) -> (state, Observation)``, one
-    control step (the engine applies ``force`` along the mapping's push direction).
-    ``scan``: the loop is traced (a ``lax.scan``, for an engine in JAX) or run from
-    the host (for the C engine). ``push`` fields are ``(B,)``. Returns the
+    ``engine`` keeps the contract of :mod:`sim.engine` (``reset(start)``, ``step(state,
+    action)``), for a batch of ``B`` rollouts from ``start``; ``scan``: the loop is
+    traced (a ``lax.scan``, for an engine in JAX) or run from the host (for the C
+    engine and dm_control). ``push`` fields are ``(B,)``. Returns the
     :class:`WalkMetrics` ``(B,)`` and, with ``record``, ``(qpos (B, num_steps, nq),
     setpoints (B, num_steps, J))`` (else None).
     """
-    state, obs = start
-    ctl = controller_start(spec, rmap, params, obs)
+    state = engine.reset(start)
+    ctl = controller_start(spec, params, state)
     x0 = ctl.acc.x_last
 
     def body(carry, k):
-        state, obs, ctl = carry
-        setpoint, ctrl, u, force, ctl = _act(
-            spec, rmap, params, gains, push, ctl, obs, k
+        state, ctl = carry
+        setpoint, action, u, ctl = _act(
+            spec, rmap, params, gains, push, ctl, state.obs, k
         )
-        state, new = physics(state, ctrl, force)
-        ctl = _observe(spec, config, rmap, params, gains, ctl, setpoint, u, obs, new)
-        return (state, new, ctl), (new.qpos, setpoint) if record else None
+        new = engine.step(state, action)
+        ctl = _observe(
+            spec, rmap, params, gains, ctl, setpoint, u, state.obs,
+            new._replace(data=None),
+        )  # fmt: skip
+        return (new, ctl), (new.obs.qpos, setpoint) if record else None
 
-    carry = (state, obs, ctl)
+    carry = (state, ctl)
     if scan:
         carry, trace = jax.lax.scan(body, carry, jnp.arange(num_steps))
     else:
@@ -404,70 +376,11 @@ def closed_loop(
             carry, out = body(carry, k)
             trace.append(out)
         trace = jax.tree.map(lambda *x: np.stack(x), *trace) if record else None
-    acc = carry[2].acc
-    metrics = finish_metrics(config, rmap, acc, x0, spec.dt, num_steps)
+    metrics = finish_metrics(config, rmap, carry[1].acc, x0, spec.dt, num_steps)
     if record:  # step-major from the loop: rollout-major as documented
         swap = jnp.swapaxes if scan else np.swapaxes  # the C engine's stay float64
         trace = jax.tree.map(lambda x: swap(x, 0, 1), trace)
     return metrics, trace
-
-
-# Warp allocates contacts and constraint rows for every world up front.
-_WARP_CONTACTS_PER_WORLD = 16
-_WARP_CONSTRAINTS_PER_WORLD = 128
-
-
-def mjx_engine(mjx_model, rmap: RobotMap, start: Start, c_model=None, task=None):
-    """MJX as an engine of :func:`closed_loop`: its reset of ``B`` rollouts at
-    ``start`` (:class:`Start`, fields ``(B, n)``) and its control step.
-
-    ``c_model``: the ``mujoco.MjModel``, needed for the Warp implementation, whose
-    data MJX makes from the C model with room for ``batch`` worlds' contacts.
-    ``task(xpos (nbody, 3), xmat (nbody, 3, 3), sensordata (ns,)) -> reward``: after
-    each control step the state's kinematics and sensors are brought up to date
-    (``mjx.forward``; a step's own sensors describe the state before its last
-    physics step) and the task's reward is part of the observation.
-    """
-    batch = start.qpos.shape[0]
-    if c_model is None:
-        data = mjx.make_data(mjx_model)
-    else:
-        data = mjx.make_data(
-            c_model, device=jax.local_devices()[0], impl=mjx_model.impl,
-            naconmax=batch * _WARP_CONTACTS_PER_WORLD,
-            njmax=_WARP_CONSTRAINTS_PER_WORLD,
-        )  # fmt: skip
-    actuators, joints = holding(rmap)
-
-    def reset(qpos, qvel):
-        """A position actuator holds its joint where the rollout starts."""
-        ctrl = data.ctrl.at[np.asarray(actuators, int)].set(
-            qpos[np.asarray(joints, int)]
-        )
-        return mjx.forward(mjx_model, data.replace(qpos=qpos, qvel=qvel, ctrl=ctrl))
-
-    data = jax.vmap(reset)(start.qpos, start.qvel)
-    direction = jnp.asarray(rmap.push_direction, jnp.float32)
-
-    def one(d, ctrl, force):
-        xfrc = (
-            jnp.zeros_like(d.xfrc_applied).at[rmap.push_body, :3].set(force * direction)
-        )
-        d = d.replace(ctrl=ctrl, xfrc_applied=xfrc)
-        return jax.lax.fori_loop(
-            0, rmap.substeps, lambda _, x: mjx.step(mjx_model, x), d
-        )
-
-    def physics(d, ctrl, force):
-        d = jax.vmap(one)(d, ctrl, force)
-        if task is None:
-            return d, Observation(d.qpos, d.qvel, d.sensordata)
-        d = jax.vmap(lambda x: mjx.forward(mjx_model, x))(d)
-        reward = jax.vmap(task)(d.xpos, d.xmat, d.sensordata)
-        return d, Observation(d.qpos, d.qvel, d.sensordata, reward)
-
-    reward = None if task is None else jnp.zeros(batch, jnp.float32)  # one carry
-    return (data, Observation(data.qpos, data.qvel, data.sensordata, reward)), physics
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2, 3, 4, 5, 6))
@@ -475,11 +388,11 @@ def _rollout_jit(
     spec, config, num_steps, record, rmap, c_model, task, mjx_model, params, gains,
     push, start,
 ):  # fmt: skip
-    """One compiled call of :func:`rollout`: ``push`` and ``start`` already ``(B,
-    ...)``."""
-    start, physics = mjx_engine(mjx_model, rmap, start, c_model, task)
+    """One compiled call of :func:`rollout` on MJX: ``push`` and ``start`` already
+    ``(B, ...)``."""
+    engine = MJXEngine(mjx_model, rmap, c_model, task)
     metrics, trace = closed_loop(
-        spec, config, rmap, params, gains, push, num_steps, physics, start,
+        spec, config, rmap, params, gains, push, num_steps, engine, start,
         record=record, scan=True,
     )  # fmt: skip
     return (metrics, trace) if record else metrics
@@ -494,12 +407,15 @@ def rollout(
     push: Push | None = None,
     config: RolloutConfig = RolloutConfig(),
     *,
+    engine: str = "mjx",
     record: bool = False,
     task=None,
-    max_batch: int | None = None,
     start: Start | None = None,
+    max_batch: int | None = None,
+    num_threads: int | None = None,
 ):
-    """Closed-loop MJX rollouts of a batch of controllers on a robot.
+    """Closed-loop rollouts of a batch of controllers on a robot, on MJX or MuJoCo's
+    C engine.
 
     Args:
       robot: from :func:`make_biped` or :func:`onn_jax.sim.make_robot`.
@@ -511,25 +427,43 @@ def rollout(
         zero gains, which leave the network's inputs exactly zero).
       push: :class:`Push` with scalar or ``(B,)`` fields, or None.
       config: :class:`RolloutConfig` (static).
+      engine: ``"mjx"`` (MuJoCo MJX, compiled whole, any device, float32 physics)
+        or ``"cpu"`` (MuJoCo's C engine on threads, float64 physics, from the host).
       record: also return ``(qpos (B, num_steps, nq), setpoints (B, num_steps,
         J))`` after and before every control step (for tests and rendering; the
         metrics alone keep memory flat in ``num_steps``).
       task: a hashable reward of the state after every control step, summed into
         ``task_return`` (the control suite's walker:
-        :class:`onn_jax.suite.WalkerTask`); see :func:`mjx_engine`.
-      max_batch: at most this many rollouts a compiled call (None: all of them, or
-        :data:`CPU_MAX_BATCH` where the parameters are on a CPU); the results are the
-        same, concatenated.
+        :class:`onn_jax.suite.WalkerTask`; :mod:`sim.engine` says how it is called).
       start: each rollout's initial state (:class:`Start`, fields ``(B, n)`` or
         shared ``(n,)``); None: ``robot.qpos0`` at rest.
+      max_batch: MJX only: at most this many rollouts a compiled call (None: all of
+        them, or :data:`CPU_MAX_BATCH` where the parameters are on a CPU); the
+        results are the same, concatenated.
+      num_threads: the C engine's threads (default one a core).
 
     Returns:
-      :class:`WalkMetrics`, each field ``(B,)``; with ``record`` a pair.
+      :class:`WalkMetrics`, each field ``(B,)`` (NumPy arrays from the C engine);
+      with ``record`` a pair.
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     params, gains = prepare_rollout(spec, config, robot, params, num_steps, gains)
     batch = params.w.shape[0]
     push = Push.none() if push is None else push
-    push = Push(*(jnp.broadcast_to(jnp.asarray(x), (batch,)) for x in push))
+    push = Push(
+        *(jnp.broadcast_to(jnp.asarray(x, jnp.float32), (batch,)) for x in push)
+    )
+    if engine == "cpu":
+        from onn_jax._src.sim.cpu import CEngine
+
+        start = Start.of(robot, start, batch, host=True)
+        metrics, trace = closed_loop(
+            spec, config, robot.map, params, gains, push, int(num_steps),
+            CEngine(robot, num_threads, task), start, record=record, scan=False,
+        )  # fmt: skip
+        metrics = WalkMetrics(*(np.asarray(x) for x in metrics))
+        return (metrics, jax.tree.map(np.asarray, trace)) if record else metrics
     start = Start.of(robot, start, batch)
     if max_batch is None:
         max_batch = CPU_MAX_BATCH if _on_cpu(params.w) else batch
@@ -553,11 +487,10 @@ def rollout(
 
 def _on_cpu(x) -> bool:
     """Whether the rollout runs on a CPU: where its parameters live, or where JAX puts
-    arrays that live nowhere yet (NumPy)."""
-    devices = getattr(x, "devices", None)
-    if devices is None:
+    arrays that live nowhere yet (NumPy, or traced inside a caller's ``jit``)."""
+    if not isinstance(x, jax.Array) or isinstance(x, jax.core.Tracer):
         return jax.default_backend() == "cpu"
-    return all(d.platform == "cpu" for d in devices())
+    return all(d.platform == "cpu" for d in x.devices())
 
 
 # On a CPU, rollouts go through in calls of at most this many: jaxlib's CPU LAPACK

@@ -37,9 +37,10 @@ import mujoco
 import numpy as np
 
 from onn_jax._src.network import BIPED_JOINTS, NetworkSpec
-from onn_jax._src.sim.inputs import Push
+from onn_jax._src.sim.engine import Action, Observation, State, make_state
+from onn_jax._src.sim.inputs import Push, Start
 from onn_jax._src.sim.robot import robot_map
-from onn_jax._src.sim.rollout import Observation, RolloutConfig, closed_loop
+from onn_jax._src.sim.rollout import RolloutConfig, closed_loop
 
 STAND_HEIGHT = 1.2
 MOVE_SPEED = {"stand": 0.0, "walk": 1.0, "run": 8.0}
@@ -199,11 +200,38 @@ class SuiteReturns(NamedTuple):
                 "max": float(r.max())}  # fmt: skip
 
 
-def _observation(physics) -> Observation:
-    """A copy of the state (dm_control steps its data in place), batch of one."""
-    data = physics.data
-    return Observation(*(np.array(x, np.float64)[None] for x in (
-        data.qpos, data.qvel, data.sensordata)))  # fmt: skip
+class SuiteEngine:
+    """``dm_control`` itself as an engine (:mod:`sim.engine`): one episode of an
+    environment, batch of one; its physics, its reward, and ``done`` from the
+    mapping's fall conditions (the default mapping has none, as the suite's episodes
+    do not end early: only a state that is not finite ends one).
+
+    ``reset(None)`` keeps the state the environment's own ``reset`` drew (the suite's
+    episode initialisation); ``reset(start)`` puts ``start`` (fields ``(1, n)``) in
+    its place, through ``reset_context`` as dm_control's tasks do.
+    """
+
+    def __init__(self, env, rmap):
+        self.env, self.rmap = env, rmap
+
+    def reset(self, start: Start | None) -> State:
+        physics = self.env.physics
+        if start is not None:
+            with physics.reset_context():
+                physics.data.qpos[:] = start.qpos[0]
+                physics.data.qvel[:] = start.qvel[0]
+        return self._state(None)
+
+    def step(self, state: State, action: Action) -> State:
+        reward = self.env.step(np.asarray(action.ctrl[0], np.float64)).reward
+        return self._state(np.array([reward]))
+
+    def _state(self, reward) -> State:
+        """A copy of the state (dm_control steps its data in place)."""
+        data = self.env.physics.data
+        obs = Observation(*(np.array(x, np.float64)[None] for x in (
+            data.qpos, data.qvel, data.sensordata)))  # fmt: skip
+        return make_state(self.rmap, None, obs, reward)
 
 
 def evaluate(
@@ -242,21 +270,13 @@ def evaluate(
     for e in range(episodes):
         env = suite.load("walker", task, task_kwargs={"random": seed + e})
         env.reset()
+        start = None
         if protocol == "upright":
             qpos, qvel = upright_state(model, np.random.default_rng(seed + e), noise)
-            with env.physics.reset_context():
-                env.physics.data.qpos[:] = qpos
-                env.physics.data.qvel[:] = qvel
-
-        def physics(state, ctrl, force, env=env):
-            """dm_control as an engine of the rollout loop: its step, its reward."""
-            reward = env.step(np.asarray(ctrl[0], np.float64)).reward
-            return state, _observation(env.physics)._replace(reward=np.array([reward]))
-
-        start = (None, _observation(env.physics)._replace(reward=np.zeros(1)))
+            start = Start(qpos[None], qvel[None])
         metrics, _ = closed_loop(
-            spec, RolloutConfig(), rmap, *one, push, steps, physics, start,
-            record=False, scan=False,
+            spec, RolloutConfig(), rmap, *one, push, steps, SuiteEngine(env, rmap),
+            start, record=False, scan=False,
         )  # fmt: skip
         returns.append(float(metrics.task_return[0]))
     return SuiteReturns(np.asarray(returns), protocol, task)

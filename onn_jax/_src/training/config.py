@@ -12,11 +12,11 @@ The PSO's ``c3`` counts Gauss-Newton steps: the loop's direction is the step its
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+
+from onn_jax._src import fields
 
 if TYPE_CHECKING:
     from jax import Array
@@ -29,13 +29,7 @@ if TYPE_CHECKING:
 STAGES = ("bias", "neurons", "d")
 
 
-def _field(default, help, *, flag=None, choices=None, low=None, above=None, **cli):
-    """A :class:`TrainConfig` field with its one-line ``help`` and what it accepts
-    (``choices``, ``>= low``, ``> above``): ``__post_init__`` checks those
-    (:func:`_check_field`), and the command line makes the option ``flag`` of them
-    (:func:`config_options`), with ``cli`` passed on to argparse (``metavar``)."""
-    meta = dict(help=help, flag=flag, choices=choices, low=low, above=above, cli=cli)
-    return dataclasses.field(default=default, metadata=meta)
+_field = fields.field
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,8 +156,7 @@ class TrainConfig:
     )
 
     def __post_init__(self):
-        for field in dataclasses.fields(self):
-            _check_field(field, getattr(self, field.name))
+        fields.check_all(self)
         for name, iters in self.stages:
             if name not in (*STAGES, "all"):
                 raise ValueError(f"unknown stage {name!r}: use bias, neurons, d or all")
@@ -208,45 +201,10 @@ class TrainConfig:
         )
 
 
-def _check_field(field: dataclasses.Field, value) -> None:
-    """Raise ValueError unless ``value`` is what ``field``'s metadata accepts (None
-    passes where it is the default)."""
-    meta = field.metadata
-    if value is None and field.default is None:
-        return
-    if meta.get("choices"):
-        if value not in meta["choices"]:
-            *rest, last = (repr(c) for c in meta["choices"])
-            raise ValueError(
-                f"{field.name} must be {', '.join(rest)} or {last}, got {value!r}"
-            )
-        return
-    low, above = meta.get("low"), meta.get("above")
-    if low is None and above is None:
-        return
-    integer = field.type.startswith("int")
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    ok = ok and math.isfinite(value) and (not integer or int(value) == value)
-    ok = ok and (low is None or value >= low) and (above is None or value > above)
-    if not ok:
-        if integer and low == 1:
-            what = "a positive integer"
-        elif above == 0:
-            what = "positive"
-        else:
-            what = f">= {low}" if above is None else f"> {above}"
-        none = " or None" if field.default is None else ""
-        raise ValueError(f"{field.name} must be {what}{none}, got {value!r}")
-
-
 def config_options(names=None) -> list[tuple[str, dataclasses.Field]]:
     """``(flag, field)`` of every :class:`TrainConfig` field the command line offers,
     in the order of the class (``names``: only these fields)."""
-    return [
-        (f.metadata["flag"], f)
-        for f in dataclasses.fields(TrainConfig)
-        if f.metadata.get("flag") and (names is None or f.name in names)
-    ]
+    return fields.options(TrainConfig, names)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -337,3 +295,90 @@ def ablation(
 
         hp = PSOHyperparams(inertia=0.0, c1=0.0, c2=0.0, c3=ng_c3)
     return config, hp
+
+
+ENGINES = ("mjx", "cpu")  # rollouts' physics: MuJoCo MJX, MuJoCo's C engine
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkTrainConfig:
+    """Settings of :func:`onn_jax.sim.train_walking`.
+
+    Attributes:
+      num_particles: swarm size.
+      iterations: swarm iterations.
+      horizon: rollout length (s).
+      init_spread: initial particles uniform in ``theta* +- init_spread r``.
+      estimator: ``"enac"`` (parameter-noise eNAC, ``num_episodes`` rollouts a
+        particle and iteration) or ``"none"`` (plain PSO).
+      num_episodes, sigma: eNAC episodes and noise (a fraction of ``r``).
+      imitation_weight: ``lambda`` of the RMSE term (m/rad).
+      engine: ``"mjx"`` or ``"cpu"`` (MuJoCo's C engine), as in
+        :func:`onn_jax.sim.rollout`.
+      reflex_range: half-width of the set-point reflex gains' box (network output
+        units per sensor unit; 0 keeps the reflex fixed).
+      pushes, push_force: score every particle as the mean over one unpushed
+        rollout and ``pushes`` rollouts with random pushes up to ``push_force`` (N,
+        0.1 s), one fixed set for the whole run (common random numbers, so that
+        personal bests stay comparable); 0 pushes: a single unpushed rollout.
+      starts, start_noise: and ``starts`` unpushed rollouts from the robot's pose
+        with uniform noise ``+-start_noise`` on every joint coordinate and velocity
+        (:meth:`onn_jax.sim.Start.noisy`), also one fixed set: a controller tuned
+        to the one trajectory from the exact pose is not rewarded.
+
+    The fields with a ``flag`` are the options of ``train --fitness mjx``.
+    """
+
+    num_particles: int = _field(
+        16, "controllers a walking generation", flag="--walk-particles", low=1
+    )
+    iterations: int = _field(
+        20, "walking generations", flag="--walk-iterations", low=0, metavar="N"
+    )
+    horizon: float = _field(
+        10.0, "simulated time of each rollout (s)", flag="--walk-horizon", above=0
+    )
+    init_spread: float = _field(0.3, "initial spread in the box", low=0)
+    estimator: str = _field(
+        "none", "eNAC's natural gradient or none", choices=("enac", "none")
+    )
+    num_episodes: int = _field(8, "eNAC episodes a particle", low=2)
+    sigma: float = _field(0.1, "eNAC's parameter noise (box units)", above=0)
+    imitation_weight: float = _field(1.0, "weight of the imitation RMSE", low=0)
+    engine: str = _field(
+        "mjx", "physics engine: MJX or MuJoCo's C engine", flag="--engine",
+        choices=ENGINES,
+    )  # fmt: skip
+    pushes: int = _field(
+        0, "pushed rollouts a controller", flag="--walk-pushes", low=0, metavar="N"
+    )
+    push_force: float = _field(
+        10.0, "largest push on the torso (N)", flag="--walk-push-force", low=0
+    )
+    reflex_range: float = _field(
+        0.0,
+        "box half-width of the set-point reflex (0: not trained)",
+        flag="--walk-reflex-range",
+        low=0,
+    )
+    starts: int = _field(
+        0,
+        "rollouts a controller from noisy standing starts",
+        flag="--walk-starts",
+        low=0,
+        metavar="N",
+    )
+    start_noise: float = _field(
+        0.01,
+        "uniform noise of those starts (+- rad or m, and /s)",
+        flag="--walk-start-noise",
+        low=0,
+    )
+
+    def __post_init__(self):
+        fields.check_all(self)
+
+    @property
+    def method(self) -> str:
+        """``"NG-PSO"`` with the natural-gradient term (eNAC), else ``"PSO"``."""
+        return "NG-PSO" if self.estimator == "enac" else "PSO"

@@ -1,0 +1,68 @@
+"""Config fields written once: a dataclass field carries its help and what it accepts,
+and the checks and the command line's options are read from it.
+
+No JAX here: the command line builds its options from these, and ``--help`` should
+not wait for JAX.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+
+
+def field(default, help, *, flag=None, choices=None, low=None, above=None, **cli):
+    """A config field with its one-line ``help`` and what it accepts (``choices``,
+    ``>= low``, ``> above``): :func:`check_all` checks those, and the command line
+    makes the option ``flag`` of them (:func:`options`), with ``cli`` passed on to
+    argparse (``metavar``)."""
+    meta = dict(help=help, flag=flag, choices=choices, low=low, above=above, cli=cli)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def check(f: dataclasses.Field, value) -> None:
+    """Raise ValueError unless ``value`` is what field ``f``'s metadata accepts (None
+    passes where it is the default)."""
+    meta = f.metadata
+    if value is None and f.default is None:
+        return
+    if meta.get("choices"):
+        if value not in meta["choices"]:
+            *rest, last = (repr(c) for c in meta["choices"])
+            raise ValueError(
+                f"{f.name} must be {', '.join(rest)} or {last}, got {value!r}"
+            )
+        return
+    low, above = meta.get("low"), meta.get("above")
+    if low is None and above is None:
+        return
+    integer = f.type.startswith("int")
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and (not integer or int(value) == value)
+    ok = ok and (low is None or value >= low) and (above is None or value > above)
+    if not ok:
+        if integer and low == 1:
+            what = "a positive integer"
+        elif above == 0:
+            what = "positive"
+        else:
+            what = f">= {low}" if above is None else f"> {above}"
+        none = " or None" if f.default is None else ""
+        raise ValueError(f"{f.name} must be {what}{none}, got {value!r}")
+
+
+def check_all(config) -> None:
+    """:func:`check` every field of the dataclass instance ``config``."""
+    for f in dataclasses.fields(config):
+        check(f, getattr(config, f.name))
+
+
+def options(cls, names=None) -> list[tuple[str, dataclasses.Field]]:
+    """``(flag, field)`` of every field of the dataclass ``cls`` that the command
+    line offers, in the order of the class (``names``: only these fields)."""
+    return [
+        (f.metadata["flag"], f)
+        for f in dataclasses.fields(cls)
+        if f.metadata.get("flag") and (names is None or f.name in names)
+    ]
