@@ -12,7 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import onn_jax as oj
-from onn_jax._src.network import closed_form_unbatched
 from onn_jax._src.pso import Bounds
 from onn_jax._src.training.config import TrainConfig, loop_hyperparams
 from onn_jax._src.training.problem import (
@@ -157,7 +156,7 @@ def _evosax_setup(spec, t, y, box, size, first=None, clip=False):
         if clip:
             pop = jnp.clip(pop, lower, upper)
         out = jax.vmap(
-            lambda th: closed_form_unbatched(spec, oj.unravel_params(spec, th), t32)
+            lambda th: oj.closed_form(spec, oj.unravel_params(spec, th), t32)
         )(pop)
         return jnp.sqrt(jnp.mean((out - y32) ** 2, axis=(1, 2)))
 

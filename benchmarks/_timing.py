@@ -15,13 +15,13 @@ import time
 
 import jax
 
-from onn_jax._src import backend
+from onn_jax.experiments import library_versions
 
 
 def environment() -> dict:
     """Device, library versions and host facts to store beside every measurement."""
     devices = jax.devices()
-    versions = backend.library_versions()
+    versions = library_versions()
     cpu_model = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:

@@ -1,7 +1,7 @@
 """Fits of recorded and recording-like walks against the least-squares optimum.
 
 Signals: the recorded human walks of ``onn_jax.gaits.recorded_walk`` (if gaitkit is
-installed) and synthetic ones (``onn_jax.gaits.synthetic.gait_like``: 8 harmonics, a
+installed) and synthetic ones (``onn_jax.gaits.gait_like``: 8 harmonics, a
 heel-strike bump, 0.5% noise, at 100 Hz, some with 2% stride jitter), each resampled to
 the network's step. Every method trains the biped's 3-neuron network from 10 seeds
 and is scored by its overall RMSE over the bias + 3-harmonic least-squares optimum of
@@ -39,12 +39,12 @@ from _timing import write_result
 
 import onn_jax as oj
 from onn_jax import TrainConfig, train
-from onn_jax._src.gaits.synthetic import gait_like
 from onn_jax.fitness import harmonic_fit
 from onn_jax.gaits import (
     RECORDINGS,
     Trajectory,
     estimate_period,
+    gait_like,
     recorded_walk,
     resample,
 )

@@ -38,7 +38,6 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _timing import memory_bytes, time_jitted, write_result
 
 import onn_jax as oj
-from onn_jax._src.network import closed_form_unbatched
 from onn_jax.fitness import closed_form_fitness, overall_rmse, simulate_fitness
 
 
@@ -107,7 +106,7 @@ def ng_rows(neurons, steps, size, repeats):
         d = spec.num_params
 
         def mean(th, spec=spec, t=t):
-            return closed_form_unbatched(spec, oj.unravel_params(spec, th), t)
+            return oj.closed_form(spec, oj.unravel_params(spec, th), t)
 
         kernels = {
             "ng_dense": lambda th, mean=mean, y=y: oj.exact_natural_gradient(

@@ -4,6 +4,9 @@ its criteria and files.
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
 
+from onn_jax._src.backend import (
+    library_versions,
+)
 from onn_jax._src.experiments.compare import (
     METHODS,
     PAPER_TABLE,
@@ -27,6 +30,7 @@ __all__ = [
     "compare",
     "criteria",
     "harmonic_reach",
+    "library_versions",
     "markdown_table",
     "summary",
     "write_outputs",

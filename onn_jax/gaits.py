@@ -42,6 +42,9 @@ from onn_jax._src.gaits.signal import (
     TeachingSignal,
     teaching_signal,
 )
+from onn_jax._src.gaits.synthetic import (
+    gait_like,
+)
 from onn_jax._src.gaits.walk import (
     Gait,
     JointLimitError,
@@ -65,6 +68,7 @@ __all__ = [
     "detect_period",
     "ensemble_cycle",
     "estimate_period",
+    "gait_like",
     "load_trajectory",
     "nao_walk",
     "pattern_suite",

@@ -120,15 +120,13 @@ TOP_LEVEL = [
     "unravel_params",
 ]
 
-# Benchmarks that still reach into onn_jax._src (each to move onto the public API);
-# the list may only shrink.
+# Benchmarks whose subject is internal, so they reach into onn_jax._src: the compiled
+# iteration of train without its driver (_problem), the fitness reductions' compile
+# variants, the Pallas kernels against XLA. The list may only shrink.
 BENCHMARKS_ON_INTERNALS = {
     "_problem.py",
-    "_timing.py",
     "bench_fitness_compile.py",
     "bench_ng_kernel.py",
-    "bench_real_gait.py",
-    "bench_scaling.py",
     "bench_simulate.py",
 }
 
