@@ -59,7 +59,7 @@ from onn_jax.sim import (
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", choices=sorted(suite.MOVE_SPEED), default="walk")
+    parser.add_argument("--task", choices=("stand", "walk", "run"), default="walk")
     parser.add_argument("--imitation-iterations", type=int, default=300)
     parser.add_argument(
         "--gait-scale", type=float, default=1.0,

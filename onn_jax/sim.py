@@ -1,12 +1,20 @@
 """Robots in MuJoCo: any MJCF through a mapping, the built-in biped, closed-loop
 rollouts on MJX or MuJoCo's C engine (one ``rollout``, engines behind one ``reset`` /
-``step`` contract), learning to walk, rendering.
+``step`` contract), learning to walk and learning from a task's return, rendering.
 
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
 
+from onn_jax._src.sim.control import (
+    ControlResult,
+    control_box,
+    robot_spec,
+    train_control,
+)
 from onn_jax._src.sim.controller import (
     load_controller,
+    load_spec,
+    load_stored_mapping,
     save_controller,
     walker_params,
     walking_gait,
@@ -59,6 +67,7 @@ from onn_jax._src.sim.rollout import (
     rollout,
 )
 from onn_jax._src.training.config import (
+    ControlConfig,
     WalkTrainConfig,
 )
 
@@ -67,6 +76,8 @@ __all__ = [
     "Action",
     "BipedConfig",
     "CEngine",
+    "ControlConfig",
+    "ControlResult",
     "FeedbackGains",
     "MJXEngine",
     "MappingError",
@@ -84,18 +95,23 @@ __all__ = [
     "biped_mapping",
     "biped_model",
     "biped_xml",
+    "control_box",
     "load_controller",
     "load_mapping",
     "load_model",
+    "load_spec",
+    "load_stored_mapping",
     "make_biped",
     "make_robot",
     "render_frames",
     "robot_map",
+    "robot_spec",
     "rollout",
     "save_controller",
     "save_gif",
     "save_png",
     "save_strip",
+    "train_control",
     "train_walking",
     "walker_params",
     "walking_gait",

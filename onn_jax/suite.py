@@ -1,5 +1,6 @@
-"""The DeepMind control suite's walker: its model, reward and episodes, scored by
-dm_control itself (needs the ``control-suite`` extra).
+"""The DeepMind control suite's locomotion domains (walker, cheetah, hopper): their
+models, their tasks' rewards in JAX, their episodes' starts, and the evaluation of a
+controller by dm_control itself (needs the ``control-suite`` extra).
 
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
@@ -7,28 +8,42 @@ Public API: the names in ``__all__``. The code lives in
 from onn_jax._src.sim.suite import (
     CONTROL_DT,
     EPISODE_STEPS,
-    MOVE_SPEED,
     PHYSICS_STEPS,
-    STAND_HEIGHT,
     SuiteReturns,
-    WalkerTask,
     evaluate,
-    tolerance,
+    suite_mapping,
+    suite_model,
+    suite_starts,
+    suite_task,
     upright_state,
     walker_mapping,
     walker_model,
     walker_spec,
 )
+from onn_jax._src.sim.tasks import (
+    TASKS,
+    CheetahTask,
+    HopperTask,
+    TaskInputs,
+    WalkerTask,
+    tolerance,
+)
 
 __all__ = [
     "CONTROL_DT",
     "EPISODE_STEPS",
-    "MOVE_SPEED",
     "PHYSICS_STEPS",
-    "STAND_HEIGHT",
+    "TASKS",
+    "CheetahTask",
+    "HopperTask",
     "SuiteReturns",
+    "TaskInputs",
     "WalkerTask",
     "evaluate",
+    "suite_mapping",
+    "suite_model",
+    "suite_starts",
+    "suite_task",
     "tolerance",
     "upright_state",
     "walker_mapping",

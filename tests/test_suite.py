@@ -16,7 +16,8 @@ from dm_control import suite as dm_suite
 from dm_control.utils import rewards
 from mujoco import mjx
 
-from onn_jax._src.sim import suite
+from onn_jax import suite
+from onn_jax._src.sim.suite import TORSO_Z
 
 pytestmark = pytest.mark.xdist_group("suite")
 SPEC = suite.walker_spec()
@@ -64,7 +65,7 @@ def test_a_training_fall_height_stops_the_return_where_the_torso_drops(walker):
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     torso = model.body("torso").id
-    assert data.xpos[torso, 2] == pytest.approx(suite.TORSO_Z)
+    assert data.xpos[torso, 2] == pytest.approx(TORSO_Z)
     robot = make_robot(model, suite.walker_mapping(fall_height=1.1))
     params, _ = walker_params()
     # The biped's controller topples the walker within a second.
@@ -88,41 +89,87 @@ def test_a_training_fall_height_stops_the_return_where_the_torso_drops(walker):
 def test_tolerance_equals_dm_controls():
     x = np.linspace(-3, 4, 701)
     for args in ((1.2, np.inf, 0.6, "gaussian", 0.1), (1.0, np.inf, 0.5, "linear", 0.5),
-                 (0.0, 0.0, 0.0, "gaussian", 0.1)):  # fmt: skip
+                 (0.0, 0.0, 0.0, "gaussian", 0.1), (0.0, 0.0, 1.0, "quadratic", 0.0),
+                 (10.0, np.inf, 10.0, "linear", 0.0)):  # fmt: skip
         lo, hi, margin, sigmoid, at = args
         want = rewards.tolerance(x, (lo, hi), margin, sigmoid, at)
         got = suite.tolerance(jnp.asarray(x), lo, hi, margin, sigmoid, at)
         np.testing.assert_allclose(got, want, atol=1e-6)  # float32 of exp and ratios
 
 
-def test_the_reward_in_jax_and_in_mjx_equals_dm_controls(walker, trajectory):
+def _task_states(name, steps=30, seed=3):
+    """``steps`` control steps of the suite's task ``name`` under seeded random
+    actions: the states after each step as :class:`onn_jax.suite.TaskInputs` (float64,
+    stacked) and the suite's reward of each."""
+    domain, task = name.split("-")
+    env = dm_suite.load(domain, task, task_kwargs={"random": seed})
+    env.reset()
+    rng = np.random.default_rng(0)
+    rows, rewards_ = [], []
+    for _ in range(steps):
+        action = rng.uniform(-1, 1, env.action_spec().shape)
+        step = env.step(action)
+        d = env.physics.data
+        rows.append(suite.TaskInputs(
+            d.qpos.copy(), d.qvel.copy(), d.ctrl.copy(), d.xpos.copy(),
+            d.xmat.reshape(-1, 3, 3).copy(), d.xipos.copy(), d.sensordata.copy(),
+        ))  # fmt: skip
+        rewards_.append(step.reward)
+    # And the standing pose driven forward at speeds across every task's slope (-1 to
+    # 12 m/s): random actions from a fallen start hardly move the robots.
+    q, v = env.physics.model.qpos0.copy(), np.zeros(env.physics.model.nv)
+    for speed in np.linspace(-1.0, 12.0, 14):
+        with env.physics.reset_context():
+            env.physics.data.qpos[:], env.physics.data.qvel[:] = q, v
+            env.physics.named.data.qvel["rootx"] = speed
+        d = env.physics.data
+        rows.append(suite.TaskInputs(
+            d.qpos.copy(), d.qvel.copy(), d.ctrl.copy(), d.xpos.copy(),
+            d.xmat.reshape(-1, 3, 3).copy(), d.xipos.copy(), d.sensordata.copy(),
+        ))  # fmt: skip
+        rewards_.append(env.task.get_reward(env.physics))
+    return jax.tree.map(lambda *x: np.stack(x), *rows), np.asarray(rewards_)
+
+
+@pytest.mark.parametrize("name", suite.TASKS)
+def test_each_built_in_reward_equals_dm_controls_on_its_states(name):
+    """Every built-in task's reward in JAX (float32) against the suite's own on the
+    same 44 states; the rewards are bounded ratios, exponentials and products of
+    values of order 1 to 10, so float32 holds them to 1e-5."""
+    inputs, want = _task_states(name)
+    assert np.ptp(want) > 0.3  # the states tell rewards apart
+    got = jax.vmap(suite.suite_task(name))(jax.tree.map(jnp.asarray, inputs))
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_the_walker_reward_in_mjx_equals_dm_controls(walker, trajectory):
+    """MJX's own kinematics and sensors of dm_control's states (float32 forward)."""
     model, _ = walker
-    _, (_, qpos, qvel, xpos, xmat, sensordata, reward) = trajectory
-    for name in ("walk", "stand", "run"):
-        task = suite.WalkerTask.of(model, name)
-        env = dm_suite.load("walker", name)
-        env.reset()
-        want = []
-        for q, v in zip(qpos, qvel, strict=True):
-            with env.physics.reset_context():
-                env.physics.data.qpos[:], env.physics.data.qvel[:] = q, v
-            want.append(env.task.get_reward(env.physics))
-        if name == "walk":
-            np.testing.assert_allclose(want, reward, atol=1e-12)  # the same physics
-        got = jax.vmap(task)(xpos, xmat, sensordata)
-        np.testing.assert_allclose(got, want, atol=1e-6)  # float32 of the reward
-    # MJX's own kinematics and sensors of the same states (float32 forward).
+    _, (_, qpos, qvel, _, _, _, reward) = trajectory
     task = suite.WalkerTask.of(model, "walk")
     m = mjx.put_model(model)
 
     def reward_of(q, v):
         d = mjx.forward(m, mjx.make_data(m).replace(qpos=q, qvel=v))
-        return task(d.xpos, d.xmat, d.sensordata)
+        x = suite.TaskInputs(d.qpos, d.qvel, d.ctrl, d.xpos, d.xmat, d.xipos,
+                             d.sensordata)  # fmt: skip
+        return task(x)
 
     got = jax.jit(jax.vmap(reward_of))(jnp.asarray(qpos), jnp.asarray(qvel))
     # float32 kinematics of a 1.3 m tall walker: 1e-6 m in the height, and the reward's
     # slopes are at most a few per metre and per metre a second.
     np.testing.assert_allclose(got, reward, atol=1e-5)
+
+
+def test_suite_starts_are_the_suites_own_episode_starts():
+    """``suite_starts`` gives what ``env.reset()`` leaves for each seed: equal to a
+    fresh environment's, different from seed to seed."""
+    starts = suite.suite_starts("hopper-hop", [5, 6])
+    env = dm_suite.load("hopper", "hop", task_kwargs={"random": 6})
+    env.reset()
+    np.testing.assert_array_equal(starts.qpos[1], env.physics.data.qpos)
+    np.testing.assert_array_equal(starts.qvel[1], env.physics.data.qvel)
+    assert not np.allclose(starts.qpos[0], starts.qpos[1])
 
 
 @pytest.mark.parametrize("solver", [None, (10, 20)], ids=["model", "capped"])
@@ -184,3 +231,85 @@ def test_bad_evaluation_input_is_named():
         suite.evaluate(oj.NetworkSpec.biped(), params, gains)
     with pytest.raises(ValueError, match="task"):
         suite.WalkerTask.of(suite.walker_model(), "hop")
+    with pytest.raises(ValueError, match="one of walker-stand"):
+        suite.suite_task("walker-crawl")
+
+
+def test_a_robots_network_follows_its_mapping_and_eulers_bound():
+    from onn_jax.sim import make_robot, robot_spec
+
+    model = suite.suite_model("hopper")
+    robot = make_robot(model, suite.suite_mapping("hopper"))
+    spec = robot_spec(robot, neurons_per_joint=2, max_frequency=3.0)
+    assert spec.num_joints == model.nu == 4
+    assert spec.dt == pytest.approx(0.02)  # the hopper's control step
+    assert spec.T2 * spec.v1_max**2 * spec.dt < 1  # Eq. 2's Euler step is stable
+    assert spec.inter_edges == ((0, 1), (0, 2), (0, 3))
+    with pytest.raises(ValueError, match="Nyquist"):
+        robot_spec(robot, max_frequency=30.0)
+
+
+def test_control_training_scores_what_rollout_reproduces(tmp_path):
+    """The returned training return is the mean task return of the best controller
+    over the training starts, as a rollout from the same starts on the same engine
+    gives it; the best never worsens; the controller file keeps the network."""
+    from onn_jax.sim import (
+        ControlConfig,
+        load_controller,
+        load_spec,
+        make_robot,
+        robot_spec,
+        save_controller,
+        train_control,
+    )
+
+    name = "hopper-hop"
+    model = suite.suite_model("hopper")
+    robot = make_robot(model, suite.suite_mapping("hopper"))
+    spec = robot_spec(robot)
+    starts = suite.suite_starts(name, [11, 12])
+    config = ControlConfig(num_particles=3, iterations=2, starts=2, horizon=15)
+    res = train_control(
+        jax.random.key(0), robot, spec, suite.suite_task(name, model), starts, config
+    )
+    assert res.iterations == 2 and np.all(np.diff(res.history) <= 0)
+    best = jax.tree.map(
+        lambda x: jnp.repeat(x[None], 2, axis=0), (res.params, res.gains)
+    )
+    m = rollout(
+        robot, spec, best[0], 15, best[1], engine="cpu",
+        task=suite.suite_task(name, model), start=starts,
+    )  # fmt: skip
+    assert res.train_return == pytest.approx(float(np.mean(m.task_return)), abs=1e-5)
+    path = str(tmp_path / "c.npz")
+    save_controller(path, res.params, res.gains, spec=spec)
+    assert load_spec(path) == spec
+    params, _ = load_controller(path)
+    np.testing.assert_array_equal(params.w, res.params.w)
+
+
+def test_cli_control_then_evaluate_score_the_same_held_out_episodes(tmp_path, capsys):
+    """``onn-jax control`` (tiny) writes a controller with its network and its
+    held-out score; ``onn-jax evaluate`` rebuilds the network from the file and
+    scores the same seeded dm_control episodes to the same return."""
+    import json
+
+    from onn_jax import cli
+
+    out = str(tmp_path / "ctl")
+    argv = ["control", "--suite", "hopper-stand", "--particles", "2", "--iterations",
+            "1", "--starts", "1", "--horizon", "10", "--episodes", "2", "--out", out,
+            "--quiet"]  # fmt: skip
+    assert cli.main(argv) == 0
+    with open(f"{out}/controller.json") as f:
+        info = json.load(f)
+    assert info["suite"] == "hopper-stand" and info["iterations"] == 1
+    assert info["spec"]["num_joints"] == 4 and info["evaluation"]["episodes"] == 2
+    ev = str(tmp_path / "ev")
+    argv = ["evaluate", "--suite", "hopper-stand", "--params", f"{out}/controller.npz",
+            "--episodes", "2", "--out", ev, "--quiet"]  # fmt: skip
+    assert cli.main(argv) == 0
+    with open(f"{ev}/evaluation.json") as f:
+        again = json.load(f)
+    assert again["mean"] == pytest.approx(info["evaluation"]["mean"], rel=1e-12)
+    assert "mean return" in capsys.readouterr().out

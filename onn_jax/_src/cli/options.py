@@ -386,6 +386,73 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_arguments(ro)
     ro.set_defaults(func=robots.rollout)
 
+    from onn_jax._src.training.config import SUITE_TASKS as TASKS
+
+    co = command(
+        "control",
+        help="learn a controller from a control-suite task's own return",
+        description="Search the whole network (frequencies, phases, amplitudes, "
+        "biases, coupling) and its feedback by PSO or NG-PSO on the return of a "
+        "DeepMind control suite task, over starts drawn from the suite's own "
+        "episodes, within a time budget; then score it in dm_control on held-out "
+        "episodes. Writes controller.npz and controller.json (needs the "
+        "control-suite extra).",
+    )
+    co.add_argument(
+        "--suite", required=True, choices=TASKS, help="the suite's DOMAIN-TASK"
+    )
+    co.add_argument(
+        "--out", default="demo/control", metavar="DIR", help="output directory"
+    )
+    from onn_jax._src.training.config import ControlConfig
+
+    add_config_options(co, None, cls=ControlConfig, prefix="control_")
+    co.add_argument("--neurons", type=POSITIVE_INT, default=2, help="O-neurons a joint")
+    co.add_argument(
+        "--sensors",
+        choices=("torso", "state"),
+        default="state",
+        help="the feedback: the torso's pitch, pitch rate and speed, or every joint's "
+        "coordinate and velocity",
+    )
+    co.add_argument(
+        "--max-frequency",
+        type=POSITIVE,
+        default=3.0,
+        help="highest neuron frequency (Hz); sets v1_max and T2 (Euler's bound)",
+    )
+    co.add_argument(
+        "--episodes",
+        type=POSITIVE_INT,
+        default=20,
+        help="held-out dm_control episodes of the final score",
+    )
+    co.add_argument("--seed", type=SEED, default=0, help="PRNG seed of the run")
+    co.add_argument("--quiet", action="store_true", help="no progress output")
+    co.set_defaults(func=robots.control)
+
+    ev = command(
+        "evaluate",
+        help="score a controller in a control-suite task's own episodes",
+        description="Run a controller in dm_control (its physics, reward and "
+        "episodes) and write evaluation.json with the mean, std and min return.",
+    )
+    ev.add_argument("--suite", required=True, choices=TASKS, help="DOMAIN-TASK")
+    ev.add_argument("--params", required=True, metavar="FILE", help="controller .npz")
+    ev.add_argument(
+        "--protocol",
+        choices=("suite", "upright"),
+        default="suite",
+        help="the suite's own starts, or the standing pose with small noise",
+    )
+    ev.add_argument("--episodes", type=POSITIVE_INT, default=20, help="episodes")
+    ev.add_argument("--seed", type=SEED, default=0, help="episode e is seeded seed + e")
+    ev.add_argument(
+        "--out", default="demo/evaluate", metavar="DIR", help="output directory"
+    )
+    ev.add_argument("--quiet", action="store_true", help="no progress output")
+    ev.set_defaults(func=robots.evaluate)
+
     sw = command(
         "sweep",
         help="many NG-PSO runs (seeds x c1, c2, c3, inertia) in one compiled call",

@@ -229,3 +229,149 @@ def rollout(args: argparse.Namespace) -> int:
                 print(f"wrote {path}")
         print(f"wrote {os.path.join(out, 'rollout.json')}")
     return 0
+
+
+# -- control and evaluate -------------------------------------------------------------
+
+# Training starts are drawn from the suite's episodes seeded here and on; evaluation's
+# episodes are seeded from --seed (default 0), so the two never meet.
+TRAIN_SEEDS = 1_000_000
+
+
+def suite_robot(name: str, sensors: str):
+    """The robot, its mapping, the reward and the domain facts of the suite's task
+    ``name``, the robot reading ``sensors`` (:func:`onn_jax.suite.suite_mapping`)."""
+    from onn_jax._src.sim.robot import make_robot
+    from onn_jax._src.sim.suite import suite_mapping, suite_model, suite_task
+    from onn_jax._src.sim.tasks import DOMAINS, split_name
+
+    domain, _ = split_name(name)
+    model = suite_model(domain)
+    mapping = suite_mapping(domain, sensors=sensors)
+    robot = make_robot(model, mapping)
+    return robot, mapping, suite_task(name, model), DOMAINS[domain]
+
+
+def control(args: argparse.Namespace) -> int:
+    """``onn-jax control``: a controller learnt from a suite task's own return."""
+    import jax
+    import numpy as np
+
+    from onn_jax._src.cli.commands import config_from
+    from onn_jax._src.sim.control import robot_spec, train_control
+    from onn_jax._src.sim.controller import save_controller
+    from onn_jax._src.sim.suite import evaluate, suite_starts
+    from onn_jax._src.training.config import ControlConfig
+
+    robot, mapping, task, facts = suite_robot(args.suite, args.sensors)
+    config = config_from(ControlConfig, args, "control_")
+    horizon = config.horizon or facts.episode_steps
+    config = dataclasses.replace(config, horizon=horizon)
+    spec = robot_spec(robot, args.neurons, args.max_frequency)
+    with write.output_directory(args.out) as out:
+        seeds = TRAIN_SEEDS + args.seed * config.starts + np.arange(config.starts)
+        with console.step(
+            f"drawing {config.starts} training starts from {args.suite}'s episodes",
+            args.quiet,
+        ):
+            starts = suite_starts(args.suite, seeds)
+        if not args.quiet:
+            print(
+                f"control {config.method} on {args.suite}: {config.num_particles} "
+                f"particles x {config.starts} starts, {horizon} control steps each, "
+                f"{spec.num_joints} joints x {spec.neurons_per_joint} neurons, for at "
+                f"most {config.minutes:g} min (the first iteration compiles)",
+                file=sys.stderr,
+            )
+
+        said = {"best": None, "at": 0.0}
+
+        def progress(iteration, best, elapsed):
+            """A line when the best improves, or every 30 s."""
+            if args.quiet:
+                return
+            if best != said["best"] or elapsed - said["at"] >= 30:
+                print(
+                    f"control {iteration}: best mean return {-best:.1f} over the "
+                    f"training starts ({elapsed / 60:.1f} of {config.minutes:g} min)",
+                    file=sys.stderr,
+                )
+                said.update(best=best, at=elapsed)
+
+        res = train_control(
+            jax.random.key(args.seed), robot, spec, task, starts, config,
+            callback=progress,
+        )  # fmt: skip
+        with console.step(
+            f"evaluating in dm_control, {args.episodes} held-out episodes", args.quiet
+        ):
+            held_out = evaluate(
+                spec, res.params, res.gains, task=args.suite, episodes=args.episodes,
+                seed=args.seed, mapping=mapping,
+            ).summary()  # fmt: skip
+        path = os.path.join(out, "controller.npz")
+        info = {
+            "suite": args.suite,
+            "method": config.method,
+            "train_return": res.train_return,
+            "iterations": res.iterations,
+            "wall_time_s": res.wall_time,
+            "history": res.history.tolist(),
+            "config": dataclasses.asdict(config),
+            "spec": dataclasses.asdict(spec),
+            "mapping": mapping,
+            "training_seeds": [int(s) for s in seeds],
+            "evaluation": held_out,
+        }
+        save_controller(path, res.params, res.gains, spec=spec, mapping=mapping)
+        write.write_json(os.path.join(out, "controller.json"), info)
+        print(
+            f"{args.suite}: mean return {held_out['mean']:.1f} (std "
+            f"{held_out['std']:.1f}, min {held_out['min']:.1f}) over "
+            f"{args.episodes} held-out dm_control episodes; {res.train_return:.1f} on "
+            f"the training starts after {res.iterations} iterations"
+        )
+        print(f"wrote {path} and controller.json")
+    return 0
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    """``onn-jax evaluate``: a controller's return in dm_control's own episodes."""
+    from onn_jax._src.sim.controller import (
+        load_controller,
+        load_spec,
+        load_stored_mapping,
+    )
+    from onn_jax._src.sim.suite import evaluate, full_name, walker_spec
+    from onn_jax._src.sim.tasks import split_name
+
+    name = full_name(args.suite)
+    domain, _ = split_name(name)
+    if not os.path.exists(args.params):
+        raise ValueError(f"--params: no such file {args.params}")
+    params, gains = load_controller(args.params)
+    spec = load_spec(args.params)
+    if spec is None:
+        if domain != "walker":
+            raise ValueError(
+                f"--params {args.params} holds no network spec: give a controller "
+                "written by onn-jax control"
+            )
+        spec = walker_spec(params.w.shape[-1])
+    with console.step(
+        f"{args.episodes} {args.protocol} episodes of {name} in dm_control", args.quiet
+    ):
+        summary = evaluate(
+            spec, params, gains, task=name, protocol=args.protocol,
+            episodes=args.episodes, seed=args.seed,
+            mapping=load_stored_mapping(args.params),
+        ).summary()  # fmt: skip
+    with write.output_directory(args.out) as out:
+        path = os.path.join(out, "evaluation.json")
+        write.write_json(path, {**summary, "params": args.params, "seed": args.seed})
+    print(
+        f"{name} ({args.protocol} starts): mean return {summary['mean']:.1f}, std "
+        f"{summary['std']:.1f}, min {summary['min']:.1f} over {args.episodes} episodes"
+    )
+    print(f"wrote {path}")
+    return 0

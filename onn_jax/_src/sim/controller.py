@@ -1,4 +1,5 @@
-"""The biped's walking controller: ONN parameters and feedback gains, as trained.
+"""Controllers on disk (ONN parameters, feedback gains and, for a robot's own network,
+its spec), and the biped's committed walking controller.
 
 ``data/walker.npz`` holds the result of ``onn-jax train --fitness mjx`` (command and
 measures in ``data/walker.json``): imitation of :func:`walking_gait` by NG-PSO, then
@@ -7,6 +8,7 @@ PSO on the walking score in simulation.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import zipfile
@@ -15,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from onn_jax._src.gaits.walk import nao_walk
-from onn_jax._src.network import ONNParams
+from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.sim.inputs import FeedbackGains
 
 _DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -30,9 +32,23 @@ def walking_gait(num_cycles: int = 4, **plan):
     return nao_walk(num_cycles=num_cycles, **plan)
 
 
-def save_controller(path: str, params: ONNParams, gains: FeedbackGains, info=None):
-    """Write ``params`` and ``gains`` to ``path`` (.npz) and ``info`` beside it."""
+def save_controller(
+    path: str,
+    params: ONNParams,
+    gains: FeedbackGains,
+    info=None,
+    spec=None,
+    mapping: dict | None = None,
+):
+    """Write ``params`` and ``gains`` to ``path`` (.npz) and ``info`` beside it (.json);
+    with ``spec`` (a :class:`onn_jax.NetworkSpec`) and ``mapping`` (the robot's) the
+    network and the mapping too, as JSON text, so that :func:`load_spec` and
+    :func:`load_stored_mapping` rebuild them."""
     arrays = {k: np.asarray(v) for k, v in params._asdict().items()}
+    if spec is not None:
+        arrays["spec"] = np.asarray(json.dumps(dataclasses.asdict(spec)))
+    if mapping is not None:
+        arrays["mapping"] = np.asarray(json.dumps(mapping))
     arrays.update(
         {
             f"gain_{k}": np.asarray(v)
@@ -91,6 +107,38 @@ def _controller_fields(path, data):
         setpoint = z["gain_setpoint"] if "gain_setpoint" in z else None
         setpoint = jnp.zeros(gains.pa.shape[:-1]) if setpoint is None else setpoint
     return params, gains._replace(setpoint=jnp.asarray(setpoint, jnp.float32))
+
+
+def _stored(path: str, key: str):
+    """The JSON value stored under ``key`` in the controller ``path``, or None."""
+    with open(path, "rb") as handle:
+        try:
+            with np.load(handle, allow_pickle=False) as z:
+                return json.loads(str(z[key])) if key in z else None
+        except (ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise ValueError(f"{path} is not a readable .npz archive ({err})") from None
+
+
+def load_stored_mapping(path: str) -> dict | None:
+    """The robot mapping stored in the controller ``path`` (:func:`save_controller`),
+    or None where it holds none."""
+    return _stored(path, "mapping")
+
+
+def load_spec(path: str) -> NetworkSpec | None:
+    """The network stored in the controller ``path`` by :func:`save_controller`, or
+    None where it holds none (a biped-preset controller)."""
+    fields = _stored(path, "spec")
+    if fields is None:
+        return None
+    for name in ("intra_edges", "inter_edges"):
+        if fields.get(name) is not None:
+            fields[name] = tuple(tuple(e) for e in fields[name])
+    fields["joint_names"] = tuple(fields.get("joint_names", ()))
+    try:
+        return NetworkSpec(**fields)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: not a valid NetworkSpec ({err})") from None
 
 
 def walker_params() -> tuple[ONNParams, FeedbackGains]:

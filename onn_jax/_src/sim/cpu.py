@@ -20,6 +20,7 @@ from mujoco import rollout as mj_rollout
 from onn_jax._src.sim.engine import Action, Observation, State, make_state
 from onn_jax._src.sim.inputs import Start
 from onn_jax._src.sim.robot import Robot, holding
+from onn_jax._src.sim.tasks import TaskInputs
 
 _STATE = mujoco.mjtState
 _FULL = int(_STATE.mjSTATE_FULLPHYSICS)
@@ -87,14 +88,20 @@ class CEngine:
         if self.task is None:
             return make_state(rmap, data, self._observe(data, sens))
         batch, d0 = data.shape[0], self._d0
-        xpos, xmat = np.empty((batch, m.nbody, 3)), np.empty((batch, m.nbody, 9))
+        xpos, xipos = np.empty((2, batch, m.nbody, 3))
+        xmat = np.empty((batch, m.nbody, 9))
         sens = sens.copy()
         for b in range(batch):
             mujoco.mj_setState(m, d0, data[b], _FULL)
             mujoco.mj_forward(m, d0)
-            xpos[b], xmat[b], sens[b] = d0.xpos, d0.xmat, d0.sensordata
-        reward = self._rewards(xpos, xmat.reshape(batch, -1, 3, 3), sens)
-        return make_state(rmap, data, self._observe(data, sens), reward)
+            xpos[b], xmat[b], xipos[b] = d0.xpos, d0.xmat, d0.xipos
+            sens[b] = d0.sensordata
+        obs = self._observe(data, sens)
+        inputs = TaskInputs(
+            obs.qpos, obs.qvel, control[:, 0, : m.nu], xpos,
+            xmat.reshape(batch, -1, 3, 3), xipos, sens,
+        )  # fmt: skip
+        return make_state(rmap, data, obs, self._rewards(inputs))
 
     def _observe(self, data, sensordata) -> Observation:
         m = self.model

@@ -16,10 +16,10 @@ is not finite) and ``metrics`` (``"forward"``: the mapping's forward coordinate)
 - ``SuiteEngine`` (:mod:`sim.suite`): ``dm_control`` itself, one episode.
 
 The controller's loop (:func:`sim.rollout.closed_loop`) is written once against this
-contract. A task's reward is ``task(xpos (nbody, 3), xmat (nbody, 3, 3), sensordata
-(ns,)) -> scalar`` of the state after each control step, with kinematics and sensors
-brought up to date (``mj_forward``: a step's own sensors describe the state before
-its last physics step).
+contract. A task's reward is ``task(TaskInputs) -> scalar`` (:mod:`sim.tasks`) of the
+state after each control step, with kinematics and sensors brought up to date
+(``mj_forward``: a step's own sensors describe the state before its last physics
+step).
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from mujoco import mjx
 
 from onn_jax._src.sim.inputs import Start
 from onn_jax._src.sim.robot import RobotMap, holding
+from onn_jax._src.sim.tasks import TaskInputs
 
 
 class Observation(NamedTuple):
@@ -175,6 +176,10 @@ class MJXEngine:
         reward = None
         if self.task is not None and not first:
             d = jax.vmap(lambda x: mjx.forward(self.mjx_model, x))(d)
-            reward = jax.vmap(self.task)(d.xpos, d.xmat, d.sensordata)
+            reward = jax.vmap(self.task)(
+                TaskInputs(
+                    d.qpos, d.qvel, d.ctrl, d.xpos, d.xmat, d.xipos, d.sensordata
+                )
+            )
         obs = Observation(d.qpos, d.qvel, d.sensordata)
         return make_state(self.rmap, d, obs, reward)

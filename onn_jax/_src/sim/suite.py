@@ -1,34 +1,25 @@
-"""The DeepMind control suite's planar walker as a robot, its reward in JAX, and the
-evaluation of a controller in ``dm_control`` itself.
+"""The DeepMind control suite's locomotion domains as robots (the walker, the cheetah,
+the hopper), their tasks' rewards in JAX (:mod:`sim.tasks`), their own episodes'
+starts, and the evaluation of a controller in ``dm_control`` itself.
 
-The walker's model comes from the installed ``dm-control`` package (the
-``control-suite`` extra) at run time. Its six motors (hip, knee and ankle of each
-leg, gears 100, 50 and 20, controls in ``[-1, 1]``) take the network's six outputs
-through a PD law; its joints turn about ``-y`` where the biped's turn about ``+y``,
-so each output enters with ``scale = -1`` and the network's joint order and signs are
-the biped's (:data:`onn_jax.network.BIPED_JOINTS`).
+The models come from the installed ``dm-control`` package (the ``control-suite``
+extra) at run time. A domain's default mapping drives each of its motors through a PD
+law and reads the torso's pitch, its pitch rate and the forward velocity of its
+subtree. The walker's six motors (hip, knee and ankle of each leg, gears 100, 50 and
+20, controls in ``[-1, 1]``) take the network's outputs in the biped's joint order;
+its joints turn about ``-y`` where the biped's turn about ``+y``, so each output
+enters with ``scale = -1`` and the signs are the biped's
+(:data:`onn_jax.network.BIPED_JOINTS`). The other domains' outputs are their
+actuators in the model's order.
 
-The reward of ``walker`` ``stand``, ``walk`` and ``run`` (move speed ``v* = 0, 1,
-8`` m/s), as ``dm_control.suite.walker`` defines it:
-
-    standing = tolerance(torso z, [1.2, inf), margin 0.6)               (Gaussian)
-    upright  = (1 + torso xmat_zz) / 2
-    stand    = (3 standing + upright) / 4
-    move     = tolerance(v_x, [v*, inf), margin v*/2, 0.5 at the margin, linear)
-    reward   = stand                     (v* = 0)
-             = stand (5 move + 1) / 6    (otherwise)
-
-with ``v_x`` the torso subtree's linear velocity (its sensor) and ``tolerance(x, [lo,
-hi], m) = 1`` inside the bounds, else the sigmoid of the distance to the nearer bound
-over ``m``: ``exp(-d^2 ln(1 / 0.1))`` (Gaussian, 0.1 at ``d = 1``) or ``max(1 - d
-(1 - 0.5), 0)`` (linear). An episode is 1000 control steps of 25 ms, ten 2.5 ms
-physics steps each; its return is the sum of the rewards (at most 1000).
+An episode is 1000 control steps (the walker's of 25 ms, ten 2.5 ms physics steps
+each; the cheetah's of 10 ms; the hopper's of 20 ms); its return is the sum of the
+rewards (at most 1000).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
+import importlib
 from typing import NamedTuple
 
 import jax
@@ -41,13 +32,12 @@ from onn_jax._src.sim.engine import Action, Observation, State, make_state
 from onn_jax._src.sim.inputs import Push, Start
 from onn_jax._src.sim.robot import robot_map
 from onn_jax._src.sim.rollout import RolloutConfig, closed_loop
+from onn_jax._src.sim.tasks import DOMAINS, split_name
 
-STAND_HEIGHT = 1.2
-MOVE_SPEED = {"stand": 0.0, "walk": 1.0, "run": 8.0}
-CONTROL_DT = 0.025
-EPISODE_STEPS = 1000
-PHYSICS_STEPS = 10  # a control step's
-TORSO_Z = 1.3  # the torso's height where rootz = 0, the model's standing pose
+CONTROL_DT = DOMAINS["walker"].control_dt  # the walker's
+EPISODE_STEPS = DOMAINS["walker"].episode_steps
+PHYSICS_STEPS = 10  # a walker's control step
+TORSO_Z = 1.3  # the walker's torso height where rootz = 0, the model's standing pose
 
 
 def _suite():
@@ -55,19 +45,34 @@ def _suite():
         from dm_control import suite
     except ImportError as err:
         raise ImportError(
-            "the control suite's walker needs dm-control: pip install "
+            "the control suite's robots need dm-control: pip install "
             f"'onn_jax[control-suite]' ({err})"
         ) from None
     return suite
 
 
+def suite_model(domain: str = "walker") -> mujoco.MjModel:
+    """A suite domain's ``MjModel`` (``walker``, ``cheetah`` or ``hopper``), from the
+    installed ``dm_control`` package."""
+    if domain not in DOMAINS:
+        raise ValueError(f"domain must be one of {sorted(DOMAINS)}, got {domain!r}")
+    _suite()
+    module = importlib.import_module(f"dm_control.suite.{domain}")
+    xml, assets = module.get_model_and_assets()
+    return mujoco.MjModel.from_xml_string(xml, assets)
+
+
 def walker_model() -> mujoco.MjModel:
     """The walker's ``MjModel``, from the installed ``dm_control`` package."""
-    _suite()
-    from dm_control.suite import walker
+    return suite_model("walker")
 
-    xml, assets = walker.get_model_and_assets()
-    return mujoco.MjModel.from_xml_string(xml, assets)
+
+def suite_task(name: str, model: mujoco.MjModel | None = None):
+    """The reward of the suite's task ``name`` (``"DOMAIN-TASK"``, one of
+    :data:`onn_jax.suite.TASKS`) for its domain's ``model``."""
+    domain, task = split_name(name)
+    model = suite_model(domain) if model is None else model
+    return DOMAINS[domain].task.of(model, task)
 
 
 def walker_spec(neurons_per_joint: int = 3) -> NetworkSpec:
@@ -126,61 +131,76 @@ def walker_mapping(
     }
 
 
-def tolerance(x, lo: float, hi: float, margin: float, sigmoid: str, at_margin: float):
-    """``dm_control.utils.rewards.tolerance`` for the Gaussian and linear sigmoids
-    (module docstring); any array module's arrays."""
-    inside = (x >= lo) & (x <= hi)
-    if margin == 0:
-        return jnp.where(inside, 1.0, 0.0)
-    d = jnp.where(x < lo, lo - x, x - hi) / margin
-    if sigmoid == "gaussian":
-        value = jnp.exp(-0.5 * (d * math.sqrt(-2 * math.log(at_margin))) ** 2)
-    elif sigmoid == "linear":
-        scaled = d * (1 - at_margin)
-        value = jnp.where(jnp.abs(scaled) < 1, 1 - scaled, 0.0)
+SENSORS = ("torso", "state")
+
+
+def suite_mapping(
+    domain: str,
+    kp: float | None = None,
+    kd: float | None = None,
+    sensors: str = "torso",
+) -> dict:
+    """A suite domain's default mapping (module docstring): the walker's
+    (:func:`walker_mapping`), or every motor of the model in its order, with the
+    domain's PD gains unless ``kp``, ``kd`` are given (control units per rad and per
+    rad/s); substeps from the domain's control step.
+
+    ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3), or
+    ``"state"``, every joint's coordinate but the forward one and every joint's
+    velocity times 0.1 (velocities run about ten times the angles), the state a
+    controller needs to right itself."""
+    if sensors not in SENSORS:
+        raise ValueError(f"sensors must be 'torso' or 'state', got {sensors!r}")
+    facts = DOMAINS[domain]
+    kp = facts.kp if kp is None else kp
+    kd = facts.kd if kd is None else kd
+    model = suite_model(domain)
+    if domain == "walker":
+        mapping = walker_mapping(kp, kd)
     else:
-        raise ValueError(f"sigmoid must be 'gaussian' or 'linear', got {sigmoid!r}")
-    return jnp.where(inside, 1.0, value)
+        outputs = []
+        for a in range(model.nu):
+            joint = model.joint(int(model.actuator_trnid[a, 0])).name
+            outputs.append({"joint": joint, "mode": "torque", "kp": kp, "kd": kd})
+        mapping = {
+            "outputs": outputs,
+            "sensors": [
+                {"joint": "rooty"},
+                {"joint": "rooty", "velocity": True},
+                {"sensor": "torso_subtreelinvel", "component": 0},
+            ],
+            "fall": [],
+            "forward": {"joint": "rootx"},
+            "push": {"body": "torso"},
+            "substeps": round(facts.control_dt / model.opt.timestep),
+        }
+    if sensors == "state":
+        names = [model.joint(j).name for j in range(model.njnt)]
+        mapping["sensors"] = [{"joint": n} for n in names if n != "rootx"] + [
+            {"joint": n, "velocity": True, "scale": 0.1} for n in names
+        ]
+    return mapping
 
 
-@dataclasses.dataclass(frozen=True)
-class WalkerTask:
-    """The reward of the walker's ``stand``, ``walk`` or ``run`` (module docstring),
-    a hashable function of ``(xpos (nbody, 3), xmat (nbody, 3, 3), sensordata)``."""
-
-    torso: int
-    velocity_index: int
-    move_speed: float
-
-    @staticmethod
-    def of(model: mujoco.MjModel, task: str = "walk") -> WalkerTask:
-        if task not in MOVE_SPEED:
-            raise ValueError(f"task must be one of {sorted(MOVE_SPEED)}, got {task!r}")
-        torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
-        sensor = mujoco.mj_name2id(
-            model, mujoco.mjtObj.mjOBJ_SENSOR, "torso_subtreelinvel"
-        )
-        return WalkerTask(int(torso), int(model.sensor_adr[sensor]), MOVE_SPEED[task])
-
-    def __call__(self, xpos, xmat, sensordata):
-        standing = tolerance(
-            xpos[self.torso, 2], STAND_HEIGHT, math.inf, STAND_HEIGHT / 2,
-            "gaussian", 0.1,
-        )  # fmt: skip
-        upright = (1 + xmat[self.torso, 2, 2]) / 2
-        stand = (3 * standing + upright) / 4
-        if self.move_speed == 0:
-            return stand
-        speed = sensordata[self.velocity_index]
-        move = tolerance(
-            speed, self.move_speed, math.inf, self.move_speed / 2, "linear", 0.5
-        )
-        return stand * (5 * move + 1) / 6
+def suite_starts(name: str, seeds) -> Start:
+    """The initial states ``(len(seeds), n)`` of the suite's own episodes of task
+    ``name``, episode ``i`` seeded ``seeds[i]`` (``task_kwargs={"random": seed}``),
+    as ``dm_control``'s ``reset`` leaves them (random joint angles; the cheetah's
+    after its 200 settling steps)."""
+    suite = _suite()
+    domain, task = split_name(name)
+    qpos, qvel = [], []
+    for seed in seeds:
+        env = suite.load(domain, task, task_kwargs={"random": int(seed)})
+        env.reset()
+        qpos.append(np.array(env.physics.data.qpos))
+        qvel.append(np.array(env.physics.data.qvel))
+    return Start(np.stack(qpos), np.stack(qvel))
 
 
 def upright_state(model: mujoco.MjModel, rng: np.random.Generator, noise: float):
-    """``(qpos, qvel)``: the walker standing (its ``qpos0``) with uniform noise of
-    ``+-noise`` on every joint angle and velocity."""
+    """``(qpos, qvel)``: the model's standing pose (its ``qpos0``) with uniform noise
+    of ``+-noise`` on every joint angle and velocity."""
     qpos = model.qpos0 + rng.uniform(-noise, noise, model.nq)
     qvel = rng.uniform(-noise, noise, model.nv)
     return qpos, qvel
@@ -234,41 +254,56 @@ class SuiteEngine:
         return make_state(self.rmap, None, obs, reward)
 
 
+def full_name(task: str) -> str:
+    """``"DOMAIN-TASK"``; a bare walker task (``"walk"``) is the walker's."""
+    return task if "-" in task else f"walker-{task}"
+
+
 def evaluate(
     spec,
     params,
     gains,
     *,
-    task: str = "walk",
+    task: str = "walker-walk",
     protocol: str = "suite",
     episodes: int = 20,
     seed: int = 0,
     noise: float = 0.01,
-    steps: int = EPISODE_STEPS,
+    steps: int | None = None,
     mapping: dict | None = None,
 ) -> SuiteReturns:
     """Run one controller (``params``, ``gains`` unbatched) in
-    ``dm_control.suite.load("walker", task)``: its physics, its reward.
+    ``dm_control.suite.load(domain, task)``: its physics, its reward, its episodes.
 
-    ``protocol``: ``"suite"``, the suite's own episodes (random joint angles and
-    orientation: the walker starts falling), or ``"upright"``, the standing pose with
-    uniform noise ``+-noise`` on every coordinate and velocity. Episode ``e`` is
-    seeded ``seed + e``. The network (``spec.dt`` = 25 ms, the suite's control step)
-    runs in the loop of :func:`onn_jax.sim.rollout`, with dm_control as its
-    engine; a return is the sum of the suite's rewards, in float32.
+    ``task``: ``"DOMAIN-TASK"`` (:data:`onn_jax.suite.TASKS`; a bare ``"walk"``,
+    ``"stand"`` or ``"run"`` is the walker's). ``protocol``: ``"suite"``, the suite's
+    own episodes (the walker's start with random joint angles and orientation: it
+    starts falling), or ``"upright"``, the model's standing pose with uniform noise
+    ``+-noise`` on every coordinate and velocity. Episode ``e`` is seeded ``seed +
+    e``; ``steps`` control steps (default the suite's episode, 1000). The network
+    (``spec.dt`` = the domain's control step) runs in the loop of
+    :func:`onn_jax.sim.rollout`, with dm_control as its engine (``mapping``: default
+    :func:`suite_mapping`); a return is the sum of the suite's rewards.
     """
     suite = _suite()
+    name = full_name(task)
+    domain, task_name = split_name(name)
+    facts = DOMAINS[domain]
     if protocol not in ("suite", "upright"):
         raise ValueError(f"protocol must be 'suite' or 'upright', got {protocol!r}")
-    if abs(spec.dt - CONTROL_DT) > 1e-9:
-        raise ValueError(f"spec.dt must be the suite's control step {CONTROL_DT} s")
-    model = walker_model()
-    rmap = robot_map(model, walker_mapping() if mapping is None else mapping)
+    if abs(spec.dt - facts.control_dt) > 1e-9:
+        raise ValueError(
+            f"spec.dt = {spec.dt:g} s must be the {domain}'s control step "
+            f"{facts.control_dt:g} s"
+        )
+    steps = facts.episode_steps if steps is None else steps
+    model = suite_model(domain)
+    rmap = robot_map(model, suite_mapping(domain) if mapping is None else mapping)
     one = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32)[None], (params, gains))
     push = Push(*(jnp.zeros(1) for _ in range(3)))
     returns = []
     for e in range(episodes):
-        env = suite.load("walker", task, task_kwargs={"random": seed + e})
+        env = suite.load(domain, task_name, task_kwargs={"random": seed + e})
         env.reset()
         start = None
         if protocol == "upright":
@@ -279,4 +314,4 @@ def evaluate(
             start, record=False, scan=False,
         )  # fmt: skip
         returns.append(float(metrics.task_return[0]))
-    return SuiteReturns(np.asarray(returns), protocol, task)
+    return SuiteReturns(np.asarray(returns), protocol, name)

@@ -382,3 +382,59 @@ class WalkTrainConfig:
     def method(self) -> str:
         """``"NG-PSO"`` with the natural-gradient term (eNAC), else ``"PSO"``."""
         return "NG-PSO" if self.estimator == "enac" else "PSO"
+
+
+# The control suite's tasks that onn_jax builds in (sim.tasks gives their rewards).
+SUITE_TASKS = ("walker-stand", "walker-walk", "walker-run", "cheetah-run",
+               "hopper-stand", "hopper-hop")  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    """Settings of :func:`onn_jax.sim.train_control`: the swarm, its budget, the
+    training starts and horizon, the estimator, the search box's half-widths and the
+    physics engine; the fields with a flag are the options of ``onn-jax control``."""
+
+    num_particles: int = _field(32, "particles of the swarm", flag="--particles", low=1)
+    iterations: int = _field(
+        10**6, "most swarm iterations (the time budget ends a run first)",
+        flag="--iterations", low=0, metavar="N",
+    )  # fmt: skip
+    minutes: float = _field(
+        10.0, "wall-clock budget of the search (min)", flag="--minutes", above=0
+    )
+    starts: int = _field(
+        8, "training starts a particle, from the task's own starts", flag="--starts",
+        low=1, metavar="K",
+    )  # fmt: skip
+    horizon: int | None = _field(
+        None, "control steps of a training rollout (default: the episode's)",
+        flag="--horizon", low=1, metavar="STEPS",
+    )  # fmt: skip
+    estimator: str = _field(
+        "none", "natural-gradient term: eNAC, or none (plain PSO)",
+        flag="--estimator", choices=("enac", "none"),
+    )  # fmt: skip
+    num_episodes: int = _field(8, "eNAC's perturbed rollouts a particle", low=2)
+    sigma: float = _field(0.05, "eNAC's parameter noise (box units)", above=0)
+    amplitude: float = _field(
+        1.0, "largest neuron amplitude (network output units)", flag="--amplitude",
+        above=0,
+    )  # fmt: skip
+    bias: float = _field(1.0, "largest |bias| (network output units)", low=0)
+    gain: float = _field(0.5, "largest |sensor gain| into the neurons", low=0)
+    reflex: float = _field(
+        1.0, "largest |set-point reflex gain|", flag="--reflex", low=0
+    )
+    min_frequency: float = _field(0.3, "lowest neuron frequency (Hz)", above=0)
+    engine: str = _field(
+        "cpu", "physics engine of training: MJX or MuJoCo's C engine",
+        flag="--engine", choices=ENGINES,
+    )  # fmt: skip
+
+    def __post_init__(self):
+        fields.check_all(self)
+
+    @property
+    def method(self) -> str:
+        return "NG-PSO" if self.estimator == "enac" else "PSO"

@@ -1,0 +1,197 @@
+"""Controllers learnt from a robot's own task: the whole network and its feedback
+searched by (NG-)PSO on the task's return, over starts drawn from the task's own
+start distribution, scored on held-out starts.
+
+The network follows the robot (:func:`robot_spec`): one joint an output of the
+mapping, ``dt`` the control step, every joint's leader coupled to joint 0's (one
+rhythm), and the frequency band ``[f_min, f_max]`` the task needs. Euler's step of
+Eq. 2 is stable while ``T2 v1_max^2 dt < 1``; the spec takes ``T2 = min(0.2, 0.5 /
+(v1_max^2 dt))``, half the bound.
+
+A particle is ``theta = [ravel_params(onn), K_a, K_c, K_q]`` (:func:`sim.learn.pack`)
+in the box of :func:`control_box`: amplitudes ``w`` in ``[0, amplitude]``, every
+neuron's ``v1`` in the band, phases ``v2`` and ``d`` in ``[-pi, pi]``, biases in
+``+-bias``, the neurons' sensor gains in ``+-gain`` and the set-point reflex in
+``+-reflex`` (network output units per sensor unit). Fitness, lower is better, is the
+negated mean task return over the ``K`` training starts (one fixed set for the run,
+so that personal bests stay comparable); the reported score is the mean over held-out
+starts, which the search never saw.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from onn_jax._src import pso
+from onn_jax._src.network import NetworkSpec, ONNParams, ravel_params
+from onn_jax._src.pso import Bounds, PSOHyperparams
+from onn_jax._src.sim.inputs import FeedbackGains, Start
+from onn_jax._src.sim.learn import pack, parameter_noise_enac, unpack
+from onn_jax._src.sim.robot import Robot
+from onn_jax._src.sim.rollout import rollout
+from onn_jax._src.training.config import ControlConfig
+
+
+def robot_spec(
+    robot: Robot,
+    neurons_per_joint: int = 2,
+    max_frequency: float = 3.0,
+) -> NetworkSpec:
+    """The network for ``robot`` (module docstring): ``J`` = the mapping's outputs,
+    ``dt`` = its control step (``timestep x substeps``), neurons up to
+    ``max_frequency`` Hz, joint 0's leader leading every other joint's."""
+    if max_frequency <= 0:
+        raise ValueError(f"max_frequency must be positive, got {max_frequency}")
+    dt = float(robot.model.opt.timestep) * robot.map.substeps
+    v1_max = 2 * math.pi * max_frequency
+    if v1_max * dt >= math.pi:
+        raise ValueError(
+            f"max_frequency = {max_frequency:g} Hz is above the control step's "
+            f"Nyquist frequency {0.5 / dt:g} Hz"
+        )
+    joints = robot.map.num_outputs
+    return NetworkSpec(
+        num_joints=joints,
+        neurons_per_joint=neurons_per_joint,
+        inter_edges=tuple((0, j) for j in range(1, joints)),
+        dt=dt,
+        T2=min(0.2, 0.5 / (v1_max**2 * dt)),
+        v1_max=v1_max,
+        joint_names=tuple(robot.map.names),
+    )
+
+
+class ControlResult(NamedTuple):
+    """The best controller, its mean training return, the best fitness after every
+    iteration, the iterations run and the wall time (s)."""
+
+    params: ONNParams
+    gains: FeedbackGains
+    train_return: float
+    history: np.ndarray
+    iterations: int
+    wall_time: float
+
+
+def control_box(spec: NetworkSpec, num_sensors: int, config: ControlConfig) -> Bounds:
+    """The search box of ``theta`` (module docstring), as :class:`Bounds`."""
+    j, n = spec.num_joints, spec.neurons_per_joint
+    lo_v1 = 2 * math.pi * config.min_frequency
+    if not lo_v1 < spec.v1_max:
+        raise ValueError(
+            f"min_frequency = {config.min_frequency:g} Hz is not below the network's "
+            f"v1_max = {spec.v1_max:g} rad/s"
+        )
+    template = ONNParams(
+        w=np.zeros((j, n)), v1=np.zeros((j, n)), v2=np.zeros((j, n)),
+        bias=np.zeros(j), d=np.zeros(spec.num_params - j * (3 * n + 1)),
+    )  # fmt: skip
+
+    def flat(w, v1, v2, bias, d):
+        parts = ONNParams(*(np.full_like(x, v) for x, v in zip(
+            template, (w, v1, v2, bias, d), strict=True)))  # fmt: skip
+        return np.asarray(ravel_params(parts))
+
+    k = num_sensors * j
+    lower = np.concatenate([
+        flat(0.0, lo_v1, -math.pi, -config.bias, -math.pi),
+        np.full(k, -config.gain), np.full(k, -config.gain), np.full(k, -config.reflex),
+    ])  # fmt: skip
+    upper = np.concatenate([
+        flat(config.amplitude, spec.v1_max, math.pi, config.bias, math.pi),
+        np.full(k, config.gain), np.full(k, config.gain), np.full(k, config.reflex),
+    ])  # fmt: skip
+    return Bounds.box(jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32))
+
+
+def train_control(
+    key,
+    robot: Robot,
+    spec: NetworkSpec,
+    task,
+    starts: Start,
+    config: ControlConfig | None = None,
+    hp: PSOHyperparams | None = None,
+    params: ONNParams | None = None,
+    gains: FeedbackGains | None = None,
+    callback=None,
+) -> ControlResult:
+    """(NG-)PSO on the task's return (module docstring).
+
+    Args:
+      key: PRNG key of the swarm's draws.
+      robot: any :class:`onn_jax.sim.Robot`.
+      spec: its network (:func:`robot_spec`).
+      task: the reward (:mod:`sim.tasks`), a hashable ``reward(TaskInputs)``.
+      starts: the training starts, :class:`Start` fields ``(K, n)`` (the suite's:
+        :func:`onn_jax.suite.suite_starts`).
+      config: :class:`ControlConfig`.
+      hp: Eq. 8's hyperparameters (default Clerc's constriction, ``c3 = 0.5`` with
+        eNAC).
+      params, gains: a warm start (an imitation-trained controller, say): particle 0,
+        clipped into the box.
+      callback: ``callback(iteration, best_fitness, elapsed_s)`` after every
+        iteration; a true return stops the run.
+    """
+    config = ControlConfig() if config is None else config
+    c3 = 0.5 if config.estimator == "enac" else 0.0
+    hp = PSOHyperparams.constriction(c3=c3) if hp is None else hp
+    num_sensors = robot.map.num_sensors
+    bounds = control_box(spec, num_sensors, config)
+    num_starts = int(np.shape(starts.qpos)[0])
+    steps = config.horizon or 1000
+    began = time.perf_counter()
+
+    def fitness(theta):
+        num = theta.shape[0]
+        p, g = unpack(spec, theta, num_sensors)
+        p, g = jax.tree.map(lambda x: jnp.repeat(x, num_starts, axis=0), (p, g))
+        tiled = Start(*(np.tile(np.asarray(x), (num, 1)) for x in starts))
+        m = rollout(
+            robot, spec, p, steps, g, engine=config.engine, task=task, start=tiled
+        )
+        returns = jnp.asarray(m.task_return).reshape(num, num_starts)
+        return -jnp.mean(returns, axis=1)
+
+    r = (bounds.upper - bounds.lower) / 2
+    swarm = pso.PSO(config.num_particles, bounds)
+
+    def generation(key, state):
+        k_move, k_ng = jax.random.split(key)
+        direction = None
+        if config.estimator == "enac":
+            direction = parameter_noise_enac(k_ng, fitness, state.position, r, config)
+        pos, state = swarm.ask(k_move, state, hp, direction)
+        return swarm.tell(pos, fitness(pos), state)
+
+    k_init, key = jax.random.split(key)
+    position = swarm.draw(k_init)
+    if params is not None:
+        if gains is None:
+            gains = FeedbackGains.zeros(spec, num_sensors=num_sensors)
+        first = jnp.clip(pack(params, gains, reflex=True), bounds.lower, bounds.upper)
+        position = position.at[0].set(first)
+    state = swarm.init(position, fitness(position))
+    history = [float(state.gbest_fitness)]
+    it = 0
+    while it < config.iterations:
+        key, k_gen = jax.random.split(key)
+        state, metrics = generation(k_gen, state)
+        it += 1
+        history.append(float(metrics.best_fitness))
+        elapsed = time.perf_counter() - began
+        if callback is not None and callback(it, history[-1], elapsed):
+            break
+        if elapsed > 60 * config.minutes:
+            break
+    best_p, best_g = unpack(spec, state.gbest, num_sensors)
+    return ControlResult(
+        best_p, best_g, -float(state.gbest_fitness), np.asarray(history), it,
+        time.perf_counter() - began,
+    )  # fmt: skip
