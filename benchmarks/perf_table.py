@@ -35,6 +35,7 @@ SCRIPTS = {
     "real_gait": "bench_real_gait.py",
     "before_after": "bench_before_after.py",
     "suite": "bench_walker_suite.py",
+    "control": "bench_control.py",
 }
 
 
@@ -350,14 +351,41 @@ def suite_rows():
         elif earlier:  # --init: the earlier stages ran elsewhere, maybe on a CPU
             trained += f", the last {data['walking']['wall_s'] / 60:.1f} min here"
         for r in data["evaluation"] or []:  # trained elsewhere, not evaluated yet
+            name = r["task"] if "-" in r["task"] else f"walker-{r['task']}"
             out.append(
                 (
-                    f"control suite walker-{r['task']}, {r['protocol']} starts: "
+                    f"control suite {name}, {r['protocol']} starts: "
                     "dm_control return, mean (min)",
                     card,
                     f"{r['episodes']} episodes; {size} parameters, {trained}",
                     f"{r['mean']:.1f} ({r['min']:.1f})",
-                    "target 900" if r["task"] == "walk" else "",  # set for walk alone
+                    "target 900" if name == "walker-walk" else "",  # set for walk alone
+                    date,
+                    command,
+                    path,
+                )
+            )
+    return out
+
+
+def control_rows():
+    """One row a task and method of ``bench_control.py``: the held-out dm_control
+    return after the same budget, parameters and starts."""
+    out = []
+    for card, path, data in _files("control"):
+        date, command = _provenance("control", data)
+        for r in data["rows"]:
+            h = r["held_out"]
+            out.append(
+                (
+                    f"control {r['task']}, {r['method']}: held-out dm_control return, "
+                    "mean +- std (min)",
+                    card,
+                    f"{r['parameters']} parameters, {r['training_starts']} training "
+                    f"starts of {r['horizon_steps']} steps, "
+                    f"{r['wall_s'] / 60:.0f} min, {h['episodes']} episodes",
+                    f"{h['mean']:.1f} +- {h['std']:.1f} ({h['min']:.1f})",
+                    "",
                     date,
                     command,
                     path,
@@ -432,6 +460,7 @@ def table() -> str:
         + mjx_walker_rows()
         + walker_rows()
         + suite_rows()
+        + control_rows()
         + before_after_rows()
     )
     lines = [

@@ -46,14 +46,14 @@ def test_fig2_pulse_responses_show_the_papers_phenomena():
 
 
 def test_the_progress_bar_keeps_its_total_and_ends_at_100_percent(capsys):
-    stages = (("bias", 20), ("neurons", 300), ("d", 20))
+    stages = (("bias", 20), ("neurons", 300), ("coupling", 20))
     bar = cli.TrainProgress(stages, quiet=False)
     bar.timer.cancel()  # no "compiling" line: the calls below are instant
     bar("bias", 20, 0.1)
     for k in range(1, 8):  # the neurons stage stalls after 140 of its 300
         bar("neurons", 20 + 20 * k, 0.05)
     assert (bar.bar.n, bar.bar.total) == (160, 340)
-    bar("d", 170, 0.04)  # its unused 160 are passed over, then 10 of d's 20
+    bar("coupling", 170, 0.04)  # its unused 160 are passed over, then 10 of 20
     assert (bar.bar.n, bar.bar.total) == (330, 340)
     assert "170 iterations" in str(bar.bar.postfix)
     bar.close(finished=True)  # d met the target: done

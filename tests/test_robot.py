@@ -363,12 +363,26 @@ def _edit(path, value):
         (("forward",), {"joint": "root_pitch"}, ["forward", "not a slide joint"]),
         (("substeps",), 0, ["substeps", ">= 1"]),
         (("speed",), 1.0, ["mapping", "unknown key", "'speed'"]),
+        (("sensors", 0), {"joint": "tail"}, ["sensors[0].joint", "'tail'"]),
+        (("sensors", 0), {"joint": "hip", "speed": 1}, ["sensors[0]", "'speed'"]),
+        (("fall",), {"joint": "root_z"}, ["mapping.fall", "a list"]),
     ],
 )
 def test_a_bad_mapping_is_an_error_naming_the_entry(path, value, words):
     message = _error(_edit(path, value))
     for word in words:
         assert word in message, message
+
+
+def test_fall_is_optional_and_joint_sensors_read_coordinates_and_velocities():
+    mapping = _edit(("fall",), None)
+    mapping["sensors"] = [{"joint": "hip"}, {"joint": "hip", "velocity": True}]
+    rmap = robot_map(HOPPER, mapping)
+    assert rmap.fall == () and rmap.num_sensors == 2
+    model = oj.sim.load_model(HOPPER)
+    hip = model.joint("hip")
+    assert rmap.sensor_source == (("qpos", int(hip.qposadr[0])),
+                                  ("qvel", int(hip.dofadr[0])))  # fmt: skip
 
 
 def test_a_model_without_the_sensors_asked_for_is_named():

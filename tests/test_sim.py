@@ -341,7 +341,7 @@ def test_cli_train_in_the_loop_then_rollout(tmp_path, capsys):
 
     out = tmp_path / "walk"
     argv = ["train", "--out", str(out), "--particles", "8"]
-    argv += ["--stages", "bias:4,neurons:12,d:4", "--quiet", "--fitness", "mjx"]
+    argv += ["--stages", "bias:4,neurons:12,coupling:4", "--quiet", "--fitness", "mjx"]
     argv += ["--walk-particles", "2", "--walk-iterations", "1"]
     argv += ["--walk-horizon", "0.2", "--engine", "cpu", "--walk-starts", "1"]
     argv += ["--walk-reflex-range", "0.1", "--walk-fall-weight", "2"]

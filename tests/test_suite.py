@@ -249,10 +249,12 @@ def test_a_robots_network_follows_its_mapping_and_eulers_bound():
         robot_spec(robot, max_frequency=30.0)
 
 
-def test_control_training_scores_what_rollout_reproduces(tmp_path):
+@pytest.mark.parametrize("method", ["pso", "cma_es", "open_es"])
+def test_control_training_scores_what_rollout_reproduces(method, tmp_path):
     """The returned training return is the mean task return of the best controller
     over the training starts, as a rollout from the same starts on the same engine
-    gives it; the best never worsens; the controller file keeps the network."""
+    gives it, for the swarm and for evosax's strategies; the best never worsens; the
+    controller file keeps the network."""
     from onn_jax.sim import (
         ControlConfig,
         load_controller,
@@ -268,7 +270,9 @@ def test_control_training_scores_what_rollout_reproduces(tmp_path):
     robot = make_robot(model, suite.suite_mapping("hopper"))
     spec = robot_spec(robot)
     starts = suite.suite_starts(name, [11, 12])
-    config = ControlConfig(num_particles=3, iterations=2, starts=2, horizon=15)
+    config = ControlConfig(
+        method=method, num_particles=4, iterations=2, starts=2, horizon=15
+    )
     res = train_control(
         jax.random.key(0), robot, spec, suite.suite_task(name, model), starts, config
     )

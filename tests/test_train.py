@@ -30,7 +30,7 @@ def walk():
 # CI size: 6 swarms of 48 particles, at most 240 iterations, 2 gait cycles (T = 200).
 CI_CONFIG = TrainConfig(
     num_particles=48,
-    stages=(("bias", 10), ("neurons", 220), ("d", 10)),
+    stages=(("bias", 10), ("neurons", 220), ("coupling", 10)),
     target_rmse=0.04,
 )
 
@@ -358,7 +358,7 @@ def test_cli_train_writes_every_output(tmp_path):
         "--particles",
         "8",
         "--stages",
-        "bias:4,neurons:12,d:4",
+        "bias:4,neurons:12,coupling:4",
         "--quiet",
     ]
     assert cli.main(argv) == 0
@@ -500,7 +500,13 @@ def test_the_compiled_stage_loop_takes_the_host_loops_steps(walk):
     spec = oj.NetworkSpec.biped()
     config = TrainConfig(
         num_particles=8,
-        stages=(("bias", 6), ("d", 0), ("neurons", 23), ("all", 9), ("neurons", 40)),
+        stages=(
+            ("bias", 6),
+            ("coupling", 0),
+            ("neurons", 23),
+            ("all", 9),
+            ("neurons", 40),
+        ),
         chunk=4,
         patience=4,
         stall_tol=2e-3,

@@ -66,7 +66,8 @@ def stage_list(text: str) -> tuple[tuple[str, int], ...]:
         name, _, iters = item.partition(":")
         if not iters.strip().isdigit():
             raise argparse.ArgumentTypeError(
-                f"items are NAME:ITERATIONS (bias, neurons, d or all), got {item!r}"
+                "items are NAME:ITERATIONS (bias, neurons, coupling or all), got "
+                f"{item!r}"
             )
         stages.append((name.strip(), int(iters)))
     return tuple(stages)

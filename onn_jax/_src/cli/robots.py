@@ -88,7 +88,12 @@ def train_walking(args, spec, params, t, y) -> int:
     info = {
         "score": res.score, "history": res.history.tolist(),
         "wall_time_s": res.wall_time, "config": dataclasses.asdict(config),
-        "scoring": dataclasses.asdict(scoring),
+        # The biped's model and fall band are its own; another robot's are its map's.
+        "scoring": dataclasses.asdict(scoring) if args.robot is None else {
+            k: getattr(scoring, k) for k in ("w_fall", "w_track", "w_cot")
+        },
+        "robot": args.robot or "the built-in biped",
+        "map": args.map,
     }  # fmt: skip
     write.write_controller(path, res.params, res.gains, info)
     print(
@@ -130,12 +135,15 @@ def rollout(args: argparse.Namespace) -> int:
     import numpy as np
 
     from onn_jax._src.network import NetworkSpec, closed_form
-    from onn_jax._src.sim.controller import load_controller, walker_params
-    from onn_jax._src.sim.inputs import Push, Start
+    from onn_jax._src.sim.controller import load_controller, load_spec, walker_params
+    from onn_jax._src.sim.inputs import FeedbackGains, Push, Start
     from onn_jax._src.sim.rollout import rollout
 
     if not args.params and args.robot is not None:
-        raise ValueError("--robot needs --params: a controller trained for that robot")
+        raise ValueError(
+            "--robot needs --params: a controller trained for that robot (onn-jax "
+            "train --fitness mjx --robot FILE.xml --map MAP.json writes one)"
+        )
     if not args.params:
         params, gains = walker_params()
     elif os.path.isdir(args.params):
@@ -144,7 +152,10 @@ def rollout(args: argparse.Namespace) -> int:
         raise ValueError(f"--params: no such file {args.params}")
     else:
         params, gains = load_controller(args.params)
-    spec = NetworkSpec.biped(neurons_per_joint=params.w.shape[-1])
+    # A controller of onn-jax control keeps its network; others are the biped preset.
+    spec = load_spec(args.params) if args.params else None
+    if spec is None:
+        spec = NetworkSpec.biped(neurons_per_joint=params.w.shape[-1])
     if params.w.shape[0] != spec.num_joints:
         raise ValueError(
             f"--params: the network has {spec.num_joints} joints, the controller "
@@ -152,13 +163,15 @@ def rollout(args: argparse.Namespace) -> int:
         )
     robot = load_robot(args, np.asarray(closed_form(spec, params, jnp.zeros(1)))[0])
     robot_network(spec, robot)
-    if gains.pa.shape[0] != robot.map.num_sensors:
+    if args.open_loop:  # no feedback: zero gains of the mapping's own sensors
+        gains = FeedbackGains.zeros(
+            spec, num_sensors=robot.map.num_sensors, dtype=gains.pa.dtype
+        )
+    elif gains.pa.shape[0] != robot.map.num_sensors:
         raise ValueError(
             f"--params: the controller's gains weigh {gains.pa.shape[0]} sensors, "
             f"the robot's mapping has {robot.map.num_sensors}"
         )
-    if args.open_loop:
-        gains = jax.tree.map(jnp.zeros_like, gains)
     steps = round(args.seconds / spec.dt)
     n = args.rollouts
     batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), (params, gains))
@@ -277,7 +290,7 @@ def control(args: argparse.Namespace) -> int:
             starts = suite_starts(args.suite, seeds)
         if not args.quiet:
             print(
-                f"control {config.method} on {args.suite}: {config.num_particles} "
+                f"control {config.label} on {args.suite}: {config.num_particles} "
                 f"particles x {config.starts} starts, {horizon} control steps each, "
                 f"{spec.num_joints} joints x {spec.neurons_per_joint} neurons, for at "
                 f"most {config.minutes:g} min (the first iteration compiles)",
@@ -312,7 +325,7 @@ def control(args: argparse.Namespace) -> int:
         path = os.path.join(out, "controller.npz")
         info = {
             "suite": args.suite,
-            "method": config.method,
+            "method": config.label,
             "train_return": res.train_return,
             "iterations": res.iterations,
             "wall_time_s": res.wall_time,

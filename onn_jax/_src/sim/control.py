@@ -1,6 +1,7 @@
 """Controllers learnt from a robot's own task: the whole network and its feedback
-searched by (NG-)PSO on the task's return, over starts drawn from the task's own
-start distribution, scored on held-out starts.
+searched on the task's return by PSO or NG-PSO (the paper's method), or by evosax's
+CMA-ES or OpenAI-ES as peers, over starts drawn from the task's own start
+distribution, scored on held-out starts.
 
 The network follows the robot (:func:`robot_spec`): one joint an output of the
 mapping, ``dt`` the control step, every joint's leader coupled to joint 0's (one
@@ -122,10 +123,12 @@ def train_control(
     gains: FeedbackGains | None = None,
     callback=None,
 ) -> ControlResult:
-    """(NG-)PSO on the task's return (module docstring).
+    """PSO, NG-PSO, CMA-ES or OpenAI-ES (``config.method``, ``config.estimator``) on
+    the task's return (module docstring); ``config.horizon`` control steps a rollout
+    (None: 1000, the suite's episode).
 
     Args:
-      key: PRNG key of the swarm's draws.
+      key: PRNG key of the search's draws.
       robot: any :class:`onn_jax.sim.Robot`.
       spec: its network (:func:`robot_spec`).
       task: the reward (:mod:`sim.tasks`), a hashable ``reward(TaskInputs)``.
@@ -159,39 +162,118 @@ def train_control(
         returns = jnp.asarray(m.task_return).reshape(num, num_starts)
         return -jnp.mean(returns, axis=1)
 
-    r = (bounds.upper - bounds.lower) / 2
-    swarm = pso.PSO(config.num_particles, bounds)
-
-    def generation(key, state):
-        k_move, k_ng = jax.random.split(key)
-        direction = None
-        if config.estimator == "enac":
-            direction = parameter_noise_enac(k_ng, fitness, state.position, r, config)
-        pos, state = swarm.ask(k_move, state, hp, direction)
-        return swarm.tell(pos, fitness(pos), state)
-
     k_init, key = jax.random.split(key)
-    position = swarm.draw(k_init)
+    first = None
     if params is not None:
         if gains is None:
             gains = FeedbackGains.zeros(spec, num_sensors=num_sensors)
         first = jnp.clip(pack(params, gains, reflex=True), bounds.lower, bounds.upper)
-        position = position.at[0].set(first)
-    state = swarm.init(position, fitness(position))
-    history = [float(state.gbest_fitness)]
+    search = (_pso if config.method == "pso" else _evosax)(fitness, bounds, config, hp)
+    state, best = search.init(k_init, first)
+    history = [float(best[1])]
     it = 0
     while it < config.iterations:
         key, k_gen = jax.random.split(key)
-        state, metrics = generation(k_gen, state)
+        state, best = search.step(k_gen, state, best)
         it += 1
-        history.append(float(metrics.best_fitness))
+        history.append(float(best[1]))
         elapsed = time.perf_counter() - began
         if callback is not None and callback(it, history[-1], elapsed):
             break
         if elapsed > 60 * config.minutes:
             break
-    best_p, best_g = unpack(spec, state.gbest, num_sensors)
+    best_p, best_g = unpack(spec, best[0], num_sensors)
     return ControlResult(
-        best_p, best_g, -float(state.gbest_fitness), np.asarray(history), it,
+        best_p, best_g, -float(best[1]), np.asarray(history), it,
         time.perf_counter() - began,
     )  # fmt: skip
+
+
+class _Search(NamedTuple):
+    """A search of :func:`train_control`: ``init(key, first) -> (state, best)`` and
+    ``step(key, state, best) -> (state, best)``, ``best = (theta, fitness)`` the best
+    scored so far; ``first``, a warm start or None."""
+
+    init: object
+    step: object
+
+
+def _pso(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
+    """(NG-)PSO (Eq. 8-9) in the box; the eNAC direction where configured."""
+    swarm = pso.PSO(config.num_particles, bounds)
+    r = (bounds.upper - bounds.lower) / 2
+
+    def init(key, first):
+        position = swarm.draw(key)
+        if first is not None:
+            position = position.at[0].set(first)
+        state = swarm.init(position, fitness(position))
+        return state, (state.gbest, state.gbest_fitness)
+
+    def step(key, state, best):
+        k_move, k_ng = jax.random.split(key)
+        direction = None
+        if config.estimator == "enac":
+            direction = parameter_noise_enac(k_ng, fitness, state.position, r, config)
+        pos, state = swarm.ask(k_move, state, hp, direction)
+        state, _ = swarm.tell(pos, fitness(pos), state)
+        return state, (state.gbest, state.gbest_fitness)
+
+    return _Search(init, step)
+
+
+def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
+    """evosax's CMA-ES or OpenAI-ES (its default hyperparameters, an initial
+    standard deviation of ``es_sigma``) in the box's coordinates ``z in [-1, 1]``
+    (``theta = centre + half z``), a sample outside the box scored where it is
+    clipped to, as a user bounds an unconstrained strategy."""
+    del hp  # PSO's
+    try:
+        from evosax.algorithms import CMA_ES, Open_ES
+    except ImportError as err:
+        raise ImportError(
+            f"method={config.method!r} needs evosax: pip install 'onn_jax[peers]' "
+            f"({err})"
+        ) from None
+    import optax
+
+    centre = (bounds.upper + bounds.lower) / 2
+    half = (bounds.upper - bounds.lower) / 2
+    zeros = jnp.zeros_like(centre)
+
+    def theta(z):
+        return jnp.clip(centre + half * z, bounds.lower, bounds.upper)
+
+    n = config.num_particles
+    if config.method == "cma_es":
+        es = CMA_ES(population_size=n, solution=zeros)
+        es_params = es.default_params.replace(std_init=config.es_sigma)
+    else:
+        es = Open_ES(
+            population_size=n + n % 2,  # antithetic pairs
+            solution=zeros,
+            optimizer=optax.adam(0.01),
+            std_schedule=optax.constant_schedule(config.es_sigma),
+        )
+        es_params = es.default_params
+
+    def init(key, first):
+        mean = zeros if first is None else (first - centre) / half
+        state = es.init(key, mean, es_params)
+        f = fitness(theta(mean)[None])[0]
+        return state, (theta(mean), f)
+
+    def step(key, state, best):
+        k_ask, k_tell = jax.random.split(key)
+        z, state = es.ask(k_ask, state, es_params)
+        f = fitness(theta(z))
+        f = jnp.where(jnp.isfinite(f), f, jnp.inf)
+        state, _ = es.tell(k_tell, z, f, state, es_params)
+        i = jnp.argmin(f)
+        better = f[i] < best[1]
+        return state, (
+            jnp.where(better, theta(z[i]), best[0]),
+            jnp.where(better, f[i], best[1]),
+        )
+
+    return _Search(init, step)

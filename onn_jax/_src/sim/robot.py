@@ -439,7 +439,7 @@ def robot_map(model, mapping) -> RobotMap:
         )
         names.append(f"{what}[{e.get('component', 0)}]")
     fall = []
-    for i, e in enumerate(_list(mapping, "fall", empty=True)):
+    for i, e in enumerate(_list(mapping, "fall", required=False, empty=True)):
         where = f"mapping.fall[{i}]"
         e = _keys(e, _FALL_KEYS, where)
         if "range" not in e:

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 # JAX is imported where it is used, not here: the command line builds its options from
 # this module, and --help should not wait for JAX.
 
-STAGES = ("bias", "neurons", "d")
+STAGES = ("bias", "neurons", "coupling")  # coupling: the edges' phase shifts d
 
 
 _field = fields.field
@@ -88,9 +88,9 @@ class TrainConfig:
         64, "particles in each joint's swarm", flag="--particles", low=1
     )
     stages: tuple[tuple[str, int], ...] = _field(
-        (("bias", 20), ("neurons", 300), ("d", 20)),
-        "training stages in order, each with its iteration budget (bias, neurons, d "
-        "or all)",
+        (("bias", 20), ("neurons", 300), ("coupling", 20)),
+        "training stages in order, each with its iteration budget (bias, neurons, "
+        "coupling or all)",
         flag="--stages",
         metavar="NAME:ITERS,...",
     )
@@ -159,7 +159,9 @@ class TrainConfig:
         fields.check_all(self)
         for name, iters in self.stages:
             if name not in (*STAGES, "all"):
-                raise ValueError(f"unknown stage {name!r}: use bias, neurons, d or all")
+                raise ValueError(
+                    f"unknown stage {name!r}: use bias, neurons, coupling or all"
+                )
             if int(iters) != iters or iters < 0:
                 raise ValueError(f"stage {name!r} needs iterations >= 0, got {iters}")
         if self.ng_kernel == "fused" and self.estimator != "exact":
@@ -384,6 +386,8 @@ class WalkTrainConfig:
         return "NG-PSO" if self.estimator == "enac" else "PSO"
 
 
+CONTROL_METHODS = ("pso", "cma_es", "open_es")
+
 # The control suite's tasks that onn_jax builds in (sim.tasks gives their rewards).
 SUITE_TASKS = ("walker-stand", "walker-walk", "walker-run", "cheetah-run",
                "hopper-stand", "hopper-hop")  # fmt: skip
@@ -411,11 +415,19 @@ class ControlConfig:
         None, "control steps of a training rollout (default: the episode's)",
         flag="--horizon", low=1, metavar="STEPS",
     )  # fmt: skip
+    method: str = _field(
+        "pso", "the search: PSO (NG-PSO with --estimator enac), or evosax's CMA-ES "
+        "or OpenAI-ES (the peers extra)", flag="--method", choices=CONTROL_METHODS,
+    )  # fmt: skip
     estimator: str = _field(
-        "none", "natural-gradient term: eNAC, or none (plain PSO)",
+        "none", "PSO's natural-gradient term: eNAC, or none (plain PSO)",
         flag="--estimator", choices=("enac", "none"),
     )  # fmt: skip
     num_episodes: int = _field(8, "eNAC's perturbed rollouts a particle", low=2)
+    es_sigma: float = _field(
+        0.1, "the evosax strategies' initial standard deviation (box half-widths)",
+        above=0,
+    )  # fmt: skip
     sigma: float = _field(0.05, "eNAC's parameter noise (box units)", above=0)
     amplitude: float = _field(
         1.0, "largest neuron amplitude (network output units)", flag="--amplitude",
@@ -434,7 +446,14 @@ class ControlConfig:
 
     def __post_init__(self):
         fields.check_all(self)
+        if self.estimator == "enac" and self.method != "pso":
+            raise ValueError(
+                f"estimator='enac' is PSO's term; method is {self.method!r}"
+            )
 
     @property
-    def method(self) -> str:
-        return "NG-PSO" if self.estimator == "enac" else "PSO"
+    def label(self) -> str:
+        """The method as tables name it: NG-PSO, PSO, CMA-ES or OpenAI-ES."""
+        if self.method == "pso":
+            return "NG-PSO" if self.estimator == "enac" else "PSO"
+        return {"cma_es": "CMA-ES", "open_es": "OpenAI-ES"}[self.method]

@@ -37,7 +37,7 @@ def stage_mask(spec: NetworkSpec, name: str) -> np.ndarray:
         mask[:, lay.bias] = 1
     if name in ("neurons", "all"):
         mask[:, : 3 * lay.neurons] = 1
-    if name in ("d", "all"):
+    if name in ("coupling", "all"):
         mask[:, lay.d] = has_edge
     return mask
 
