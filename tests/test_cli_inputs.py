@@ -145,7 +145,16 @@ def test_a_second_run_on_the_same_output_directory_is_refused(tmp_path, capsys):
 def test_every_option_has_help_and_shows_its_default():
     parser = cli.build_parser()
     commands = parser._subparsers._group_actions[0].choices
-    assert set(commands) == {"simulate", "gait", "train", "rollout", "sweep", "compare"}
+    assert set(commands) == {
+        "simulate",
+        "gait",
+        "train",
+        "rollout",
+        "sweep",
+        "compare",
+        "control",
+        "evaluate",
+    }
     for name, sub in commands.items():
         text = sub.format_help()
         for action in sub._actions:

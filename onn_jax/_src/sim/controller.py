@@ -72,8 +72,8 @@ def load_controller(path: str) -> tuple[ONNParams, FeedbackGains]:
     """
     if not str(path).endswith(".npz"):
         raise ValueError(
-            f"{path} is not an .npz controller: give params.npz of onn-jax train or "
-            "controller.npz of onn-jax train --fitness mjx"
+            f"{path} is not an .npz controller: give params.npz of onn-jax train, or "
+            "controller.npz of onn-jax train --fitness mjx or of onn-jax control"
         )
     with open(path, "rb") as handle:  # closed also when numpy cannot read it
         try:
