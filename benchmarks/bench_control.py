@@ -9,7 +9,9 @@ training starts of the suite's own episodes for ``--minutes``, then
 :func:`onn_jax.suite.evaluate` runs the best controller in ``dm_control`` on
 ``--episodes`` held-out episodes (seeded from 0; training's from 1,000,000). A row has
 the parameters, the rollouts run, the wall time, and the held-out return's mean, std
-and min. Results go to ``benchmarks/results/control_<backend>_<device>.json``.
+and min. The ``sine`` row is the baseline: one O-neuron a joint and no feedback, an
+open-loop sine gait tuned by the same PSO on the same budget. Results go to
+``benchmarks/results/control_<backend>_<device>.json``.
 
     python benchmarks/bench_control.py --tasks walker-stand hopper-stand --minutes 10
 """
@@ -37,6 +39,10 @@ METHODS = {
     "NG-PSO": {"method": "pso", "estimator": "enac"},
     "CMA-ES": {"method": "cma_es"},
     "OpenAI-ES": {"method": "open_es"},
+    # The baseline: an open-loop sine a joint (one O-neuron, no feedback: the gains'
+    # box is empty), its amplitudes, frequency, phases and biases tuned by the same
+    # PSO on the same budget.
+    "sine": {"method": "pso", "gain": 0.0, "reflex": 0.0},
 }
 
 
@@ -53,6 +59,9 @@ def main(argv=None) -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--sensors", choices=("torso", "state"), default="state")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--name", default="control", help="results/NAME_<backend>_<device>.json"
+    )
     args = parser.parse_args(argv)
 
     rows = []
@@ -61,7 +70,6 @@ def main(argv=None) -> None:
         mapping = suite.suite_mapping(domain, sensors=args.sensors)
         model = suite.suite_model(domain)
         robot = make_robot(model, mapping)
-        spec = robot_spec(robot)
         task = suite.suite_task(name, model)
         seeds = 1_000_000 + np.arange(args.starts)
         starts = suite.suite_starts(name, seeds)
@@ -70,7 +78,9 @@ def main(argv=None) -> None:
                 num_particles=args.particles, minutes=args.minutes,
                 starts=args.starts, horizon=args.horizon, **METHODS[label],
             )  # fmt: skip
-            dims = int(control_box(spec, robot.map.num_sensors, config).lower.size)
+            spec = robot_spec(robot, neurons_per_joint=1 if label == "sine" else 2)
+            box = control_box(spec, robot.map.num_sensors, config)
+            dims = int(np.sum(box.upper > box.lower))  # the coordinates searched
             began = time.perf_counter()
             res = train_control(
                 jax.random.key(args.seed), robot, spec, task, starts, config
@@ -97,7 +107,7 @@ def main(argv=None) -> None:
             }
             rows.append(row)
             print(row, flush=True)
-            path = write_result("control", {"config": vars(args), "rows": rows})
+            path = write_result(args.name, {"config": vars(args), "rows": rows})
     print(f"wrote {path}")
 
 

@@ -69,8 +69,8 @@ def robot_spec(
 
 
 class ControlResult(NamedTuple):
-    """The best controller, its mean training return, the best fitness after every
-    iteration, the iterations run and the wall time (s)."""
+    """The best controller, its mean training return, the best fitness after the
+    first draw and after every iteration, the iterations run and the wall time (s)."""
 
     params: ONNParams
     gains: FeedbackGains

@@ -137,7 +137,7 @@ def check_network(spec: NetworkSpec, robot: Robot) -> None:
 
 
 def prepare_rollout(spec, config, robot, params, num_steps, gains):
-    """Checks shared by both backends; returns float32 ``params`` and ``gains``."""
+    """Checks shared by both engines; returns float32 ``params`` and ``gains``."""
     rmap = robot.map
     check_network(spec, robot)
     if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
