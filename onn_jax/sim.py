@@ -8,7 +8,9 @@ Public API: the names in ``__all__``. The code lives in
 from onn_jax._src.sim.control import (
     ControlResult,
     control_box,
+    noisy_starts,
     robot_spec,
+    task_returns,
     train_control,
 )
 from onn_jax._src.sim.controller import (
@@ -50,6 +52,10 @@ from onn_jax._src.sim.render import (
     save_png,
     save_strip,
 )
+from onn_jax._src.sim.reward import (
+    MappedTask,
+    mapped_task,
+)
 from onn_jax._src.sim.robot import (
     MappingError,
     Robot,
@@ -80,6 +86,7 @@ __all__ = [
     "ControlResult",
     "FeedbackGains",
     "MJXEngine",
+    "MappedTask",
     "MappingError",
     "Observation",
     "Push",
@@ -103,6 +110,8 @@ __all__ = [
     "load_stored_mapping",
     "make_biped",
     "make_robot",
+    "mapped_task",
+    "noisy_starts",
     "render_frames",
     "robot_map",
     "robot_spec",
@@ -111,6 +120,7 @@ __all__ = [
     "save_gif",
     "save_png",
     "save_strip",
+    "task_returns",
     "train_control",
     "train_walking",
     "walker_params",

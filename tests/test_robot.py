@@ -442,3 +442,185 @@ def test_cli_train_checks_the_robot_before_it_trains(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "mapping has 2 outputs and the network 6 joints" in err
+
+
+# A task in the mapping (onn_jax.sim.reward): every kind of term, weighted and summed,
+# with a product inside.
+REWARD = {"sum": [
+    {"speed": {}, "weight": 2.0},
+    {"speed": {}, "target": 0.5, "margin": 0.5, "sigmoid": "linear",
+     "value_at_margin": 0.5},
+    {"height": "torso", "bounds": [0.5, 0.6], "margin": 0.2, "sigmoid": "gaussian",
+     "value_at_margin": 0.1},
+    {"product": [{"upright": "torso"}, {"alive": True, "weight": 3.0}]},
+    {"control": "squared", "weight": -0.1},
+    {"power": "mechanical", "weight": -0.01, "offset": 1.0},
+]}  # fmt: skip
+
+
+def _inputs(model, data):
+    from onn_jax.suite import TaskInputs
+
+    return TaskInputs(
+        *(jnp.asarray(x, jnp.float32) for x in (
+            data.qpos, data.qvel, data.ctrl, data.xpos,
+            data.xmat.reshape(-1, 3, 3), data.xipos, data.sensordata,
+        ))
+    )  # fmt: skip
+
+
+def test_mapping_reward_terms_equal_their_closed_forms_on_mujoco_states():
+    """Each term against its formula on MuJoCo's own state: the forward joint's
+    velocity, dm_control's tolerance (from dm_control where installed, else the
+    formula), the torso's height and R_zz, the controls' squares and MuJoCo's
+    |actuator_force x actuator_velocity|."""
+    from onn_jax.sim import mapped_task
+
+    model = mujoco.MjModel.from_xml_string(HOPPER)
+    mapping = {**MAP, "reward": REWARD}
+    task = mapped_task(model, mapping, robot_map(model, mapping))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(4)
+    torso = model.body("torso").id
+    for _ in range(6):
+        data.qpos[:] = rng.normal(scale=0.3, size=model.nq) + [0, 0, 0, 0, 0.5]
+        data.qvel[:] = rng.normal(scale=1.0, size=model.nv)
+        data.ctrl[:] = rng.uniform(-1, 1, model.nu)
+        mujoco.mj_forward(model, data)
+        v, z = data.qvel[0], data.xpos[torso, 2]
+        d_speed = max(0.5 - v, 0.0) / 0.5
+        speed_tol = 1.0 if v >= 0.5 else max(1 - d_speed * 0.5, 0.0)
+        gap = max(0.5 - z, z - 0.6, 0.0) / 0.2
+        height = np.exp(-(gap**2) * np.log(10.0))  # 0.1 at the margin
+        upright = (1 + data.xmat[torso].reshape(3, 3)[2, 2]) / 2
+        power = np.sum(np.abs(data.actuator_force * data.actuator_velocity))
+        want = (2 * v + speed_tol + height + 3 * upright
+                - 0.1 * np.sum(data.ctrl**2) + 1 - 0.01 * power)  # fmt: skip
+        got = float(task(_inputs(model, data)))
+        # float32 of terms of order 1 to 10, a few dozen operations
+        assert got == pytest.approx(want, abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("reward", "words"),
+    [
+        (None, ["'reward' is missing"]),
+        ([1, 2], ["mapping.reward", "a term"]),
+        ({"speed": {}, "upright": "torso"}, ["exactly one of"]),
+        ({"height": "head", "bounds": [0, 1]}, ["reward.height", "'head'", "'torso'"]),
+        ({"height": "torso"}, ["reward.bounds", "[lo, hi]"]),
+        ({"height": "torso", "bounds": [1, 0]}, ["bounds", "lo must be <= hi"]),
+        ({"height": "torso", "bounds": [0, 1], "margin": -1}, ["margin", ">= 0"]),
+        ({"height": "torso", "bounds": [0, 1], "sigmoid": "tanh"}, ["sigmoid", "tanh"]),
+        (
+            {"height": "torso", "bounds": [0, 1], "margin": 1, "value_at_margin": 0},
+            ["value_at_margin"],
+        ),
+        ({"speed": {}, "margin": 1}, ["need a 'target'"]),
+        ({"speed": {"sensor": "speedo"}}, ["speed.sensor", "'speedo'"]),
+        ({"speed": {"sensor": "gyro", "axis": [1, 0]}}, ["speed.axis", "3 numbers"]),
+        ({"upright": "torso", "scale": 2}, ["unknown key", "'scale'", "'upright'"]),
+        ({"alive": True, "weight": "big"}, ["reward.weight", "a number"]),
+        ({"control": "cubed"}, ["reward.control", "'squared'"]),
+        ({"sum": []}, ["reward.sum", "non-empty list"]),
+        ({"sum": [{"alive": True}, {"jump": 1}]}, ["reward.sum[1]", "exactly one"]),
+    ],
+)
+def test_a_bad_reward_is_an_error_naming_the_term(reward, words):
+    from onn_jax.sim import mapped_task
+
+    mapping = dict(MAP) if reward is None else {**MAP, "reward": reward}
+    with pytest.raises(MappingError) as info:
+        mapped_task(HOPPER, mapping, robot_map(HOPPER, mapping))
+    for word in words:
+        assert word in str(info.value), str(info.value)
+
+
+def test_a_speed_term_needs_a_velocity_where_forward_is_a_position_sensor():
+    from onn_jax.sim import mapped_task
+
+    mapping = {**MAP, "forward": {"sensor": "torso_pos", "axis": [1, 0, 0]},
+               "reward": {"speed": {}}}  # fmt: skip
+    with pytest.raises(MappingError, match="name a velocity sensor"):
+        mapped_task(HOPPER, mapping, robot_map(HOPPER, mapping))
+
+
+def test_cli_control_of_a_robot_from_its_mapping_reward(tmp_path, capsys):
+    """``onn-jax control --robot --map`` (tiny): trains on the mapping's reward over
+    noisy starts and scores held-out ones; the score is what task_returns gives the
+    saved controller on those starts, and the file keeps the network and mapping."""
+    from onn_jax.sim import (
+        load_controller,
+        load_spec,
+        load_stored_mapping,
+        make_robot,
+        mapped_task,
+        noisy_starts,
+        task_returns,
+    )
+
+    xml, mp = tmp_path / "hopper.xml", tmp_path / "map.json"
+    xml.write_text(HOPPER)
+    mapping = {**MAP, "reward": {"sum": [{"speed": {}}, {"alive": True}]}}
+    mp.write_text(json.dumps(mapping))
+    out = str(tmp_path / "ctl")
+    argv = ["control", "--robot", str(xml), "--map", str(mp), "--particles", "2",
+            "--iterations", "1", "--starts", "2", "--horizon", "10", "--episodes",
+            "3", "--out", out, "--quiet"]  # fmt: skip
+    assert cli.main(argv) == 0
+    with open(f"{out}/controller.json") as f:
+        info = json.load(f)
+    assert info["robot"] == str(xml) and info["start_noise"] == 0.1
+    ev = info["evaluation"]
+    assert ev["episodes"] == 3 and ev["min"] <= ev["mean"] <= ev["max"]
+    path = f"{out}/controller.npz"
+    params, gains = load_controller(path)
+    spec = load_spec(path)
+    assert spec.num_joints == 2 and load_stored_mapping(path) == mapping
+    robot = make_robot(HOPPER, mapping)
+    one = jax.tree.map(lambda x: x[None], (params, gains))
+    returns = task_returns(
+        robot, spec, *one, mapped_task(HOPPER, mapping, robot.map),
+        noisy_starts(robot, np.arange(3), 0.1), 10,
+    )  # fmt: skip
+    assert ev["mean"] == pytest.approx(float(np.mean(returns)), rel=1e-6)
+    assert "held-out episodes" in capsys.readouterr().out
+
+
+def test_cli_control_needs_a_suite_task_or_a_robot_with_a_reward(tmp_path, capsys):
+    xml, mp = tmp_path / "hopper.xml", tmp_path / "map.json"
+    xml.write_text(HOPPER)
+    mp.write_text(json.dumps(MAP))
+    cases = [
+        (["control"], "give --suite DOMAIN-TASK, or --robot"),
+        (["control", "--robot", str(xml), "--map", str(mp)], "'reward' is missing"),
+        (["control", "--robot", str(xml)], "--robot and --map go together"),
+    ]
+    for argv, words in cases:
+        assert cli.main([*argv, "--out", str(tmp_path / "o")]) != 0
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, err
+
+
+def test_a_joint_sensor_reads_the_sine_or_cosine_of_its_coordinate():
+    from onn_jax._src.sim.rollout import sensor_signals
+
+    mapping = dict(MAP, sensors=[
+        {"joint": "root_pitch", "function": "sin"},
+        {"joint": "root_pitch", "function": "cos", "scale": 2.0},
+        {"joint": "root_pitch"},
+    ])  # fmt: skip
+    rmap = robot_map(HOPPER, mapping)
+    assert rmap.sensor_names[0] == "sin(root_pitch)[0]"
+    pitch = np.array([-3.0, 0.4, 3.0 + 2 * np.pi])
+    qpos = np.zeros((3, 5), np.float32)
+    qpos[:, 2] = pitch
+    got = sensor_signals(rmap, jnp.asarray(qpos), jnp.zeros((3, 5)), jnp.zeros((3, 7)))
+    want = np.stack([np.sin(pitch), 2 * np.cos(pitch), pitch], axis=-1)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    for bad, words in [
+        ({"joint": "hip", "function": "tan"}, ["sensors[0].function", "'tan'"]),
+        ({"joint": "hip", "velocity": True, "function": "sin"}, ["on a velocity"]),
+        ({"sensor": "gyro", "function": "cos"}, ["on a sensor"]),
+    ]:
+        assert all(w in _error(dict(MAP, sensors=[bad])) for w in words)

@@ -317,3 +317,44 @@ def test_cli_control_then_evaluate_score_the_same_held_out_episodes(tmp_path, ca
         again = json.load(f)
     assert again["mean"] == pytest.approx(info["evaluation"]["mean"], rel=1e-12)
     assert "mean return" in capsys.readouterr().out
+
+
+# The suite's rewards written as a mapping's terms (onn_jax.sim.reward): the walker's
+# stand = (3 standing + upright) / 4 and walk/run = stand (5 move + 1) / 6; the
+# cheetah's run a linear tolerance of the speed alone.
+def _walker_terms(speed):
+    stand = {"sum": [
+        {"height": "torso", "bounds": [1.2, float("inf")], "margin": 0.6,
+         "sigmoid": "gaussian", "value_at_margin": 0.1, "weight": 0.75},
+        {"upright": "torso", "weight": 0.25},
+    ]}  # fmt: skip
+    if speed == 0:
+        return stand
+    move = {"speed": {"sensor": "torso_subtreelinvel"}, "target": speed,
+            "margin": speed / 2, "sigmoid": "linear", "value_at_margin": 0.5,
+            "weight": 5 / 6, "offset": 1 / 6}  # fmt: skip
+    return {"product": [stand, move]}
+
+
+TERMS = {
+    "walker-stand": _walker_terms(0.0),
+    "walker-walk": _walker_terms(1.0),
+    "walker-run": _walker_terms(8.0),
+    "cheetah-run": {"speed": {"sensor": "torso_subtreelinvel"}, "target": 10.0,
+                    "margin": 10.0, "sigmoid": "linear", "value_at_margin": 0.0},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(TERMS))
+def test_a_suite_reward_written_as_mapping_terms_equals_dm_controls(name):
+    """The declarative terms, evaluated in JAX (float32) on the suite's own states,
+    give dm_control's reward: to 1e-5, as for the built-in tasks."""
+    from onn_jax.sim import mapped_task, robot_map
+
+    domain = name.split("-")[0]
+    model = suite.suite_model(domain)
+    mapping = {**suite.suite_mapping(domain), "reward": TERMS[name]}
+    task = mapped_task(model, mapping, robot_map(model, mapping))
+    inputs, want = _task_states(name)
+    got = jax.vmap(task)(jax.tree.map(jnp.asarray, inputs))
+    np.testing.assert_allclose(got, want, atol=1e-5)

@@ -391,16 +391,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     co = command(
         "control",
-        help="learn a controller from a control-suite task's own return",
+        help="learn a controller from a task's own return (a suite task, or a "
+        "robot whose mapping has a reward)",
         description="Search the whole network (frequencies, phases, amplitudes, "
         "biases, coupling) and its feedback by PSO or NG-PSO on the return of a "
-        "DeepMind control suite task, over starts drawn from the suite's own "
-        "episodes, within a time budget; then score it in dm_control on held-out "
-        "episodes. Writes controller.npz and controller.json (needs the "
-        "control-suite extra).",
+        "DeepMind control suite task (--suite) over starts drawn from the suite's "
+        "own episodes, or of the reward in a robot's mapping (--robot, --map) over "
+        "noisy starts, within a time budget; then score it on held-out episodes "
+        "(in dm_control for a suite task). Writes controller.npz and "
+        "controller.json (--suite needs the control-suite extra).",
     )
     co.add_argument(
-        "--suite", required=True, choices=TASKS, help="the suite's DOMAIN-TASK"
+        "--suite", choices=TASKS, help="the suite's DOMAIN-TASK (or --robot, --map)"
+    )
+    add_robot_arguments(co)
+    co.add_argument(
+        "--start-noise",
+        type=NON_NEGATIVE,
+        default=0.1,
+        help="with --robot: the starts' uniform noise on every joint coordinate and "
+        "velocity (+- rad or m, and /s)",
     )
     co.add_argument(
         "--out", default="demo/control", metavar="DIR", help="output directory"

@@ -9,6 +9,7 @@ import argparse
 import dataclasses
 import os
 import sys
+from typing import NamedTuple
 
 from onn_jax._src.cli import console, write
 
@@ -265,32 +266,105 @@ def suite_robot(name: str, sensors: str):
     return robot, mapping, suite_task(name, model), DOMAINS[domain]
 
 
+class _Task(NamedTuple):
+    """What ``onn-jax control`` trains on: the robot, its mapping, the reward, its
+    name, the episode's control steps, ``draw(seeds) -> Start`` and ``score(spec,
+    params, gains, horizon) -> summary`` on held-out episodes, and the record's
+    entries naming the task."""
+
+    robot: object
+    mapping: dict
+    reward: object
+    name: str
+    episode_steps: int
+    draw: object
+    score: object
+    record: dict
+
+
+def _suite_task(args) -> _Task:
+    from onn_jax._src.sim.suite import evaluate, suite_starts
+
+    robot, mapping, task, facts = suite_robot(args.suite, args.sensors)
+
+    def score(spec, params, gains, horizon):
+        del horizon  # the suite's own episodes
+        return evaluate(
+            spec, params, gains, task=args.suite, episodes=args.episodes,
+            seed=args.seed, mapping=mapping,
+        ).summary()  # fmt: skip
+
+    return _Task(
+        robot, mapping, task, args.suite, facts.episode_steps,
+        lambda seeds: suite_starts(args.suite, seeds), score, {"suite": args.suite},
+    )  # fmt: skip
+
+
+def _robot_task(args) -> _Task:
+    import jax
+    import numpy as np
+
+    from onn_jax._src.sim.control import noisy_starts, task_returns
+    from onn_jax._src.sim.reward import mapped_task
+    from onn_jax._src.sim.robot import MappingError, load_mapping
+    from onn_jax._src.sim.suite import SuiteReturns
+
+    robot = load_robot(args, None)
+    mapping = load_mapping(args.map)
+    try:
+        task = mapped_task(robot.model, mapping, robot.map)
+    except MappingError as err:
+        raise ValueError(f"--map {args.map}: {err}") from None
+    name = os.path.splitext(os.path.basename(args.robot))[0]
+    noise = args.start_noise
+
+    def score(spec, params, gains, horizon):
+        seeds = args.seed * args.episodes + np.arange(args.episodes)
+        one = jax.tree.map(lambda x: x[None], (params, gains))
+        returns = task_returns(
+            robot, spec, *one, task, noisy_starts(robot, seeds, noise), horizon
+        )[0]
+        return SuiteReturns(
+            np.asarray(returns, float), f"noise {noise:g}", name
+        ).summary()
+
+    return _Task(
+        robot, mapping, task, name, 1000,
+        lambda seeds: noisy_starts(robot, seeds, noise), score,
+        {"robot": args.robot, "map": args.map, "start_noise": noise},
+    )  # fmt: skip
+
+
 def control(args: argparse.Namespace) -> int:
-    """``onn-jax control``: a controller learnt from a suite task's own return."""
+    """``onn-jax control``: a controller learnt from a task's own return (a suite
+    task, or the reward of a robot's mapping)."""
     import jax
     import numpy as np
 
     from onn_jax._src.cli.commands import config_from
     from onn_jax._src.sim.control import robot_spec, train_control
     from onn_jax._src.sim.controller import save_controller
-    from onn_jax._src.sim.suite import evaluate, suite_starts
     from onn_jax._src.training.config import ControlConfig
 
-    robot, mapping, task, facts = suite_robot(args.suite, args.sensors)
+    if (args.suite is None) == (args.robot is None and args.map is None):
+        raise ValueError(
+            "give --suite DOMAIN-TASK, or --robot R.xml with --map M.json (a mapping "
+            "with a reward)"
+        )
     config = config_from(ControlConfig, args, "control_")
-    horizon = config.horizon or facts.episode_steps
+    t = _suite_task(args) if args.suite is not None else _robot_task(args)
+    horizon = config.horizon or t.episode_steps
     config = dataclasses.replace(config, horizon=horizon)
-    spec = robot_spec(robot, args.neurons, args.max_frequency)
+    spec = robot_spec(t.robot, args.neurons, args.max_frequency)
     with write.output_directory(args.out) as out:
         seeds = TRAIN_SEEDS + args.seed * config.starts + np.arange(config.starts)
         with console.step(
-            f"drawing {config.starts} training starts from {args.suite}'s episodes",
-            args.quiet,
+            f"drawing {config.starts} training starts of {t.name}", args.quiet
         ):
-            starts = suite_starts(args.suite, seeds)
+            starts = t.draw(seeds)
         if not args.quiet:
             print(
-                f"control {config.label} on {args.suite}: {config.num_particles} "
+                f"control {config.label} on {t.name}: {config.num_particles} "
                 f"particles x {config.starts} starts, {horizon} control steps each, "
                 f"{spec.num_joints} joints x {spec.neurons_per_joint} neurons, for at "
                 f"most {config.minutes:g} min (the first iteration compiles)",
@@ -312,19 +386,14 @@ def control(args: argparse.Namespace) -> int:
                 said.update(best=best, at=elapsed)
 
         res = train_control(
-            jax.random.key(args.seed), robot, spec, task, starts, config,
+            jax.random.key(args.seed), t.robot, spec, t.reward, starts, config,
             callback=progress,
         )  # fmt: skip
-        with console.step(
-            f"evaluating in dm_control, {args.episodes} held-out episodes", args.quiet
-        ):
-            held_out = evaluate(
-                spec, res.params, res.gains, task=args.suite, episodes=args.episodes,
-                seed=args.seed, mapping=mapping,
-            ).summary()  # fmt: skip
+        with console.step(f"scoring on {args.episodes} held-out episodes", args.quiet):
+            held_out = t.score(spec, res.params, res.gains, horizon)
         path = os.path.join(out, "controller.npz")
         info = {
-            "suite": args.suite,
+            **t.record,
             "method": config.label,
             "train_return": res.train_return,
             "iterations": res.iterations,
@@ -332,17 +401,18 @@ def control(args: argparse.Namespace) -> int:
             "history": res.history.tolist(),
             "config": dataclasses.asdict(config),
             "spec": dataclasses.asdict(spec),
-            "mapping": mapping,
+            "mapping": t.mapping,
             "training_seeds": [int(s) for s in seeds],
             "evaluation": held_out,
         }
-        save_controller(path, res.params, res.gains, spec=spec, mapping=mapping)
+        save_controller(path, res.params, res.gains, spec=spec, mapping=t.mapping)
         write.write_json(os.path.join(out, "controller.json"), info)
         print(
-            f"{args.suite}: mean return {held_out['mean']:.1f} (std "
+            f"{t.name}: mean return {held_out['mean']:.1f} (std "
             f"{held_out['std']:.1f}, min {held_out['min']:.1f}) over "
-            f"{args.episodes} held-out dm_control episodes; {res.train_return:.1f} on "
-            f"the training starts after {res.iterations} iterations"
+            f"{args.episodes} held-out episodes ({held_out['protocol']} starts); "
+            f"{res.train_return:.1f} on the training starts after "
+            f"{res.iterations} iterations"
         )
         print(f"wrote {path} and controller.json")
     return 0

@@ -147,19 +147,12 @@ def train_control(
     hp = PSOHyperparams.constriction(c3=c3) if hp is None else hp
     num_sensors = robot.map.num_sensors
     bounds = control_box(spec, num_sensors, config)
-    num_starts = int(np.shape(starts.qpos)[0])
     steps = config.horizon or 1000
     began = time.perf_counter()
 
     def fitness(theta):
-        num = theta.shape[0]
         p, g = unpack(spec, theta, num_sensors)
-        p, g = jax.tree.map(lambda x: jnp.repeat(x, num_starts, axis=0), (p, g))
-        tiled = Start(*(np.tile(np.asarray(x), (num, 1)) for x in starts))
-        m = rollout(
-            robot, spec, p, steps, g, engine=config.engine, task=task, start=tiled
-        )
-        returns = jnp.asarray(m.task_return).reshape(num, num_starts)
+        returns = task_returns(robot, spec, p, g, task, starts, steps, config.engine)
         return -jnp.mean(returns, axis=1)
 
     k_init, key = jax.random.split(key)
@@ -187,6 +180,36 @@ def train_control(
         best_p, best_g, -float(best[1]), np.asarray(history), it,
         time.perf_counter() - began,
     )  # fmt: skip
+
+
+def task_returns(
+    robot: Robot,
+    spec: NetworkSpec,
+    params: ONNParams,
+    gains: FeedbackGains,
+    task,
+    starts: Start,
+    steps: int,
+    engine: str = "cpu",
+):
+    """The task's return ``(P, K)`` of each of ``P`` controllers (``params`` and
+    ``gains`` with a leading axis ``P``) from each of the ``K`` starts (fields ``(K,
+    n)``), over ``steps`` control steps on ``engine``: the score :func:`train_control`
+    searches on and the held-out score of a robot without a suite."""
+    num, k = int(np.shape(params.w)[0]), int(np.shape(starts.qpos)[0])
+    p, g = jax.tree.map(lambda x: jnp.repeat(x, k, axis=0), (params, gains))
+    tiled = Start(*(np.tile(np.asarray(x), (num, 1)) for x in starts))
+    m = rollout(robot, spec, p, steps, g, engine=engine, task=task, start=tiled)
+    return jnp.asarray(m.task_return).reshape(num, k)
+
+
+def noisy_starts(robot: Robot, seeds, noise: float) -> Start:
+    """One start a seed (fields ``(K, n)``), :meth:`Start.noisy` of that seed's key:
+    a robot's own start distribution where it has no suite."""
+    drawn = [Start.noisy(jax.random.key(int(s)), robot, 1, noise) for s in seeds]
+    return Start(
+        *(np.concatenate([np.asarray(x) for x in f]) for f in zip(*drawn, strict=True))
+    )
 
 
 class _Search(NamedTuple):

@@ -24,9 +24,12 @@ A mapping (a dict, or a JSON file of one) names, in the model's own terms:
 
     {"sensor": "gyro", "component": 1, "scale": 1.0 | "1/weight"}
     {"joint": "root_pitch", "component": 0, "velocity": false, "scale": 1.0}
+    {"joint": "root_pitch", "function": "sin" | "cos"}
 
   a sensor's value, or a joint's coordinate (its velocity with ``"velocity": true``);
-  ``"1/weight"`` divides by the robot's weight ``m g`` (for touch sensors).
+  ``"1/weight"`` divides by the robot's weight ``m g`` (for touch sensors). A hinge
+  that turns all the way round is better read as the sine and cosine of its angle: the
+  raw angle of one orientation differs by ``2 pi`` from turn to turn.
 
 ``fall``, the conditions of being up (may be empty); a rollout has fallen once any
 fails or its state is not finite::
@@ -44,7 +47,8 @@ forward joint's body, along x), ``substeps`` (physics steps a control step, defa
 ``stand_on`` ``{"geom": "floor", "joint": "root_z"}``: at the start, move that
 coordinate so that the robot's nearest geom that can collide with ``geom`` touches
 it (MuJoCo's ``mj_geomDistance``), after the outputs are set to their first set
-points.
+points. ``reward``: the robot's task, a tree of terms (:mod:`sim.reward`), for
+``onn-jax control --robot``.
 
 Effort is the actuators' mechanical power, ``sum_j |f_j v_j| dt`` with MuJoCo's
 affine actuator force ``f = clip(g u + b0 + b1 L + b2 v, forcerange)``, length ``L =
@@ -79,11 +83,12 @@ G = 9.81  # m/s^2, for the "1/weight" sensor scale and the cost of transport
 _OUTPUT_KEYS = {
     "joint", "actuator", "mode", "kp", "kd", "ki", "setpoint_range", "scale", "offset",
 }  # fmt: skip
-_SENSOR_KEYS = {"sensor", "joint", "component", "velocity", "scale"}
+_SENSOR_KEYS = {"sensor", "joint", "component", "velocity", "scale", "function"}
+_FUNCTIONS = ("sin", "cos")
 _FALL_KEYS = {"joint", "sensor", "component", "range"}
 _TOP_KEYS = {
     "outputs", "sensors", "fall", "forward", "push", "substeps", "integral_limit",
-    "keyframe", "stand_on",
+    "keyframe", "stand_on", "reward",
 }  # fmt: skip
 
 
@@ -95,13 +100,14 @@ class MappingError(ValueError):
 class RobotMap:
     """A validated mapping as indices into the model's arrays (static, hashable).
 
-    Per output ``j`` (``J`` of them): ``qpos_index``, ``qvel_index``, ``actuator``;
-    ``torque`` (the PD law is computed here) or a position servo of stiffness
-    ``servo_kp``; ``kp, kd, ki``; the output's ``out_scale`` and ``out_offset``; set
-    point and control bounds; the actuator's ``gear``, ``gain``, ``bias (3,)`` and
-    force bounds. Per signal ``s``: ``sensor_source`` ``(source, index)`` and
-    ``sensor_scale``, source ``"qpos"``, ``"qvel"`` or ``"sensor"``. ``fall``:
-    ``(source, index, lo, hi)``. ``forward``: ``(source, indices, axis)``.
+        Per output ``j`` (``J`` of them): ``qpos_index``, ``qvel_index``, ``actuator``;
+        ``torque`` (the PD law is computed here) or a position servo of stiffness
+        ``servo_kp``; ``kp, kd, ki``; the output's ``out_scale`` and ``out_offset``; set
+        point and control bounds; the actuator's ``gear``, ``gain``, ``bias (3,)`` and
+        force bounds. Per signal ``s``: ``sensor_source`` ``(source, index)`` and
+        ``sensor_scale``, source ``"qpos"``, ``"qvel"`` or ``"sensor"``, and
+    ``sensor_function`` (``""``, ``"sin"`` or ``"cos"`` of the value). ``fall``:
+        ``(source, index, lo, hi)``. ``forward``: ``(source, indices, axis)``.
     """
 
     names: tuple[str, ...]
@@ -127,6 +133,7 @@ class RobotMap:
     sensor_names: tuple[str, ...]
     sensor_source: tuple[tuple[str, int], ...]
     sensor_scale: tuple[float, ...]
+    sensor_function: tuple[str, ...]
     fall: tuple[tuple[str, int, float, float], ...]
     forward: tuple[str, tuple[int, ...], tuple[float, ...]]
     push_body: int
@@ -427,16 +434,25 @@ def robot_map(model, mapping) -> RobotMap:
     if len(set(used)) != len(used):
         raise MappingError("mapping.outputs: an actuator is driven by two outputs")
     mass = float(np.sum(model.body_mass))
-    names, sources, scale = [], [], []
+    names, sources, scale, functions = [], [], [], []
     for i, e in enumerate(_list(mapping, "sensors", required=False)):
         where = f"mapping.sensors[{i}]"
         e = _keys(e, _SENSOR_KEYS, where)
         sources.append(_source(model, e, where))
         s = e.get("scale", 1.0)
         scale.append(1.0 / (mass * G) if s == "1/weight" else _number(s, where))
+        function = e.get("function", "")
+        if function and (function not in _FUNCTIONS or sources[-1][0] != "qpos"):
+            raise MappingError(
+                f"{where}.function: 'sin' or 'cos' of a joint's coordinate, got "
+                f"{function!r}" + ("" if sources[-1][0] == "qpos" else " on a "
+                                   + sources[-1][0].replace("qvel", "velocity"))
+            )  # fmt: skip
+        functions.append(function)
         what = e.get("sensor") or e["joint"] + (
             " velocity" if e.get("velocity") else ""
         )
+        what = f"{function}({what})" if function else what
         names.append(f"{what}[{e.get('component', 0)}]")
     fall = []
     for i, e in enumerate(_list(mapping, "fall", required=False, empty=True)):
@@ -474,6 +490,7 @@ def robot_map(model, mapping) -> RobotMap:
         sensor_names=tuple(names),
         sensor_source=tuple(sources),
         sensor_scale=tuple(scale),
+        sensor_function=tuple(functions),
         fall=tuple(fall),
         forward=forward,
         push_body=body,

@@ -173,12 +173,16 @@ def prepare_rollout(spec, config, robot, params, num_steps, gains):
 
 
 def sensor_signals(rmap: RobotMap, qpos, qvel, sensordata) -> Array:
-    """``(..., S)``: the mapped signals (sensors' values, joints' coordinates or
-    velocities) times their scales."""
+    """``(..., S)``: the mapped signals (sensors' values, joints' coordinates, their
+    sines or cosines, or velocities) times their scales."""
     arrays = {"qpos": qpos, "qvel": qvel, "sensor": sensordata}
     if not rmap.sensor_source:
         return jnp.zeros(qpos.shape[:-1] + (0,), qpos.dtype)
-    values = jnp.stack([arrays[s][..., i] for s, i in rmap.sensor_source], axis=-1)
+    apply = {"": lambda x: x, "sin": jnp.sin, "cos": jnp.cos}
+    values = jnp.stack([
+        apply[f](arrays[s][..., i])
+        for (s, i), f in zip(rmap.sensor_source, rmap.sensor_function, strict=True)
+    ], axis=-1)  # fmt: skip
     return values * jnp.asarray(rmap.sensor_scale, values.dtype)
 
 

@@ -146,9 +146,10 @@ def suite_mapping(
     rad/s); substeps from the domain's control step.
 
     ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3), or
-    ``"state"``, every joint's coordinate but the forward one and every joint's
-    velocity times 0.1 (velocities run about ten times the angles), the state a
-    controller needs to right itself."""
+    ``"state"``, every joint's coordinate but the forward one (the sine and cosine of
+    an unlimited hinge's, the torso's pitch) and every joint's velocity times 0.1
+    (velocities run about ten times the angles), the state a controller needs to
+    right itself."""
     if sensors not in SENSORS:
         raise ValueError(f"sensors must be 'torso' or 'state', got {sensors!r}")
     facts = DOMAINS[domain]
@@ -175,9 +176,21 @@ def suite_mapping(
             "substeps": round(facts.control_dt / model.opt.timestep),
         }
     if sensors == "state":
-        names = [model.joint(j).name for j in range(model.njnt)]
-        mapping["sensors"] = [{"joint": n} for n in names if n != "rootx"] + [
-            {"joint": n, "velocity": True, "scale": 0.1} for n in names
+        coordinates = []
+        for j in range(model.njnt):
+            name = model.joint(j).name
+            if name == "rootx":
+                continue
+            if (
+                model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+                and not (model.jnt_limited[j])
+            ):  # turns all the way round: its sine and cosine
+                coordinates += [{"joint": name, "function": f} for f in ("sin", "cos")]
+            else:
+                coordinates.append({"joint": name})
+        mapping["sensors"] = coordinates + [
+            {"joint": model.joint(j).name, "velocity": True, "scale": 0.1}
+            for j in range(model.njnt)
         ]
     return mapping
 
