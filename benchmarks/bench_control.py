@@ -10,27 +10,39 @@ training starts of the suite's own episodes for ``--minutes``, then
 ``--episodes`` held-out episodes (seeded from 0; training's from 1,000,000). A row has
 the parameters, the rollouts run, the wall time, and the held-out return's mean, std
 and min. The ``sine`` row is the baseline: one O-neuron a joint and no feedback, an
-open-loop sine gait tuned by the same PSO on the same budget. Results go to
-``benchmarks/results/control_<backend>_<device>.json``.
+open-loop sine gait tuned by the same PSO on the same budget.
+
+``--throughput B1 B2 ...`` first measures the cost of a control step on MuJoCo's C
+engine: the closed loop (:func:`onn_jax.sim.task_returns`: physics, controller and
+the task's reward) against ``mujoco.rollout`` alone stepping the same model, batch and
+physics steps under random controls, in physics steps/s and as a ratio, at each batch
+size. Results go to ``benchmarks/results/control_<backend>_<device>.json``.
 
     python benchmarks/bench_control.py --tasks walker-stand hopper-stand --minutes 10
+    python benchmarks/bench_control.py --tasks walker-walk --methods --throughput 64 256
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import jax
+import mujoco
 import numpy as np
 from _timing import write_result
+from mujoco import rollout as mj_rollout
 
+import onn_jax as oj
 from onn_jax import suite
 from onn_jax.sim import (
     ControlConfig,
+    FeedbackGains,
     control_box,
     make_robot,
     robot_spec,
+    task_returns,
     train_control,
 )
 
@@ -50,8 +62,18 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["hopper-stand"],
                         choices=suite.TASKS)  # fmt: skip
-    parser.add_argument("--methods", nargs="+", default=list(METHODS),
+    parser.add_argument("--methods", nargs="*", default=list(METHODS),
                         choices=list(METHODS))  # fmt: skip
+    parser.add_argument(
+        "--throughput",
+        nargs="*",
+        type=int,
+        default=[],
+        metavar="BATCH",
+        help="batch sizes of the cost measurement",
+    )
+    parser.add_argument("--steps", type=int, default=100,
+                        help="control steps a throughput measurement")  # fmt: skip
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--particles", type=int, default=32)
     parser.add_argument("--starts", type=int, default=8)
@@ -64,7 +86,8 @@ def main(argv=None) -> None:
     )
     args = parser.parse_args(argv)
 
-    rows = []
+    rows, rates = [], []
+    path = None
     for name in args.tasks:
         domain = name.split("-")[0]
         mapping = suite.suite_mapping(domain, sensors=args.sensors)
@@ -73,6 +96,11 @@ def main(argv=None) -> None:
         task = suite.suite_task(name, model)
         seeds = 1_000_000 + np.arange(args.starts)
         starts = suite.suite_starts(name, seeds)
+        for batch in args.throughput:
+            rates.append(throughput(name, robot, task, batch, args.steps, args.seed))
+            print(rates[-1], flush=True)
+            path = write_result(args.name, {"config": vars(args), "rows": rows,
+                                            "throughput": rates})  # fmt: skip
         for label in args.methods:
             config = ControlConfig(
                 num_particles=args.particles, minutes=args.minutes,
@@ -107,8 +135,63 @@ def main(argv=None) -> None:
             }
             rows.append(row)
             print(row, flush=True)
-            path = write_result(args.name, {"config": vars(args), "rows": rows})
+            path = write_result(args.name, {"config": vars(args), "rows": rows,
+                                            "throughput": rates})  # fmt: skip
     print(f"wrote {path}")
+
+
+def _best_of(fn, repeats: int = 3) -> float:
+    """The least wall time of ``repeats`` calls (s): the machine's noise only adds."""
+    times = []
+    for _ in range(repeats):
+        began = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - began)
+    return min(times)
+
+
+def throughput(name, robot, task, batch: int, steps: int, seed: int) -> dict:
+    """Physics steps/s of ``batch`` closed-loop rollouts with the task's reward, and of
+    ``mujoco.rollout`` alone on the same model, batch, start and physics steps
+    (random controls), on the host's threads."""
+    spec = robot_spec(robot)
+    k_params, k_gains = jax.random.split(jax.random.key(seed))
+    params = oj.init_params(k_params, spec, (batch,))
+    zeros = FeedbackGains.zeros(spec, (batch,), num_sensors=robot.map.num_sensors)
+    gains = FeedbackGains(*(
+        0.1 * jax.random.normal(k, g.shape)
+        for k, g in zip(jax.random.split(k_gains, 4), zeros, strict=True)
+    ))  # fmt: skip
+    starts = suite.suite_starts(name, np.arange(1))  # one start, every rollout's
+    task_returns(robot, spec, params, gains, task, starts, 2)  # compile
+    loop = _best_of(
+        lambda: task_returns(robot, spec, params, gains, task, starts, steps)
+    )
+    model = robot.model
+    substeps = robot.map.substeps
+    full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = starts.qpos[0], starts.qvel[0]
+    mujoco.mj_forward(model, data)
+    state = np.empty(mujoco.mj_stateSize(model, full))
+    mujoco.mj_getState(model, data, state, full)
+    state = np.tile(state, (batch, 1))
+    rng = np.random.default_rng(seed)
+    lo, hi = model.actuator_ctrlrange.T
+    ctrl = rng.uniform(lo, hi, (batch, steps * substeps, model.nu))
+    threads = [mujoco.MjData(model) for _ in range(min(batch, os.cpu_count() or 1))]
+    raw = _best_of(lambda: mj_rollout.rollout(model, threads, state, ctrl))
+    physics = batch * steps * substeps
+    return {
+        "task": name,
+        "batch": batch,
+        "control_steps": steps,
+        "physics_steps": physics,
+        "threads": len(threads),
+        "closed_loop_steps_per_s": physics / loop,
+        "mujoco_rollout_steps_per_s": physics / raw,
+        "of_mujoco_rollout": raw / loop,  # the closed loop's rate over the raw rate
+    }
 
 
 if __name__ == "__main__":

@@ -374,6 +374,23 @@ def control_rows():
     out = []
     for card, path, data in _files("control"):
         date, command = _provenance("control", data)
+        cores = f"{data['environment']['host_cpus']}-core CPU"  # the C engine's host
+        for r in data.get("throughput", []):
+            out.append(
+                (
+                    f"control step on the C engine, {r['task']}: physics, controller "
+                    "and reward",
+                    cores,
+                    f"{r['batch']} rollouts x {r['control_steps']} control steps, "
+                    f"{r['threads']} threads",
+                    f"{r['closed_loop_steps_per_s']:.3g} physics steps/s",
+                    f"{r['of_mujoco_rollout']:.2f}x mujoco.rollout alone "
+                    f"({r['mujoco_rollout_steps_per_s']:.3g}), same run",
+                    date,
+                    command,
+                    path,
+                )
+            )
         for r in data["rows"]:
             h = r["held_out"]
             out.append(

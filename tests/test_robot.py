@@ -595,6 +595,14 @@ def test_cli_control_needs_a_suite_task_or_a_robot_with_a_reward(tmp_path, capsy
         (["control"], "give --suite DOMAIN-TASK, or --robot"),
         (["control", "--robot", str(xml), "--map", str(mp)], "'reward' is missing"),
         (["control", "--robot", str(xml)], "--robot and --map go together"),
+        (
+            ["control", "--robot", str(xml), "--map", str(mp), "--sensors", "torso"],
+            "--sensors is for --suite",
+        ),
+        (
+            ["control", "--suite", "hopper-stand", "--start-noise", "0.2"],
+            "--start-noise is for --robot",
+        ),
     ]
     for argv, words in cases:
         assert cli.main([*argv, "--out", str(tmp_path / "o")]) != 0
@@ -624,3 +632,30 @@ def test_a_joint_sensor_reads_the_sine_or_cosine_of_its_coordinate():
         ({"sensor": "gyro", "function": "cos"}, ["on a sensor"]),
     ]:
         assert all(w in _error(dict(MAP, sensors=[bad])) for w in words)
+
+
+def test_cli_control_warm_starts_from_an_earlier_controller(tmp_path, capsys):
+    """``--init`` puts an earlier run's controller in the search (PSO's first
+    particle): on the same training starts the new run's best is at least as good;
+    a controller of another network is refused, naming both."""
+    xml, mp = tmp_path / "hopper.xml", tmp_path / "map.json"
+    xml.write_text(HOPPER)
+    mp.write_text(json.dumps({**MAP, "reward": {"speed": {}}}))
+    common = ["control", "--robot", str(xml), "--map", str(mp), "--particles", "2",
+              "--starts", "2", "--horizon", "10", "--episodes", "1",
+              "--quiet"]  # fmt: skip
+    first, second = str(tmp_path / "a"), str(tmp_path / "b")
+    assert cli.main([*common, "--iterations", "2", "--out", first]) == 0
+    init = f"{first}/controller.npz"
+    assert (
+        cli.main([*common, "--iterations", "0", "--init", init, "--out", second]) == 0
+    )
+    runs = []
+    for out in (first, second):
+        with open(f"{out}/controller.json") as f:
+            runs.append(json.load(f))
+    assert runs[1]["init"] == init
+    assert runs[1]["train_return"] >= runs[0]["train_return"] - 1e-6
+    assert cli.main([*common, "--neurons", "3", "--init", init, "--out", second]) != 0
+    err = capsys.readouterr().err
+    assert "--init" in err and "2 x 2 neurons" in err and "2 x 3" in err, err

@@ -408,9 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument(
         "--start-noise",
         type=NON_NEGATIVE,
-        default=0.1,
+        default=None,
         help="with --robot: the starts' uniform noise on every joint coordinate and "
-        "velocity (+- rad or m, and /s)",
+        "velocity (+- rad or m, and /s; default 0.1)",
     )
     co.add_argument(
         "--out", default="demo/control", metavar="DIR", help="output directory"
@@ -418,13 +418,19 @@ def build_parser() -> argparse.ArgumentParser:
     from onn_jax._src.training.config import ControlConfig
 
     add_config_options(co, None, cls=ControlConfig, prefix="control_")
+    co.add_argument(
+        "--init",
+        metavar="CONTROLLER.npz",
+        help="a warm start: a controller of this robot and network (an earlier "
+        "control run's), the search's first particle or mean",
+    )
     co.add_argument("--neurons", type=POSITIVE_INT, default=2, help="O-neurons a joint")
     co.add_argument(
         "--sensors",
         choices=("torso", "state"),
-        default="state",
-        help="the feedback: the torso's pitch, pitch rate and speed, or every joint's "
-        "coordinate and velocity",
+        default=None,
+        help="with --suite, the feedback: the torso's pitch, pitch rate and speed, or "
+        "every joint's coordinate and velocity (default; --robot: its mapping's)",
     )
     co.add_argument(
         "--max-frequency",

@@ -285,7 +285,11 @@ class _Task(NamedTuple):
 def _suite_task(args) -> _Task:
     from onn_jax._src.sim.suite import evaluate, suite_starts
 
-    robot, mapping, task, facts = suite_robot(args.suite, args.sensors)
+    if args.start_noise is not None:
+        raise ValueError(
+            "--start-noise is for --robot: a suite task has its own starts"
+        )
+    robot, mapping, task, facts = suite_robot(args.suite, args.sensors or "state")
 
     def score(spec, params, gains, horizon):
         del horizon  # the suite's own episodes
@@ -309,6 +313,10 @@ def _robot_task(args) -> _Task:
     from onn_jax._src.sim.robot import MappingError, load_mapping
     from onn_jax._src.sim.suite import SuiteReturns
 
+    if args.sensors is not None:
+        raise ValueError(
+            "--sensors is for --suite: a robot's sensors are its mapping's"
+        )
     robot = load_robot(args, None)
     mapping = load_mapping(args.map)
     try:
@@ -316,7 +324,7 @@ def _robot_task(args) -> _Task:
     except MappingError as err:
         raise ValueError(f"--map {args.map}: {err}") from None
     name = os.path.splitext(os.path.basename(args.robot))[0]
-    noise = args.start_noise
+    noise = 0.1 if args.start_noise is None else args.start_noise
 
     def score(spec, params, gains, horizon):
         seeds = args.seed * args.episodes + np.arange(args.episodes)
@@ -333,6 +341,38 @@ def _robot_task(args) -> _Task:
         lambda seeds: noisy_starts(robot, seeds, noise), score,
         {"robot": args.robot, "map": args.map, "start_noise": noise},
     )  # fmt: skip
+
+
+def _warm_start(path, spec, robot):
+    """``--init``'s controller, checked against the network and the robot's sensors
+    (None, None without one)."""
+    from onn_jax._src.sim.controller import load_controller, load_spec
+
+    if path is None:
+        return None, None
+    if not os.path.exists(path):
+        raise ValueError(f"--init: no such file {path}")
+    params, gains = load_controller(path)
+    stored = load_spec(path)
+    if stored != spec:
+
+        def size(s):
+            return (
+                f"{s.num_joints} x {s.neurons_per_joint} neurons, v1_max {s.v1_max:g}"
+            )
+
+        raise ValueError(
+            f"--init {path}: its network ("
+            f"{'none stored' if stored is None else size(stored)}) is not this run's "
+            f"({size(spec)}); give a controller written by onn-jax control with the "
+            "same robot, --neurons and --max-frequency"
+        )
+    if gains.pa.shape[0] != robot.map.num_sensors:
+        raise ValueError(
+            f"--init {path}: its gains read {gains.pa.shape[0]} sensors, the robot's "
+            f"mapping {robot.map.num_sensors}"
+        )
+    return params, gains
 
 
 def control(args: argparse.Namespace) -> int:
@@ -385,9 +425,10 @@ def control(args: argparse.Namespace) -> int:
                 )
                 said.update(best=best, at=elapsed)
 
+        params, gains = _warm_start(args.init, spec, t.robot)
         res = train_control(
             jax.random.key(args.seed), t.robot, spec, t.reward, starts, config,
-            callback=progress,
+            params=params, gains=gains, callback=progress,
         )  # fmt: skip
         with console.step(f"scoring on {args.episodes} held-out episodes", args.quiet):
             held_out = t.score(spec, res.params, res.gains, horizon)
@@ -403,6 +444,7 @@ def control(args: argparse.Namespace) -> int:
             "spec": dataclasses.asdict(spec),
             "mapping": t.mapping,
             "training_seeds": [int(s) for s in seeds],
+            "init": args.init,
             "evaluation": held_out,
         }
         save_controller(path, res.params, res.gains, spec=spec, mapping=t.mapping)

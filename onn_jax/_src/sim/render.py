@@ -22,10 +22,15 @@ def render_frames(
     every: int = 1,
     width: int = 480,
     height: int = 360,
-    camera: str = "side",
+    camera: str | None = None,
 ) -> np.ndarray:
     """RGB frames ``(F, height, width, 3)`` uint8 of ``qpos (T, nq)``, every
-    ``every``-th step, from the side camera that follows the biped."""
+    ``every``-th step, from ``camera``: by default the model's camera named "side"
+    (the biped's and the suite walker's follow the robot), else its first camera,
+    else MuJoCo's free camera."""
+    if camera is None:
+        names = [model.camera(i).name for i in range(model.ncam)]
+        camera = "side" if "side" in names else (names[0] if names else -1)
     qpos = np.asarray(qpos, np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq:
         raise ValueError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
