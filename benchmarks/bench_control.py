@@ -51,11 +51,12 @@ METHODS = {
     "NG-PSO": {"method": "pso", "estimator": "enac"},
     "CMA-ES": {"method": "cma_es"},
     "OpenAI-ES": {"method": "open_es"},
-    # The baseline: an open-loop sine a joint (one O-neuron, no feedback: the gains'
-    # box is empty), its amplitudes, frequency, phases and biases tuned by the same
-    # PSO on the same budget.
-    "sine": {"method": "pso", "gain": 0.0, "reflex": 0.0},
+    # The baseline: an open-loop sine a joint (one O-neuron, and a mapping without
+    # sensors: no feedback), its amplitudes, frequency, phases and biases tuned by the
+    # same PSO on the same budget.
+    "sine": {"method": "pso"},
 }
+OPEN_LOOP = ("sine",)
 
 
 def main(argv=None) -> None:
@@ -106,9 +107,10 @@ def main(argv=None) -> None:
                 num_particles=args.particles, minutes=args.minutes,
                 starts=args.starts, horizon=args.horizon, **METHODS[label],
             )  # fmt: skip
+            used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
+            robot = make_robot(model, used)
             spec = robot_spec(robot, neurons_per_joint=1 if label == "sine" else 2)
-            box = control_box(spec, robot.map.num_sensors, config)
-            dims = int(np.sum(box.upper > box.lower))  # the coordinates searched
+            dims = control_box(spec, robot.map.num_sensors, config).lower.shape[0]
             began = time.perf_counter()
             res = train_control(
                 jax.random.key(args.seed), robot, spec, task, starts, config
@@ -119,7 +121,7 @@ def main(argv=None) -> None:
                 per_iteration *= 1 + config.num_episodes
             held_out = suite.evaluate(
                 spec, res.params, res.gains, task=name, episodes=args.episodes,
-                seed=args.seed, mapping=mapping,
+                seed=args.seed, mapping=used,
             ).summary()  # fmt: skip
             row = {
                 "task": name,

@@ -659,3 +659,20 @@ def test_cli_control_warm_starts_from_an_earlier_controller(tmp_path, capsys):
     assert cli.main([*common, "--neurons", "3", "--init", init, "--out", second]) != 0
     err = capsys.readouterr().err
     assert "--init" in err and "2 x 2 neurons" in err and "2 x 3" in err, err
+
+
+def test_a_robot_without_sensors_runs_the_open_loop_of_zero_gains():
+    """``"sensors": []`` is the open loop: the same trajectory as the same network
+    with every gain of the sensed robot at zero."""
+    params, _ = _controllers(2)
+    sensed = make_robot(HOPPER, MAP)
+    blind = make_robot(HOPPER, {**MAP, "sensors": []})
+    assert blind.map.num_sensors == 0
+    runs = []
+    for robot in (sensed, blind):
+        zeros = FeedbackGains.zeros(SPEC, (2,), num_sensors=robot.map.num_sensors)
+        _, (qpos, _) = rollout(
+            robot, SPEC, params, 20, zeros, engine="cpu", record=True
+        )
+        runs.append(np.asarray(qpos))
+    np.testing.assert_array_equal(runs[0], runs[1])

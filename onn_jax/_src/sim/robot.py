@@ -20,7 +20,8 @@ A mapping (a dict, or a JSON file of one) names, in the model's own terms:
   Either way ``u`` is clipped to the actuator's ``ctrlrange`` where it is limited, as
   MuJoCo does, and ``I_j = clip(I_j + (q*_j - q_j) dt, +-integral_limit)``.
 
-``sensors``, the signals ``s`` the feedback gains weigh (``P_x = sum_s K_x[s] s``)::
+``sensors`` (may be empty: the open loop), the signals ``s`` the feedback gains weigh
+(``P_x = sum_s K_x[s] s``)::
 
     {"sensor": "gyro", "component": 1, "scale": 1.0 | "1/weight"}
     {"joint": "root_pitch", "component": 0, "velocity": false, "scale": 1.0}
@@ -435,7 +436,7 @@ def robot_map(model, mapping) -> RobotMap:
         raise MappingError("mapping.outputs: an actuator is driven by two outputs")
     mass = float(np.sum(model.body_mass))
     names, sources, scale, functions = [], [], [], []
-    for i, e in enumerate(_list(mapping, "sensors", required=False)):
+    for i, e in enumerate(_list(mapping, "sensors", required=False, empty=True)):
         where = f"mapping.sensors[{i}]"
         e = _keys(e, _SENSOR_KEYS, where)
         sources.append(_source(model, e, where))
