@@ -17,9 +17,9 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from onn_jax._src.sim.engine import Action, Observation, State, make_state
+from onn_jax._src.sim.engine import Action, Observation, State, holding, make_state
 from onn_jax._src.sim.inputs import Start
-from onn_jax._src.sim.robot import Robot, holding
+from onn_jax._src.sim.robot import Robot
 from onn_jax._src.sim.tasks import TaskInputs
 
 _STATE = mujoco.mjtState

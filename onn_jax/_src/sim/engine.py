@@ -35,7 +35,7 @@ from jax import Array
 from mujoco import mjx
 
 from onn_jax._src.sim.inputs import Start
-from onn_jax._src.sim.robot import RobotMap, holding
+from onn_jax._src.sim.robot import RobotMap
 from onn_jax._src.sim.tasks import TaskInputs
 
 
@@ -75,6 +75,13 @@ class Engine(Protocol):
     def reset(self, start: Start) -> State: ...
 
     def step(self, state: State, action: Action) -> State: ...
+
+
+def holding(rmap: RobotMap) -> tuple[list[int], list[int]]:
+    """``(actuators, qpos indices)``: set ``ctrl[actuators] = qpos[indices]`` to hold
+    a pose (the position servos at their joints' values; motors stay at zero)."""
+    servo = [j for j in range(rmap.num_outputs) if not rmap.torque[j]]
+    return [rmap.actuator[j] for j in servo], [rmap.qpos_index[j] for j in servo]
 
 
 def is_alive(rmap: RobotMap, qpos, sensordata) -> Array:

@@ -48,8 +48,7 @@ forward joint's body, along x), ``substeps`` (physics steps a control step, defa
 ``stand_on`` ``{"geom": "floor", "joint": "root_z"}``: at the start, move that
 coordinate so that the robot's nearest geom that can collide with ``geom`` touches
 it (MuJoCo's ``mj_geomDistance``), after the outputs are set to their first set
-points. ``reward``: the robot's task, a tree of terms (:mod:`sim.reward`), for
-``onn-jax control --robot``.
+points. ``reward``: the robot's task, a tree of terms (:mod:`sim.reward`).
 
 Effort is the actuators' mechanical power, ``sum_j |f_j v_j| dt`` with MuJoCo's
 affine actuator force ``f = clip(g u + b0 + b1 L + b2 v, forcerange)``, length ``L =
@@ -444,11 +443,11 @@ def robot_map(model, mapping) -> RobotMap:
         scale.append(1.0 / (mass * G) if s == "1/weight" else _number(s, where))
         function = e.get("function", "")
         if function and (function not in _FUNCTIONS or sources[-1][0] != "qpos"):
+            on = {"qvel": " on a velocity", "sensor": " on a sensor"}
             raise MappingError(
                 f"{where}.function: 'sin' or 'cos' of a joint's coordinate, got "
-                f"{function!r}" + ("" if sources[-1][0] == "qpos" else " on a "
-                                   + sources[-1][0].replace("qvel", "velocity"))
-            )  # fmt: skip
+                f"{function!r}{on.get(sources[-1][0], '')}"
+            )
         functions.append(function)
         what = e.get("sensor") or e["joint"] + (
             " velocity" if e.get("velocity") else ""
@@ -561,13 +560,6 @@ def _stand(model, qpos, entry, where="mapping.stand_on"):
     qpos = qpos.copy()
     qpos[index] -= gap
     return qpos
-
-
-def holding(rmap: RobotMap) -> tuple[list[int], list[int]]:
-    """``(actuators, qpos indices)``: set ``ctrl[actuators] = qpos[indices]`` to hold
-    a pose (the position servos at their joints' values; motors stay at zero)."""
-    servo = [j for j in range(rmap.num_outputs) if not rmap.torque[j]]
-    return [rmap.actuator[j] for j in servo], [rmap.qpos_index[j] for j in servo]
 
 
 def make_robot(
