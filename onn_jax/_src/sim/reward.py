@@ -42,10 +42,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from onn_jax._src.sim.robot import MappingError, RobotMap, load_model
+from onn_jax._src.sim.robot import MappingError, RobotMap, load_model, lookup, number
 from onn_jax._src.sim.rollout import actuator_power
 from onn_jax._src.sim.tasks import TaskInputs, tolerance
 
+_OBJ = mujoco.mjtObj
 _KINDS = ("speed", "height", "upright", "control", "power", "alive", "sum", "product")
 _COMMON = {"weight", "offset"}
 _TOLERANCE = {"margin", "sigmoid", "value_at_margin"}
@@ -116,12 +117,11 @@ def mapped_task(model, mapping: dict, rmap: RobotMap) -> MappedTask:
     return MappedTask(tree, rmap)
 
 
-def _number(value, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise MappingError(f"{where}: expected a number, got {value!r}")
-    if math.isnan(value):
-        raise MappingError(f"{where}: expected a number, got NaN")
-    return float(value)
+def _bound(value, where: str) -> float:
+    """A tolerance bound: a finite number, or +-Infinity (an open side)."""
+    if isinstance(value, float) and math.isinf(value):
+        return value
+    return number(value, where)
 
 
 def _node(model, mapping, rmap, entry, where: str) -> tuple:
@@ -140,8 +140,8 @@ def _node(model, mapping, rmap, entry, where: str) -> tuple:
             f"{where}: unknown key(s) {unknown} for a {kind!r} term (allowed: "
             f"{sorted(_COMMON | _KEYS[kind])})"
         )
-    weight = _number(entry.get("weight", 1.0), f"{where}.weight")
-    offset = _number(entry.get("offset", 0.0), f"{where}.offset")
+    weight = number(entry.get("weight", 1.0), f"{where}.weight")
+    offset = number(entry.get("offset", 0.0), f"{where}.offset")
     value = entry[kind]
     if kind in ("sum", "product"):
         if not isinstance(value, list) or not value:
@@ -154,25 +154,25 @@ def _node(model, mapping, rmap, entry, where: str) -> tuple:
         source, index, axis = _speed(model, mapping, value, f"{where}.speed")
         tol = None
         if "target" in entry:
-            target = _number(entry["target"], f"{where}.target")
+            target = number(entry["target"], f"{where}.target")
             tol = (target, *_tolerance(entry, where, "linear"))
         elif _TOLERANCE & set(entry):
             raise MappingError(f"{where}: margin and sigmoid need a 'target'")
         args = (source, index, axis, tol)
     elif kind == "height":
-        body = _body(model, value, f"{where}.height")
+        body = lookup(model, _OBJ.mjOBJ_BODY, value, f"{where}.height")
         point = entry.get("point", "frame")
         if point not in ("frame", "com"):
             raise MappingError(f"{where}.point: 'frame' or 'com', got {point!r}")
         bounds = entry.get("bounds")
         if not isinstance(bounds, list) or len(bounds) != 2:
             raise MappingError(f"{where}.bounds: expected [lo, hi], got {bounds!r}")
-        lo, hi = (_number(b, f"{where}.bounds") for b in bounds)
+        lo, hi = (_bound(b, f"{where}.bounds") for b in bounds)
         if not lo <= hi:
             raise MappingError(f"{where}.bounds: lo must be <= hi, got {bounds}")
         args = (body, point == "com", lo, hi, _tolerance(entry, where, "gaussian"))
     elif kind == "upright":
-        args = _body(model, value, f"{where}.upright")
+        args = lookup(model, _OBJ.mjOBJ_BODY, value, f"{where}.upright")
     else:
         allowed = {"control": "squared", "power": "mechanical", "alive": True}[kind]
         if value != allowed:
@@ -182,7 +182,7 @@ def _node(model, mapping, rmap, entry, where: str) -> tuple:
 
 
 def _tolerance(entry, where: str, sigmoid: str) -> tuple:
-    margin = _number(entry.get("margin", 0.0), f"{where}.margin")
+    margin = number(entry.get("margin", 0.0), f"{where}.margin")
     if margin < 0:
         raise MappingError(f"{where}.margin: must be >= 0, got {margin}")
     sigmoid = entry.get("sigmoid", sigmoid)
@@ -190,20 +190,12 @@ def _tolerance(entry, where: str, sigmoid: str) -> tuple:
         raise MappingError(
             f"{where}.sigmoid: 'gaussian', 'linear' or 'quadratic', got {sigmoid!r}"
         )
-    at = _number(entry.get("value_at_margin", 0.1), f"{where}.value_at_margin")
+    at = number(entry.get("value_at_margin", 0.1), f"{where}.value_at_margin")
     if not 0 < at < 1 and not (at == 0 and sigmoid != "gaussian"):
         raise MappingError(
             f"{where}.value_at_margin: in (0, 1) (0 allowed but for gaussian), got {at}"
         )
     return (margin, sigmoid, at)
-
-
-def _body(model, name, where: str) -> int:
-    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, str(name))
-    if not isinstance(name, str) or b < 0:
-        names = [model.body(i).name for i in range(model.nbody)]
-        raise MappingError(f"{where}: no body {name!r} (the model has {names})")
-    return int(b)
 
 
 def _speed(model, mapping, value, where: str) -> tuple:
@@ -214,24 +206,21 @@ def _speed(model, mapping, value, where: str) -> tuple:
     if unknown:
         raise MappingError(f"{where}: unknown key(s) {unknown} (allowed: axis, sensor)")
     if "sensor" in value:
-        s = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, str(value["sensor"]))
-        if s < 0:
-            raise MappingError(f"{where}.sensor: no sensor {value['sensor']!r}")
+        s = lookup(model, _OBJ.mjOBJ_SENSOR, value["sensor"], f"{where}.sensor")
         axis = value.get("axis", [1.0, 0.0, 0.0])
         dim = int(model.sensor_dim[s])
         if not isinstance(axis, list) or len(axis) != dim:
             raise MappingError(f"{where}.axis: expected {dim} numbers, got {axis!r}")
         start = int(model.sensor_adr[s])
         return ("sensor", tuple(range(start, start + dim)),
-                tuple(_number(a, f"{where}.axis") for a in axis))  # fmt: skip
-    forward = mapping.get("forward", {})
-    joint = forward.get("joint") if isinstance(forward, dict) else None
-    j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, str(joint))
-    if joint is None or j < 0:
+                tuple(number(a, f"{where}.axis") for a in axis))  # fmt: skip
+    forward = mapping.get("forward")
+    if not isinstance(forward, dict) or "joint" not in forward:
         raise MappingError(
             f"{where}: the mapping's forward is not a joint; name a velocity sensor: "
             '{"sensor": NAME, "axis": [1, 0, 0]}'
         )
+    j = lookup(model, _OBJ.mjOBJ_JOINT, forward["joint"], "mapping.forward.joint")
     adr = int(model.jnt_dofadr[j])
     if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE):
         axis = tuple(float(a) for a in np.asarray(forward["axis"], float))

@@ -71,10 +71,7 @@ _OBJ = mujoco.mjtObj
 _TRN_JOINT = int(mujoco.mjtTrn.mjTRN_JOINT)
 _JNT = mujoco.mjtJoint
 _FREE, _BALL, _SLIDE, _HINGE = (
-    int(_JNT.mjJNT_FREE),
-    int(_JNT.mjJNT_BALL),
-    int(_JNT.mjJNT_SLIDE),
-    int(_JNT.mjJNT_HINGE),
+    int(getattr(_JNT, f"mjJNT_{k}")) for k in ("FREE", "BALL", "SLIDE", "HINGE")
 )
 # Coordinates a joint has in qpos and in qvel.
 _QPOS_WIDTH = {_FREE: 7, _BALL: 4, _SLIDE: 1, _HINGE: 1}
@@ -198,7 +195,9 @@ def load_mapping(mapping) -> dict:
     return data
 
 
-def _id(model, kind, name, where: str) -> int:
+def lookup(model, kind, name, where: str) -> int:
+    """The index of the model's ``kind`` object ``name``, else a MappingError naming
+    ``where`` and listing the names the model has."""
     if not isinstance(name, str):
         raise MappingError(f"{where}: expected a name (string), got {name!r}")
     i = mujoco.mj_name2id(model, kind, name)
@@ -219,7 +218,8 @@ def _id(model, kind, name, where: str) -> int:
     return i
 
 
-def _number(value, where: str, positive: bool = False) -> float:
+def number(value, where: str, positive: bool = False) -> float:
+    """``value`` as a finite (``positive``: > 0) float, else a MappingError."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise MappingError(f"{where}: expected a number, got {value!r}")
     if not math.isfinite(value) or (positive and value <= 0):
@@ -271,7 +271,7 @@ def _component(entry, count: int, what: str, where: str) -> int:
 
 def _joint_coordinate(model, entry, where: str, velocity: bool = False) -> int:
     """The qpos (or, with ``velocity``, qvel) address of a joint's ``component``."""
-    j = _id(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
+    j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
     kind, name = int(model.jnt_type[j]), entry["joint"]
     if velocity:
         count, start = _QVEL_WIDTH[kind], model.jnt_dofadr
@@ -283,7 +283,7 @@ def _joint_coordinate(model, entry, where: str, velocity: bool = False) -> int:
 
 
 def _sensor_component(model, entry, where: str) -> int:
-    s = _id(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
+    s = lookup(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
     dim = int(model.sensor_dim[s])
     what = f"sensor {entry['sensor']!r} has {dim} value(s)"
     return int(model.sensor_adr[s]) + _component(entry, dim, what, where)
@@ -295,9 +295,9 @@ def _output(model, entry, where: str) -> dict:
     if "joint" not in entry and "actuator" not in entry:
         raise MappingError(f"{where}: give 'joint', 'actuator' or both")
     if "actuator" in entry:
-        a = _id(model, _OBJ.mjOBJ_ACTUATOR, entry["actuator"], f"{where}.actuator")
+        a = lookup(model, _OBJ.mjOBJ_ACTUATOR, entry["actuator"], f"{where}.actuator")
     if "joint" in entry:
-        j = _id(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
+        j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
         driving = [
             k
             for k in range(model.nu)
@@ -344,7 +344,7 @@ def _output(model, entry, where: str) -> dict:
             f"{where}: actuator {name!r} is not a position servo (gain {gain:g}, "
             f"bias {bias[1]:g}); use mode 'torque' with kp and kd"
         )
-    kp = _number(entry.get("kp", gain), f"{where}.kp")
+    kp = number(entry.get("kp", gain), f"{where}.kp")
     sp = _range(entry["setpoint_range"], f"{where}.setpoint_range") if (
         "setpoint_range" in entry) else (-math.inf, math.inf)  # fmt: skip
     limited = bool(model.actuator_ctrllimited[a])
@@ -357,10 +357,10 @@ def _output(model, entry, where: str) -> dict:
         torque=torque,
         servo_kp=gain,
         kp=kp,
-        kd=_number(entry.get("kd", 0.0), f"{where}.kd"),
-        ki=_number(entry.get("ki", 0.0), f"{where}.ki"),
-        out_scale=_number(entry.get("scale", 1.0), f"{where}.scale"),
-        out_offset=_number(entry.get("offset", 0.0), f"{where}.offset"),
+        kd=number(entry.get("kd", 0.0), f"{where}.kd"),
+        ki=number(entry.get("ki", 0.0), f"{where}.ki"),
+        out_scale=number(entry.get("scale", 1.0), f"{where}.scale"),
+        out_offset=number(entry.get("offset", 0.0), f"{where}.offset"),
         setpoint_lo=sp[0],
         setpoint_hi=sp[1],
         ctrl_lo=float(model.actuator_ctrlrange[a, 0]) if limited else -math.inf,
@@ -393,7 +393,7 @@ def _forward(model, entry, where="mapping.forward"):
     if "axis" not in entry:
         source, index = _source(model, entry, where)
         if source == "qpos":
-            j = _id(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
+            j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
             if int(model.jnt_type[j]) != _SLIDE:
                 raise MappingError(
                     f"{where}: joint {entry['joint']!r} is not a slide joint; for a "
@@ -403,16 +403,16 @@ def _forward(model, entry, where="mapping.forward"):
     axis = entry["axis"]
     if not isinstance(axis, list | tuple) or len(axis) != 3:
         raise MappingError(f"{where}.axis: expected [x, y, z], got {axis!r}")
-    axis = tuple(_number(a, f"{where}.axis") for a in axis)
+    axis = tuple(number(a, f"{where}.axis") for a in axis)
     if ("joint" in entry) == ("sensor" in entry):
         raise MappingError(f"{where}: give exactly one of 'joint' and 'sensor'")
     if "joint" in entry:
-        j = _id(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
+        j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
         if int(model.jnt_type[j]) != _FREE:
             raise MappingError(f"{where}: 'axis' needs a free joint or a sensor")
         start = int(model.jnt_qposadr[j])
         return "qpos", (start, start + 1, start + 2), axis
-    s = _id(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
+    s = lookup(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
     if model.sensor_dim[s] != 3:
         raise MappingError(f"{where}: sensor {entry['sensor']!r} is not a 3-vector")
     start = int(model.sensor_adr[s])
@@ -440,7 +440,7 @@ def robot_map(model, mapping) -> RobotMap:
         e = _keys(e, _SENSOR_KEYS, where)
         sources.append(_source(model, e, where))
         s = e.get("scale", 1.0)
-        scale.append(1.0 / (mass * G) if s == "1/weight" else _number(s, where))
+        scale.append(1.0 / (mass * G) if s == "1/weight" else number(s, where))
         function = e.get("function", "")
         if function and (function not in _FUNCTIONS or sources[-1][0] != "qpos"):
             on = {"qvel": " on a velocity", "sensor": " on a sensor"}
@@ -467,12 +467,12 @@ def robot_map(model, mapping) -> RobotMap:
     forward = _forward(model, mapping["forward"])
     push = _keys(mapping.get("push", {}), {"body", "direction"}, "mapping.push")
     if "body" in push:
-        body = _id(model, _OBJ.mjOBJ_BODY, push["body"], "mapping.push.body")
+        body = lookup(model, _OBJ.mjOBJ_BODY, push["body"], "mapping.push.body")
     elif forward[0] == "qpos":
         joint = int(np.flatnonzero(model.jnt_qposadr <= forward[1][0])[-1])
         body = int(model.jnt_bodyid[joint])
     else:
-        sensor = _id(model, _OBJ.mjOBJ_SENSOR, mapping["forward"]["sensor"], "")
+        sensor = lookup(model, _OBJ.mjOBJ_SENSOR, mapping["forward"]["sensor"], "")
         body = int(model.sensor_objid[sensor])
     direction = push.get("direction", [1.0, 0.0, 0.0])
     if not isinstance(direction, list | tuple) or len(direction) != 3:
@@ -494,9 +494,9 @@ def robot_map(model, mapping) -> RobotMap:
         fall=tuple(fall),
         forward=forward,
         push_body=body,
-        push_direction=tuple(_number(d, "mapping.push.direction") for d in direction),
+        push_direction=tuple(number(d, "mapping.push.direction") for d in direction),
         substeps=substeps,
-        integral_limit=_number(
+        integral_limit=number(
             mapping.get("integral_limit", 0.2), "mapping.integral_limit", positive=True
         ),
         mass=mass,
@@ -515,7 +515,7 @@ def initial_qpos(
     qpos = np.array(model.qpos0, np.float64)
     key = mapping.get("keyframe")
     if key is not None:
-        qpos[:] = model.key_qpos[_id(model, _OBJ.mjOBJ_KEY, key, "mapping.keyframe")]
+        qpos[:] = model.key_qpos[lookup(model, _OBJ.mjOBJ_KEY, key, "mapping.keyframe")]
     if setpoints is not None:
         setpoints = np.asarray(setpoints, np.float64)
         if setpoints.shape != (rmap.num_outputs,):
@@ -537,7 +537,7 @@ def _stand(model, qpos, entry, where="mapping.stand_on"):
     for k in ("geom", "joint"):
         if k not in entry:
             raise MappingError(f"{where}: '{k}' is missing")
-    ground = _id(model, _OBJ.mjOBJ_GEOM, entry["geom"], f"{where}.geom")
+    ground = lookup(model, _OBJ.mjOBJ_GEOM, entry["geom"], f"{where}.geom")
     index = _joint_coordinate(model, entry, where)
     others = [
         g
