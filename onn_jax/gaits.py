@@ -32,6 +32,7 @@ from onn_jax._src.gaits.patterns import (
 from onn_jax._src.gaits.period import (
     Period,
     estimate_period,
+    refine_period,
 )
 from onn_jax._src.gaits.recorded import (
     RECORDINGS,
@@ -73,6 +74,7 @@ __all__ = [
     "nao_walk",
     "pattern_suite",
     "recorded_walk",
+    "refine_period",
     "resample",
     "sagittal_fk",
     "sagittal_ik",

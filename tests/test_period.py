@@ -167,3 +167,68 @@ def test_the_cli_finds_the_period_of_a_100_hz_recording_and_judges_honestly(
     assert metrics["yardstick_at_period_in_use_rad"] > 2 * metrics["yardstick_rmse_rad"]
     assert metrics["ratio_to_yardstick"] > 2
     assert "is not the data's" in capsys.readouterr().out
+
+
+def _exact_cycles(cycles: int, rate: int = 100, joints: int = 6):
+    """``cycles`` exact 1 s cycles at ``rate`` Hz: two harmonics a joint."""
+    t = np.arange(cycles * rate) / rate
+    phase = 2 * np.pi * t
+    y = np.stack(
+        [
+            0.3 * np.sin(phase + k) + 0.05 * np.sin(2 * phase + 2 * k)
+            for k in range(joints)
+        ],
+        axis=1,
+    )
+    return t, y
+
+
+@pytest.mark.parametrize("cycles", (700, 50_000))
+def test_the_period_of_a_long_record_to_1e4(cycles):
+    """700 cycles (70,000 rows, past the lag search's 65,536) and 50,000 cycles (5
+    million rows): the fit over c cycles is good only within about P / c of the
+    period, so a search one sample wide lands on a side lobe (it gave 0.9951 s for
+    700 cycles); the fundamental's phase over the whole record does not."""
+    t, y = _exact_cycles(cycles, joints=2)
+    found = estimate_period(t, y)
+    assert found.seconds == pytest.approx(1.0, rel=1e-4)
+    assert found.cycles == pytest.approx(cycles, rel=1e-4)
+    assert found.confidence > 0.99
+
+
+def test_the_yardstick_refines_a_detectors_wrong_period():
+    """Handed a data period 0.5% off (the old detector's error on long records), the
+    yardstick still fits at the period the record confirms, so a fit at the wrong
+    period does not look optimal."""
+    from onn_jax._src.report import yardstick
+
+    t, y = _exact_cycles(700)
+    fits, best = yardstick(t, y, 0.9951, 0.9951, 3)
+    assert best == pytest.approx(1.0, rel=1e-6)
+    # The search stops within 1e-7 P: a phase drift of at most 2 pi 700e-7 rad by
+    # the end, an RMSE under 0.35 * 2 pi * 7e-5 / sqrt(3) < 1e-4 rad.
+    assert float(np.sqrt(np.mean(fits[best] ** 2))) < 1e-4
+    assert float(np.sqrt(np.mean(fits[0.9951] ** 2))) > 0.1
+
+
+def test_the_cli_fits_a_700_cycle_record_as_its_first_four_cycles(tmp_path, capsys):
+    """The same search (seed, swarm, stages) on 700 exact cycles and on four of them:
+    the period to 1e-6 and the RMSE the same up to float32 rounding of sums 175
+    times longer, which can move the swarm's choices (1%)."""
+    import json
+
+    from onn_jax._src import cli
+
+    rmse = {}
+    for cycles in (4, 700):
+        path = tmp_path / f"rec{cycles}.csv"
+        save_trajectory(path, Trajectory(*_exact_cycles(cycles)))
+        out = tmp_path / f"out{cycles}"
+        argv = ["train", "--trajectory", str(path), "--out", str(out), "--quiet",
+                "--particles", "8", "--stages", "bias:2,neurons:10",
+                "--estimator", "none"]  # fmt: skip
+        assert cli.main(argv) == 0, capsys.readouterr().err
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["period_s"] == pytest.approx(1.0, rel=1e-6)
+        rmse[cycles] = metrics["rmse_rad"]
+    assert rmse[700] == pytest.approx(rmse[4], rel=0.01)

@@ -6,8 +6,10 @@ The yardstick of a fit with ``N`` neurons a joint is the least-squares fit of a 
     min || y_j - c_0 - sum_{h=1..N} (a_h cos(2 pi h t / P) + b_h sin(2 pi h t / P)) ||
 
 the best a network of ``N`` near-sinusoidal O-neurons (Eq. 11) can do at that period. It
-is taken at the period in use and at the data's own and the better of the two is kept,
-so that a wrong period cannot make a wrong fit look optimal. Beside it, each joint's
+is taken at the period in use and at the data's own, refined on the signal itself
+(:func:`onn_jax.gaits.refine_period`: the best fit of ``N`` harmonics within its main
+lobe), and the better of the two is kept, so that neither a wrong period in use nor a
+detector's error can make a wrong fit look optimal. Beside it, each joint's
 variance by harmonic (:func:`onn_jax.fitness.harmonic_spectrum`) says how much of the
 signal lies beyond ``N`` harmonics, out of any ``N``-neuron network's reach.
 """
@@ -17,13 +19,15 @@ from __future__ import annotations
 import numpy as np
 
 from onn_jax._src.fitness import harmonic_fit, harmonic_spectrum, overall_rmse
+from onn_jax._src.gaits.period import refine_period
 
 
 def yardstick(t, y, period: float, data_period: float, num_neurons: int):
     """``(fits, best)``: the harmonic fit's RMSE per joint ``(J,)`` (rad) at the
-    period in use and at the data's own, by period, and the better of the two, the
-    yardstick's (module docstring)."""
-    fits = {p: harmonic_fit(t, y, p, num_neurons)[1] for p in {period, data_period}}
+    period in use and at the data's own as the signal confirms it, by period, and
+    the better of the two, the yardstick's (module docstring)."""
+    confirmed = refine_period(t, y, data_period, num_neurons)
+    fits = {p: harmonic_fit(t, y, p, num_neurons)[1] for p in {period, confirmed}}
     return fits, min(fits, key=lambda p: float(overall_rmse(fits[p])))
 
 
