@@ -489,7 +489,60 @@ def test_a_ctrl_c_during_a_checkpoint_write_comes_after_it(walk, tmp_path, monke
         jax.tree.leaves(plain(loop)), jax.tree.leaves(plain(again)), strict=True
     ):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".tmp"] == []
+    assert [p.name for p in tmp_path.iterdir() if ".tmp" in p.name] == []
+
+
+def _resigned(arrays: dict) -> dict:
+    """``arrays`` with a digest recomputed as an editor who read the format would:
+    SHA-256 of every array's name, dtype, shape and bytes in name order."""
+    import hashlib
+
+    arrays = {k: v for k, v in arrays.items() if k != "digest"}
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        digest.update(a.tobytes())
+    return {**arrays, "digest": np.array(digest.hexdigest())}
+
+
+def test_an_edited_checkpoint_is_refused_field_by_field(walk, tmp_path):
+    """Edited with the fingerprint left valid, a checkpoint once resumed as "after -2
+    iterations" or crashed deep in JAX: its digest now covers the contents, and with
+    a valid digest every field is checked against the run it would continue."""
+    t, y, period = walk
+    spec = oj.NetworkSpec.biped()
+    config = TrainConfig(num_particles=4, stages=(("bias", 4), ("neurons", 4)), chunk=2)
+    path = tmp_path / "ckpt.npz"
+
+    def run(resume):
+        return train(jax.random.key(0), spec, t, y, config, period=period,
+                     callback=lambda *_: None, checkpoint=str(path), resume=resume)  # fmt: skip
+
+    run(False)
+    with np.load(path) as data:
+        saved = {k: data[k] for k in data.files}
+
+    def counters(*values):  # stage, done in it, iterations run, since improvement
+        return {"counters": np.array(values, np.int64)}
+
+    edits = [
+        (counters(99, 0, 8, 0), False, "changed after it was written"),
+        (counters(99, 0, 8, 0), True, "stage 99"),
+        (counters(2, 0, -5, 0), True, "-5 iterations"),
+        (counters(1, 50, 8, 0), True, "50 iterations done of stage 1's 4"),
+        ({"state_position": saved["state_position"][:, :2]}, True, "states.position"),
+        ({"history": saved["history"].astype(np.float64)}, True, "float64"),
+        ({"elapsed": np.float64(np.nan)}, True, "elapsed time nan"),
+        ({"key": saved["key"][:1]}, True, "lacks or mangles a field"),
+    ]
+    for change, sign, piece in edits:
+        arrays = {**saved, **change}
+        np.savez(path, **(_resigned(arrays) if sign else arrays))
+        with pytest.raises(oj.CheckpointError, match=piece):
+            run(True)
+    np.savez(path, **saved)  # as written: resumes
+    assert run(True).iterations == 8
 
 
 def test_the_compiled_stage_loop_takes_the_host_loops_steps(walk):

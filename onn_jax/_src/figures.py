@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from onn_jax._src.atomic import replacing
 from onn_jax._src.dynamics import simulate, time_grid
 from onn_jax._src.network import NetworkSpec, NeuronInputs, ONNParams, closed_form
 
@@ -92,7 +93,8 @@ def _subplots(*args, figsize, constrained_layout=True, **kwargs):
 
 def _save(fig, path):
     if path is not None:
-        fig.savefig(path, dpi=100)
+        with replacing(path) as tmp:
+            fig.savefig(tmp, dpi=100)
     return fig
 
 

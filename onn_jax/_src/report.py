@@ -81,7 +81,8 @@ def fit_summary(report: dict, num_neurons: int) -> list[str]:
             f"{ratio:.2f} x the yardstick: a least-squares bias + {n} harmonics of the "
             f"{report['yardstick_period_s']:.3f} s period reaches {yard:.4f} rad"
         )
-    if report["yardstick_period_s"] != report["period_s"]:
+    # Said where it costs the fit more than 1%: a period refined by a hair is not news.
+    if report["yardstick_at_period_in_use_rad"] > 1.01 * yard:
         lines.append(
             f"the period in use, {report['period_s']:.4f} s, is not the data's: its "
             f"best fit reaches only {report['yardstick_at_period_in_use_rad']:.4f} rad"

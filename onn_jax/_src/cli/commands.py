@@ -12,6 +12,7 @@ import os
 import sys
 import time
 
+from onn_jax._src.atomic import check_target
 from onn_jax._src.cli import console, robots, write
 
 # The largest seed: jax.random.key takes a 64-bit integer, and sweep adds the run.
@@ -24,6 +25,9 @@ def simulate(args: argparse.Namespace) -> int:
     from onn_jax._src.figures import plot_simulation
     from onn_jax._src.network import NetworkSpec, init_params
 
+    if not args.out.lower().endswith((".png", ".pdf", ".svg")):
+        raise ValueError(f"--out must end in .png, .pdf or .svg, got {args.out!r}")
+    check_target(args.out)  # before the work, not after it
     spec = getattr(NetworkSpec, args.preset)()
     params = init_params(jax.random.key(args.seed), spec)
     write.parent_directory(args.out)

@@ -9,12 +9,16 @@ import json
 import math
 import os
 
+from onn_jax._src.atomic import replacing, write_text
+
 
 @contextlib.contextmanager
 def output_directory(path: str):
     """Create ``path`` and hold a lock on it for the run: a second run on the same
     directory is refused while the first holds it. The lock file is removed when the
     run ends (and the lock with the process, however it ends)."""
+    if not path:
+        raise ValueError("--out is empty; give a directory")
     if os.path.exists(path) and not os.path.isdir(path):
         raise ValueError(f"--out {path} is a file, not a directory")
     os.makedirs(path, exist_ok=True)
@@ -67,8 +71,8 @@ def write_json(path: str, payload) -> None:
         raise TypeError(f"not JSON: {type(x).__name__}")
 
     text = json.dumps(payload, indent=2, default=plain)
-    with open(path, "w") as f:
-        json.dump(_strict(json.loads(text)), f, indent=2, allow_nan=False)
+    strict = json.dumps(_strict(json.loads(text)), indent=2, allow_nan=False)
+    write_text(path, strict + "\n")
 
 
 def write_training(out: str, spec, result, t, y, metrics: dict, names) -> None:
@@ -81,16 +85,14 @@ def write_training(out: str, spec, result, t, y, metrics: dict, names) -> None:
     from onn_jax._src.network import closed_form
 
     write_json(os.path.join(out, "metrics.json"), metrics)
-    np.savez(
-        os.path.join(out, "params.npz"),
-        **{k: np.asarray(v) for k, v in result.params._asdict().items()},
-    )
-    with open(os.path.join(out, "history.csv"), "w") as f:
-        f.write(",".join(["iteration", "stage", "rmse", *names]) + "\n")
-        for k, row in enumerate(result.history):
-            total_k = float(overall_rmse(row))
-            cells = [str(k + 1), result.history_stage[k], f"{total_k:.6g}"]
-            f.write(",".join(cells + [f"{x:.6g}" for x in row]) + "\n")
+    with replacing(os.path.join(out, "params.npz")) as tmp:
+        np.savez(tmp, **{k: np.asarray(v) for k, v in result.params._asdict().items()})
+    lines = [",".join(["iteration", "stage", "rmse", *names])]
+    for k, row in enumerate(result.history):
+        total_k = float(overall_rmse(row))
+        cells = [str(k + 1), result.history_stage[k], f"{total_k:.6g}"]
+        lines.append(",".join(cells + [f"{x:.6g}" for x in row]))
+    write_text(os.path.join(out, "history.csv"), "\n".join(lines) + "\n")
     yard = metrics["yardstick_rmse_rad"]
     plot_fit(
         t, y, np.asarray(closed_form(spec, result.params, t)), names,
@@ -128,12 +130,12 @@ def write_frames(out: str, model, frames, times, gif: bool, strip: bool) -> list
 def write_sweep(out: str, meta: dict, runs: list[dict]) -> None:
     """sweep.json (``meta`` and every run) and sweep.csv (one row a run)."""
     write_json(os.path.join(out, "sweep.json"), {**meta, "runs": runs})
-    with open(os.path.join(out, "sweep.csv"), "w") as f:
-        f.write("seed,inertia,c1,c2,c3,rmse,iterations_to_target\n")
-        for r in runs:
-            reached = r["iterations_to_target"]
-            reached = "" if reached is None else reached
-            f.write(
-                f"{r['seed']},{r['inertia']:g},{r['c1']:g},{r['c2']:g},"
-                f"{r['c3']:g},{r['rmse']:.6g},{reached}\n"
-            )
+    lines = ["seed,inertia,c1,c2,c3,rmse,iterations_to_target"]
+    for r in runs:
+        reached = r["iterations_to_target"]
+        reached = "" if reached is None else reached
+        lines.append(
+            f"{r['seed']},{r['inertia']:g},{r['c1']:g},{r['c2']:g},"
+            f"{r['c3']:g},{r['rmse']:.6g},{reached}"
+        )
+    write_text(os.path.join(out, "sweep.csv"), "\n".join(lines) + "\n")

@@ -19,6 +19,7 @@ import os
 
 import numpy as np
 
+from onn_jax._src.atomic import replacing
 from onn_jax._src.experiments.compare import (
     EPOCH_UNIT,
     PAPER_TABLE,
@@ -190,7 +191,7 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
         n_auto = sized_neurons(batch, config)
         share = harmonic_reach(batch, n_auto, config.rel_threshold).mean()
         auto = (n_auto, float(share))
-    with open(os.path.join(out, "table.md"), "w") as f:
+    with replacing(os.path.join(out, "table.md")) as tmp, open(tmp, "w") as f:
         if command:
             f.write(f"Command: `{command}`\n\n")
         f.write(
@@ -204,9 +205,10 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
         "results": rows,
         "paper_table_ii": PAPER_TABLE,
     }
-    with open(os.path.join(out, "table.json"), "w") as f:
+    with replacing(os.path.join(out, "table.json")) as tmp, open(tmp, "w") as f:
         json.dump(payload, f, indent=2)
-    with open(os.path.join(out, "per_pattern.csv"), "w", newline="") as f:
+    path = os.path.join(out, "per_pattern.csv")
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
             [

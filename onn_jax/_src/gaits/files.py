@@ -26,6 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from onn_jax._src.atomic import replacing
 from onn_jax._src.gaits.period import estimate_period
 from onn_jax._src.network import BIPED_JOINTS
 
@@ -295,15 +296,16 @@ def save_trajectory(
         raise ValueError(f"units must be 'rad' or 'deg', got {units!r}")
     values = np.degrees(values) if units == "deg" else values
     if path.endswith(".npz"):
-        np.savez(
-            path,
-            t=np.asarray(traj.t, np.float64),
-            values=values,
-            joint_names=np.array(traj.joint_names),
-            units=np.array(units),
-        )
+        with replacing(path) as tmp:
+            np.savez(
+                tmp,
+                t=np.asarray(traj.t, np.float64),
+                values=values,
+                joint_names=np.array(traj.joint_names),
+                units=np.array(units),
+            )
     elif path.endswith(".csv"):
-        with open(path, "w", newline="") as f:
+        with replacing(path) as tmp, open(tmp, "w", newline="") as f:
             f.write(f"# onn_jax trajectory units={units}\n")
             writer = csv.writer(f)
             writer.writerow(["time", *traj.joint_names])

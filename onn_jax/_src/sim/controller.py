@@ -16,6 +16,7 @@ import zipfile
 import jax.numpy as jnp
 import numpy as np
 
+from onn_jax._src.atomic import replacing, write_text
 from onn_jax._src.gaits.walk import nao_walk
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.sim.inputs import FeedbackGains
@@ -56,10 +57,10 @@ def save_controller(
             if v is not None
         }
     )
-    np.savez(path, **arrays)
+    with replacing(path) as tmp:
+        np.savez(tmp, **arrays)
     if info is not None:
-        with open(os.path.splitext(path)[0] + ".json", "w") as f:
-            json.dump(info, f, indent=2)
+        write_text(os.path.splitext(path)[0] + ".json", json.dumps(info, indent=2))
 
 
 def load_controller(path: str) -> tuple[ONNParams, FeedbackGains]:

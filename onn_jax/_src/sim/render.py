@@ -10,6 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from onn_jax._src.atomic import replacing
+
 
 class RenderUnavailable(RuntimeError):
     """No OpenGL backend could make a context (set MUJOCO_GL=egl or osmesa)."""
@@ -55,7 +57,8 @@ def save_png(path: str, frame: np.ndarray) -> None:
     """One ``(H, W, 3)`` uint8 frame as a PNG at ``path``."""
     from PIL import Image
 
-    Image.fromarray(frame).save(path)
+    with replacing(path) as tmp:
+        Image.fromarray(frame).save(tmp)
 
 
 def save_gif(path: str, frames: np.ndarray, fps: float = 25.0) -> None:
@@ -63,9 +66,10 @@ def save_gif(path: str, frames: np.ndarray, fps: float = 25.0) -> None:
     from PIL import Image
 
     images = [Image.fromarray(f) for f in frames]
-    images[0].save(
-        path, save_all=True, append_images=images[1:], duration=1000 / fps, loop=0
-    )
+    with replacing(path) as tmp:
+        images[0].save(
+            tmp, save_all=True, append_images=images[1:], duration=1000 / fps, loop=0
+        )
 
 
 def save_strip(

@@ -157,7 +157,12 @@ def train(
         fp = fingerprint(spec, config, hp, t, y, problem.bounds, key)
     elapsed = 0.0
     if resume and checkpoint is not None and os.path.exists(checkpoint):
-        loop, elapsed = load_checkpoint(checkpoint, fp)
+        like = jax.eval_shape(
+            lambda k, p: initial_loop(k, _init_jit(spec, settings, k, p), capacity),
+            key, problem,
+        )  # fmt: skip
+        budgets = [budget for _, budget in stages]
+        loop, elapsed = load_checkpoint(checkpoint, fp, like, budgets)
     else:
         key, k_init = jax.random.split(key)
         draw = compile_checked(

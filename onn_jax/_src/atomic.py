@@ -1,0 +1,61 @@
+"""Every file the library writes is written whole or not at all, and never through a
+link: into a temporary file of its own beside the target, renamed onto it once
+complete. A rename replaces a symbolic link at the target instead of following it, so
+a link planted in an output folder cannot redirect a write; a reader never sees half a
+file; a failed write (a full disk) leaves the earlier file as it was and raises.
+
+No JAX here: the command line imports it before JAX.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import stat
+import tempfile
+
+
+def check_target(path: str) -> None:
+    """Raise ValueError unless ``path`` may be written as a file: not empty, not a
+    directory, not a device, FIFO or socket (a link there is replaced, not
+    followed)."""
+    if not path:
+        raise ValueError("the output path is empty; give a file name")
+    if os.path.islink(path):
+        return
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a directory; give a file name")
+    if os.path.exists(path) and not stat.S_ISREG(os.stat(path).st_mode):
+        raise ValueError(
+            f"{path} is not a regular file (a device, FIFO or socket); give a file name"
+        )
+
+
+@contextlib.contextmanager
+def replacing(path):
+    """Yield a temporary path beside ``path``, with its extension (NumPy and
+    matplotlib choose the format by it); once the block ends without an error,
+    rename it onto ``path`` with the permissions ``open`` would give. On an error the
+    temporary file is removed and ``path`` is untouched."""
+    path = os.fspath(path)
+    check_target(path)
+    folder, name = os.path.split(os.path.abspath(path))
+    root, ext = os.path.splitext(name)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{root}.", suffix=f".tmp{ext}")
+    os.close(fd)
+    try:
+        yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # as open() would make it, not private
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path, text: str) -> None:
+    """``text`` to ``path`` (:func:`replacing`)."""
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
+        f.write(text)
