@@ -10,6 +10,8 @@ No JAX here: the command line imports it before JAX.
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import stat
 import tempfile
@@ -59,3 +61,30 @@ def write_text(path, text: str) -> None:
     """``text`` to ``path`` (:func:`replacing`)."""
     with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         f.write(text)
+
+
+def strict_json(value):
+    """``value`` (parsed JSON) with every non-finite float as None: JSON has no
+    NaN."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    return value
+
+
+def write_json(path: str, payload) -> None:
+    """``payload`` as indented, strict JSON (a non-finite number as null); NumPy and
+    JAX values as lists and numbers (:func:`replacing`)."""
+    import numpy as np
+
+    def plain(x):
+        if hasattr(x, "__array__"):  # NumPy and JAX scalars and arrays
+            return np.asarray(x).tolist()
+        raise TypeError(f"not JSON: {type(x).__name__}")
+
+    text = json.dumps(payload, indent=2, default=plain)
+    strict = json.dumps(strict_json(json.loads(text)), indent=2, allow_nan=False)
+    write_text(path, strict + "\n")

@@ -11,14 +11,40 @@ import dataclasses
 import math
 import numbers
 
+# The largest count any option takes: past it a size overflows C's int on the way to
+# XLA (and no machine holds that much).
+MAX_COUNT = 2**31 - 1
 
-def field(default, help, *, flag=None, choices=None, low=None, above=None, **cli):
+
+def field(
+    default, help, *, flag=None, choices=None, low=None, above=None, high=None, **cli
+):
     """A config field with its one-line ``help`` and what it accepts (``choices``,
-    ``>= low``, ``> above``): :func:`check_all` checks those, and the command line
-    makes the option ``flag`` of them (:func:`options`), with ``cli`` passed on to
-    argparse (``metavar``)."""
-    meta = dict(help=help, flag=flag, choices=choices, low=low, above=above, cli=cli)
+    ``>= low``, ``> above``, ``<= high``; an integer at most :data:`MAX_COUNT`):
+    :func:`check_all` checks those, and the command line makes the option ``flag`` of
+    them (:func:`options`), with ``cli`` passed on to argparse (``metavar``)."""
+    meta = dict(
+        help=help, flag=flag, choices=choices, low=low, above=above, high=high, cli=cli
+    )
     return dataclasses.field(default=default, metadata=meta)
+
+
+def range_text(low=None, above=None, high=None, integer=False) -> str:
+    """What a number must be, in words: ``a positive integer``, ``in [0, 2]``, ..."""
+    if integer and low == 1 and high is None:
+        return "a positive integer"
+    lo = (
+        f"[{low:g}"
+        if low is not None
+        else (f"({above:g}" if above is not None else None)
+    )
+    if lo is not None and high is not None:
+        return f"in {lo}, {high:g}]"
+    if high is not None:
+        return f"<= {high:g}"
+    if above == 0:
+        return "positive"
+    return f">= {low:g}" if above is None else f"> {above:g}"
 
 
 def check(f: dataclasses.Field, value) -> None:
@@ -34,20 +60,20 @@ def check(f: dataclasses.Field, value) -> None:
                 f"{f.name} must be {', '.join(rest)} or {last}, got {value!r}"
             )
         return
-    low, above = meta.get("low"), meta.get("above")
-    if low is None and above is None:
+    low, above, high = meta.get("low"), meta.get("above"), meta.get("high")
+    if low is None and above is None and high is None:
         return
     integer = f.type.startswith("int")
+    if integer and high is None:
+        high = MAX_COUNT
     ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
     ok = ok and math.isfinite(value) and (not integer or int(value) == value)
     ok = ok and (low is None or value >= low) and (above is None or value > above)
+    ok = ok and (high is None or value <= high)
     if not ok:
-        if integer and low == 1:
-            what = "a positive integer"
-        elif above == 0:
-            what = "positive"
-        else:
-            what = f">= {low}" if above is None else f"> {above}"
+        what = range_text(low, above, meta.get("high"), integer)
+        if integer and what != "a positive integer":
+            what = f"an integer {what}"
         none = " or None" if f.default is None else ""
         raise ValueError(f"{f.name} must be {what}{none}, got {value!r}")
 

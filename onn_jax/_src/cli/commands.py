@@ -344,6 +344,8 @@ def sweep(args: argparse.Namespace) -> int:
 
 # -- compare ------------------------------------------------------------------------
 
+RK4_BOUND = 2.785  # the classical Runge-Kutta step's stable interval on the real axis
+
 
 def compare(args: argparse.Namespace) -> int:
     """``onn-jax compare``: Table II and Fig. 14 on the pattern suite."""
@@ -367,6 +369,11 @@ def compare(args: argparse.Namespace) -> int:
         )
     else:
         patterns = pattern_suite(args.seed)
+    if args.swarm_epochs is not None and args.swarm_epochs <= base.bias_epochs:
+        raise ValueError(
+            f"--swarm-epochs must be > {base.bias_epochs}, the bias-only iterations "
+            f"a swarm run begins with; got {args.swarm_epochs}"
+        )
     given = {
         "seeds": args.seeds, "online_epochs": args.online_epochs,
         "swarm_epochs": args.swarm_epochs, "num_particles": args.particles,
@@ -384,6 +391,16 @@ def compare(args: argparse.Namespace) -> int:
         cds_ods=dataclasses.replace(base.cds_ods, **cds),
         **changes,
     )
+    # RK4 is stable on the real axis while rate * h < 2.785; the online learners'
+    # gains are rates (1/s) and h the longest pattern's period over its steps.
+    h = max(p.period for p in patterns) / config.steps_per_period
+    for flag, rate in (("--pcpg-eps", config.pcpg.eps), ("--pcpg-eta", config.pcpg.eta),
+                       ("--cds-coupling", config.cds_ods.coupling)):  # fmt: skip
+        if rate * h >= RK4_BOUND:
+            raise ValueError(
+                f"{flag} must be < {RK4_BOUND / h:.4g} (RK4's stability bound "
+                f"2.785 / h for its step h = {h:.3g} s), got {rate:g}"
+            )
     with write.output_directory(args.out) as out:
         total = len(config.methods) * config.seeds
         bar = tqdm(total=total, desc="compare", unit="run", disable=args.quiet)

@@ -5,14 +5,24 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 from onn_jax._src.cli import commands, robots
+from onn_jax._src.fields import MAX_COUNT, range_text
 
 PRESETS = ("biped", "biped_master", "single_joint")
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error: no usage block above it."""
+    """argparse with a one-line error: no usage block above it. A negative number in
+    any notation (``-1e30``, ``-inf``) is a value, not an option, so that a list
+    option says what is wrong with it."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I
+        )
 
     def error(self, message):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
@@ -30,7 +40,10 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def _number(kind=float, *, low=None, high=None, above=None):
-    """An argparse type: a finite ``kind`` within ``[low, high]`` (or ``> above``)."""
+    """An argparse type: a finite ``kind`` within ``[low, high]`` (or ``> above``);
+    an integer at most :data:`fields.MAX_COUNT` unless ``high`` says otherwise."""
+    if kind is int and high is None:
+        high = MAX_COUNT
 
     def parse(text):
         try:
@@ -42,10 +55,9 @@ def _number(kind=float, *, low=None, high=None, above=None):
             raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
         if above is not None and not value > above:
             raise argparse.ArgumentTypeError(f"must be > {above}, got {text}")
-        if low is not None and value < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text}")
-        if high is not None and value > high:
-            raise argparse.ArgumentTypeError(f"must be <= {high}, got {text}")
+        if (low is not None and value < low) or (high is not None and value > high):
+            what = range_text(low, above, high, kind is int)
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
         return value
 
     return parse
@@ -57,6 +69,13 @@ SEED = _number(int, low=0, high=commands.MAX_SEED)
 POSITIVE = _number(float, above=0)
 NON_NEGATIVE = _number(float, low=0)
 FINITE = _number(float)
+# PSO's coefficients where they mean something: an inertia of 1 or more never lets a
+# velocity decay; past 4 an attraction overshoots its target by more than three times
+# the distance; a natural-gradient weight of 2 Gauss-Newton steps lands as far past
+# the local quadratic's minimum as it started, and more climbs.
+INERTIA = _number(float, low=0, high=1)
+ACCELERATION = _number(float, low=0, high=4)
+NG_WEIGHT = _number(float, low=0, high=2)
 
 
 def stage_list(text: str) -> tuple[tuple[str, int], ...]:
@@ -68,6 +87,10 @@ def stage_list(text: str) -> tuple[tuple[str, int], ...]:
             raise argparse.ArgumentTypeError(
                 "items are NAME:ITERATIONS (bias, neurons, coupling or all), got "
                 f"{item!r}"
+            )
+        if int(iters) > MAX_COUNT:
+            raise argparse.ArgumentTypeError(
+                f"{name.strip()}: at most {MAX_COUNT} iterations a stage, got {iters}"
             )
         stages.append((name.strip(), int(iters)))
     return tuple(stages)
@@ -118,7 +141,9 @@ def add_config_options(
                 default = ",".join(f"{name}:{n}" for name, n in default)
         else:
             kind = int if field.type.startswith("int") else float
-            kwargs["type"] = _number(kind, low=meta["low"], above=meta["above"])
+            kwargs["type"] = _number(
+                kind, low=meta["low"], above=meta["above"], high=meta["high"]
+            )
             kwargs.setdefault("metavar", flag[2:].upper().replace("-", "_"))
         help = lead + meta["help"] + more_help.get(field.name, "")
         parser.add_argument(
@@ -290,10 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument(
         "--c3",
-        type=NON_NEGATIVE,
+        type=NG_WEIGHT,
         default=None,
-        help="natural-gradient weight, in Gauss-Newton steps (default: 0.5 for exact, "
-        "0.25 for enac)",
+        help="natural-gradient weight, in Gauss-Newton steps, in [0, 2] (default: 0.5 "
+        "for exact, 0.25 for enac)",
     )
     add_config_options(tr, ("target_rmse", "patience"))
     tr.add_argument("--seed", type=SEED, default=0, help="PRNG seed of the run")
@@ -485,20 +510,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument("--seed", type=SEED, default=0, help="first seed")
     sw.add_argument(
-        "--inertia", type=FINITE, nargs="+", default=[0.7298], help="inertia w values"
+        "--inertia",
+        type=INERTIA,
+        nargs="+",
+        default=[0.7298],
+        help="inertia w values, in [0, 1]",
     )
     sw.add_argument(
-        "--c1", type=NON_NEGATIVE, nargs="+", default=[1.49618], help="cognitive c1"
+        "--c1",
+        type=ACCELERATION,
+        nargs="+",
+        default=[1.49618],
+        help="cognitive c1 values, in [0, 4]",
     )
     sw.add_argument(
-        "--c2", type=NON_NEGATIVE, nargs="+", default=[1.49618], help="social c2"
+        "--c2",
+        type=ACCELERATION,
+        nargs="+",
+        default=[1.49618],
+        help="social c2 values, in [0, 4]",
     )
     sw.add_argument(
         "--c3",
-        type=NON_NEGATIVE,
+        type=NG_WEIGHT,
         nargs="+",
         default=[0.0, 0.5],
-        help="natural-gradient weights, in Gauss-Newton steps",
+        help="natural-gradient weights, in Gauss-Newton steps, in [0, 2]",
     )
     sw.add_argument(
         "--target",

@@ -1,15 +1,13 @@
 """Every file the ``onn-jax`` commands write, in one place: the locked output
-directory, strict JSON (no NaN: a non-finite number is written as null), and each
-command's files."""
+directory and each command's files, each written whole (:mod:`onn_jax._src.atomic`:
+strict JSON, no NaN)."""
 
 from __future__ import annotations
 
 import contextlib
-import json
-import math
 import os
 
-from onn_jax._src.atomic import replacing, write_text
+from onn_jax._src.atomic import replacing, write_json, write_text
 
 
 @contextlib.contextmanager
@@ -48,31 +46,6 @@ def output_directory(path: str):
 def parent_directory(path: str) -> None:
     """Create the folder a file is to be written in."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-
-
-def _strict(value):
-    """``value`` with every non-finite float as None: JSON has no NaN."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict(v) for v in value]
-    return value
-
-
-def write_json(path: str, payload) -> None:
-    """``payload`` as indented JSON; NumPy and JAX values as lists and numbers."""
-    import numpy as np
-
-    def plain(x):
-        if hasattr(x, "__array__"):  # NumPy and JAX scalars and arrays
-            return np.asarray(x).tolist()
-        raise TypeError(f"not JSON: {type(x).__name__}")
-
-    text = json.dumps(payload, indent=2, default=plain)
-    strict = json.dumps(_strict(json.loads(text)), indent=2, allow_nan=False)
-    write_text(path, strict + "\n")
 
 
 def write_training(out: str, spec, result, t, y, metrics: dict, names) -> None:

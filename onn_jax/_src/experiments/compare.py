@@ -127,7 +127,10 @@ class CompareConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not 0 <= self.bias_epochs < self.swarm_epochs:
-            raise ValueError("need 0 <= bias_epochs < swarm_epochs")
+            raise ValueError(
+                f"swarm_epochs = {self.swarm_epochs} must exceed bias_epochs = "
+                f"{self.bias_epochs}, the bias-only iterations it begins with"
+            )
         if not self.rel_threshold > 0:
             raise ValueError(
                 f"rel_threshold must be positive, got {self.rel_threshold}"

@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import os
 
 import numpy as np
 
-from onn_jax._src.atomic import replacing
+from onn_jax._src.atomic import replacing, write_json
 from onn_jax._src.experiments.compare import (
     EPOCH_UNIT,
     PAPER_TABLE,
@@ -205,8 +204,7 @@ def write_outputs(result: Comparison, out: str, command: str = "") -> dict:
         "results": rows,
         "paper_table_ii": PAPER_TABLE,
     }
-    with replacing(os.path.join(out, "table.json")) as tmp, open(tmp, "w") as f:
-        json.dump(payload, f, indent=2)
+    write_json(os.path.join(out, "table.json"), payload)
     path = os.path.join(out, "per_pattern.csv")
     with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)

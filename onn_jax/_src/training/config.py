@@ -12,6 +12,7 @@ The PSO's ``c3`` counts Gauss-Newton steps: the loop's direction is the step its
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -116,9 +117,12 @@ class TrainConfig:
     )
     sigma: float = _field(
         0.1,
-        "exploration standard deviation of the Gaussian policy (rad)",
+        "exploration standard deviation of the Gaussian policy (rad; in [1e-6, pi]: "
+        "below, sigma^2 in the Fisher matrix underflows float32's range; above, the "
+        "noise covers every angle)",
         flag="--sigma",
-        above=0,
+        low=1e-6,
+        high=math.pi,
     )
     damping: float = 1e-3
     num_episodes: int = 64
@@ -162,8 +166,11 @@ class TrainConfig:
                 raise ValueError(
                     f"unknown stage {name!r}: use bias, neurons, coupling or all"
                 )
-            if int(iters) != iters or iters < 0:
-                raise ValueError(f"stage {name!r} needs iterations >= 0, got {iters}")
+            if int(iters) != iters or not 0 <= iters <= fields.MAX_COUNT:
+                raise ValueError(
+                    f"stage {name!r} needs iterations in [0, {fields.MAX_COUNT}], "
+                    f"got {iters}"
+                )
         if self.ng_kernel == "fused" and self.estimator != "exact":
             raise ValueError(
                 f"ng_kernel='fused' needs estimator='exact', got {self.estimator!r}"
@@ -265,6 +272,18 @@ def loop_hyperparams(config: TrainConfig, hp: PSOHyperparams | None = None):
         from onn_jax._src.pso import PSOHyperparams
 
         hp = PSOHyperparams.constriction(c3=DEFAULT_C3[config.estimator])
+        return hp
+    import jax
+
+    for name, value in hp._asdict().items():
+        # NaN or inf here stops the swarm without a word (every move becomes NaN and
+        # is masked); an abstract value under a caller's jit cannot be checked.
+        try:
+            values = np.asarray(value, np.float64)
+        except jax.errors.TracerArrayConversionError:
+            continue
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"hp.{name} must be finite, got {value}")
     return hp
 
 
@@ -340,12 +359,17 @@ class WalkTrainConfig:
     horizon: float = _field(
         10.0, "simulated time of each rollout (s)", flag="--walk-horizon", above=0
     )
-    init_spread: float = _field(0.3, "initial spread in the box", low=0)
+    init_spread: float = _field(
+        0.3, "initial spread in the box (a fraction of it)", low=0, high=1.0
+    )
     estimator: str = _field(
         "none", "eNAC's natural gradient or none", choices=("enac", "none")
     )
     num_episodes: int = _field(8, "eNAC episodes a particle", low=2)
-    sigma: float = _field(0.1, "eNAC's parameter noise (box units)", above=0)
+    sigma: float = _field(
+        0.1, "eNAC's parameter noise (box units, in [1e-6, 1]: past 1 it leaves the "
+        "box)", low=1e-6, high=1.0,
+    )  # fmt: skip
     imitation_weight: float = _field(1.0, "weight of the imitation RMSE", low=0)
     engine: str = _field(
         "mjx", "physics engine: MJX or MuJoCo's C engine", flag="--engine",
@@ -425,10 +449,14 @@ class ControlConfig:
     )  # fmt: skip
     num_episodes: int = _field(8, "eNAC's perturbed rollouts a particle", low=2)
     es_sigma: float = _field(
-        0.1, "the evosax strategies' initial standard deviation (box half-widths)",
-        above=0,
+        0.1, "the evosax strategies' initial standard deviation (box half-widths, in "
+        "[1e-6, 2]: past 2 nearly every sample is clipped to the box's faces)",
+        low=1e-6, high=2.0,
     )  # fmt: skip
-    sigma: float = _field(0.05, "eNAC's parameter noise (box units)", above=0)
+    sigma: float = _field(
+        0.05, "eNAC's parameter noise (box units, in [1e-6, 1]: past 1 it leaves the "
+        "box)", low=1e-6, high=1.0,
+    )  # fmt: skip
     amplitude: float = _field(
         1.0, "largest neuron amplitude (network output units)", flag="--amplitude",
         above=0,

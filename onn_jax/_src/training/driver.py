@@ -297,6 +297,11 @@ def sweep(
     settings = config.settings()
     stages = stages_in_use(config) or (("all", 0),)
     total = sum(budget for _, budget in stages)
+    if total == 0:
+        raise ValueError(
+            f"stages {config.stages} have no iterations: a sweep compares runs by "
+            "their iterations, so give at least one"
+        )
     problem = jax.device_put(prepare(spec, config, t, y, period))
     dynamic = (keys, hps, problem, StopRules.never())
     program = compile_checked(

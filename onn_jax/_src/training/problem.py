@@ -136,10 +136,11 @@ def harmonic_start(spec: NetworkSpec, t, y_teach, period, bounds: Bounds) -> np.
 def validate_inputs(spec, t, y_teach, config, period=None):
     """Check what :func:`train` and :func:`sweep` are given, before anything
     compiles: ``t (T,)`` and ``y_teach (T, J)`` finite and within the output clip,
-    the sample grid a simulated fitness needs, ``fisher_samples`` within ``[3 N + 2,
-    T]``, a shallow coupling graph, and a given ``period`` positive and at most half
-    the record (two cycles). Raises ValueError naming the problem; returns ``(t,
-    y_teach)`` as float64 NumPy arrays."""
+    ``t`` strictly increasing, the sample grid a simulated fitness needs,
+    ``fisher_samples`` within ``[3 N + 2, T]``, a shallow coupling graph, and a
+    given ``period`` positive and at most half the record (two cycles). Raises
+    ValueError naming the problem; returns ``(t, y_teach)`` as float64 NumPy
+    arrays."""
     t = np.asarray(t, np.float64)
     y = np.asarray(y_teach, np.float64)
     if t.ndim != 1 or len(t) < 2:
@@ -151,6 +152,13 @@ def validate_inputs(spec, t, y_teach, config, period=None):
         )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
         raise ValueError("t and y_teach must be finite")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0])
+        raise ValueError(
+            f"t must increase strictly; t[{k}] = {t[k]:g} s and t[{k + 1}] = "
+            f"{t[k + 1]:g} s"
+        )
     if period is not None:
         span = float(t[-1] - t[0] + np.median(np.diff(t)))  # T samples of dt
         if not (math.isfinite(period) and 0 < period <= span / 2 * (1 + 1e-9)):
