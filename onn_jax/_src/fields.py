@@ -33,18 +33,19 @@ def range_text(low=None, above=None, high=None, integer=False) -> str:
     """What a number must be, in words: ``a positive integer``, ``in [0, 2]``, ..."""
     if integer and low == 1 and high is None:
         return "a positive integer"
-    lo = (
-        f"[{low:g}"
-        if low is not None
-        else (f"({above:g}" if above is not None else None)
-    )
+
+    def text(v):
+        return str(int(v)) if integer else f"{v:g}"
+
+    lo = f"[{text(low)}" if low is not None else None
+    lo = f"({text(above)}" if lo is None and above is not None else lo
     if lo is not None and high is not None:
-        return f"in {lo}, {high:g}]"
+        return f"in {lo}, {text(high)}]"
     if high is not None:
-        return f"<= {high:g}"
+        return f"<= {text(high)}"
     if above == 0:
         return "positive"
-    return f">= {low:g}" if above is None else f"> {above:g}"
+    return f">= {text(low)}" if above is None else f"> {text(above)}"
 
 
 def check(f: dataclasses.Field, value) -> None:

@@ -299,8 +299,9 @@ def sweep(
     total = sum(budget for _, budget in stages)
     if total == 0:
         raise ValueError(
-            f"stages {config.stages} have no iterations: a sweep compares runs by "
-            "their iterations, so give at least one"
+            f"stages {','.join(f'{n}:{i}' for n, i in config.stages)} have no "
+            "iterations: a sweep compares runs by their iterations, so give at least "
+            "one"
         )
     problem = jax.device_put(prepare(spec, config, t, y, period))
     dynamic = (keys, hps, problem, StopRules.never())
