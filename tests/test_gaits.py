@@ -193,7 +193,8 @@ def test_bad_files_raise_clear_errors(tmp_path):
         path = write_csv(tmp_path / f"{name}.csv", head, data, comment)
         with pytest.raises(TrajectoryError, match=match):
             load_trajectory(path)
-    noise = np.random.default_rng(0).normal(size=(400, 6))
+    # Joint-sized noise (0.3 rad), not past a leg joint's range, which would warn.
+    noise = 0.3 * np.random.default_rng(0).normal(size=(400, 6))
     path = write_csv(tmp_path / "noise.csv", header, np.column_stack([traj.t, noise]))
     with pytest.raises(TrajectoryError, match=r"not periodic enough.*periodicity"):
         load_trajectory(path)

@@ -10,6 +10,7 @@ they write :mod:`cli.write`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 
@@ -52,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
             raise KeyboardInterrupt
         return code
     except KeyboardInterrupt:
+        if console.TERMINATED.is_set():
+            print(f"\nonn-jax {args.command}: terminated (SIGTERM)", file=sys.stderr)
+            return 143
         print(f"\nonn-jax {args.command}: interrupted", file=sys.stderr)
         return 130
     except ValueError as err:  # bad settings or data: say why, no traceback
@@ -73,13 +77,37 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+def _leave(signum, frame):
+    """Before and after a command's own handler: Ctrl-C or SIGTERM while Python
+    imports (nothing to save yet) ends the process at once, in one line."""
+    import signal
+
+    code = 130 if signum == signal.SIGINT else 143
+    with contextlib.suppress(OSError):  # stderr may be closed
+        os.write(2, b"\nonn-jax: interrupted\n")
+    os._exit(code)
+
+
 def run() -> None:
-    """The console script: :func:`main`, then exit. After Ctrl-C it leaves at once
+    """The console script: :func:`main`, then exit. Ctrl-C and SIGTERM end it at any
+    moment in one line, 130 and 143 (:func:`_leave` until the command installs its
+    own handler, which saves a run's state). After either it leaves at once
     (``os._exit``): XLA may still be compiling on its own threads, and tearing the
-    interpreter down under them crashed the process (exit 139)."""
+    interpreter down under them crashed the process (exit 139). A closed stderr or
+    stdout is taken as ``/dev/null``, so that the run still writes its files."""
+    import signal
+
+    from onn_jax._src.interrupts import STOPS
+
+    for signum in STOPS:
+        if signal.getsignal(signum) is not signal.SIG_IGN:  # nohup's, say: kept
+            signal.signal(signum, _leave)
+    for name in ("stdout", "stderr"):
+        if getattr(sys, name) is None:  # the descriptor was closed at start-up
+            setattr(sys, name, open(os.devnull, "w"))
     code = main()
-    if code == 130:
+    if code in (130, 143):
         sys.stdout.flush()
         sys.stderr.flush()
-        os._exit(130)
+        os._exit(code)
     sys.exit(code)

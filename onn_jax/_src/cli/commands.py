@@ -192,14 +192,15 @@ def train(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             progress.close()
             saved = os.path.exists(checkpoint) and os.path.getmtime(checkpoint) >= began
+            what = "terminated" if console.TERMINATED.is_set() else "interrupted"
             print(
-                f"\ninterrupted: state saved to {checkpoint}; rerun the same command "
+                f"\n{what}: state saved to {checkpoint}; rerun the same command "
                 "with --resume to continue"
                 if saved
-                else "\ninterrupted before the first iteration: nothing to resume",
+                else f"\n{what} before the first iteration: nothing to resume",
                 file=sys.stderr,
             )
-            return 130
+            return 143 if console.TERMINATED.is_set() else 130
         except CheckpointError as err:
             raise ValueError(f"--resume: {err}, or run without --resume") from None
         finally:

@@ -88,22 +88,29 @@ def say_network(spec, needed) -> str:
 # Set by the command line's SIGINT handler (``interrupts``), which also raises
 # KeyboardInterrupt as Python's own does.
 INTERRUPTED = threading.Event()
+TERMINATED = threading.Event()  # the interrupt was SIGTERM's
 
 
 @contextlib.contextmanager
 def interrupts():
-    """Ctrl-C raises KeyboardInterrupt as usual, and is remembered: Python drops an
+    """Ctrl-C raises KeyboardInterrupt as usual, and so does SIGTERM (a run killed
+    politely saves its state as after Ctrl-C); either is remembered: Python drops an
     exception raised inside a garbage-collector callback (JAX runs one), so a signal
     landing there would be lost; :class:`TrainProgress` raises it again at the next
     chunk. Python reports such a dropped exception with its traceback
     (``sys.unraisablehook``); a dropped KeyboardInterrupt is not reported, since it is
     not lost. Outside the main thread (no signal handlers there) nothing changes."""
-    from onn_jax._src.interrupts import sigint_handler
+    import signal
+
+    from onn_jax._src.interrupts import STOPS, sigint_handler
 
     INTERRUPTED.clear()
+    TERMINATED.clear()
 
     def handler(signum, frame):
         INTERRUPTED.set()
+        if signum == signal.SIGTERM:
+            TERMINATED.set()
         raise KeyboardInterrupt
 
     report = sys.unraisablehook
@@ -114,7 +121,7 @@ def interrupts():
 
     sys.unraisablehook = unraisable
     try:
-        with sigint_handler(handler):
+        with sigint_handler(handler, STOPS):
             yield
     finally:
         sys.unraisablehook = report

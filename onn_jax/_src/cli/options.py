@@ -8,7 +8,7 @@ import math
 import re
 
 from onn_jax._src.cli import commands, robots
-from onn_jax._src.fields import MAX_COUNT, range_text
+from onn_jax._src.fields import MAX_COUNT
 
 PRESETS = ("biped", "biped_master", "single_joint")
 
@@ -55,9 +55,10 @@ def _number(kind=float, *, low=None, high=None, above=None):
             raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
         if above is not None and not value > above:
             raise argparse.ArgumentTypeError(f"must be > {above}, got {text}")
-        if (low is not None and value < low) or (high is not None and value > high):
-            what = range_text(low, above, high, kind is int)
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        if low is not None and value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be <= {high}, got {text}")
         return value
 
     return parse

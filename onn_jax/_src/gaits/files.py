@@ -7,10 +7,19 @@ J)``, ``joint_names (J,)``, ``units``, and either ``t (T,)`` or ``sample_rate``.
 Angles are held in radians in memory.
 
 The declared unit is checked against the numbers: joint angles beyond a full turn
-(``|angle| > 2 pi`` rad) are refused as radians (they are most likely degrees), and a
-file declared in degrees whose every angle is below ``0.1`` rad once converted (under
+(``|angle| > 2 pi`` rad) are refused as radians (they are most likely degrees); a file
+declared in radians that reaches past 2.5 rad (143 degrees, beyond a leg joint's range)
+or one declared in degrees whose every angle is below ``0.1`` rad once converted (under
 6 degrees, no walking joint moves so little) raises a :class:`TrajectoryWarning` that
 names the likely mix-up.
+
+So is the time column: a period over a minute (a gait's is seconds; time in
+milliseconds read as seconds gives a thousand times the period) and a gap of more than
+two median steps (a hole that resampling would fill with a straight line) are refused.
+A file is checked to be what its extension says before it is parsed: a regular file
+(never a FIFO or a device, which could block or never end), text for ``.csv``, a ZIP
+archive for ``.npz`` (an ``.npy`` array, a pickle or gzip bytes are named as such), no
+duplicated column, no complex or pickled arrays.
 """
 
 from __future__ import annotations
@@ -43,6 +52,17 @@ class TrajectoryWarning(UserWarning):
 # a recording declared in degrees is more likely radians mislabelled.
 _MAX_RADIANS = 2 * math.pi
 _MIN_PEAK_RADIANS = 0.1
+_PLAUSIBLE_RADIANS = 2.5  # past a human knee's 2.4 rad of flexion
+_MAX_PERIOD = 60.0  # s: a gait's period is seconds, never minutes
+_MAX_GAP = 2.0  # median steps
+# The first bytes of formats a trajectory file is mistaken for.
+_MAGIC = {
+    b"\x1f\x8b": "gzip",
+    b"PK": "a ZIP archive (an .npz?)",
+    b"\x93NUMPY": "a single NumPy array (.npy)",
+    b"BZh": "bzip2",
+    b"\xfd7zXZ": "xz",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +91,19 @@ def detect_period(t: np.ndarray, values: np.ndarray) -> tuple[float | None, floa
     return found.seconds, found.confidence
 
 
+def _check_finite(t: np.ndarray, values: np.ndarray) -> None:
+    """Raise TrajectoryError at the first NaN or inf of ``t`` or ``values``."""
+    if not np.all(np.isfinite(t)):
+        k = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise TrajectoryError(f"the time column holds {t[k]} at sample {k}")
+    if not np.all(np.isfinite(values)):
+        k, j = np.argwhere(~np.isfinite(values))[0]
+        raise TrajectoryError(
+            f"the trajectory contains NaN or inf (first at sample {k}, column {j}: "
+            f"{values[k, j]})"
+        )
+
+
 def validate_trajectory(
     traj: Trajectory,
     *,
@@ -80,8 +113,9 @@ def validate_trajectory(
     """Check ``traj`` can be learned.
 
     Returns ``(period, confidence)`` (:func:`detect_period`, on the samples as they
-    are). Raises TrajectoryError for NaN/inf, non-increasing time, a signal that does
-    not repeat well enough (confidence below ``min_periodicity``, reported with the
+    are). Raises TrajectoryError for NaN/inf, non-increasing time, a gap of more than
+    two median steps, a period over a minute, a signal that does not repeat well
+    enough (confidence below ``min_periodicity``, reported with the
     period found), or fewer than ``min_samples_per_cycle`` samples a period.
     """
     t, values = np.asarray(traj.t), np.asarray(traj.values)
@@ -90,16 +124,25 @@ def validate_trajectory(
             f"values must have shape (T, {len(traj.joint_names)}) with T = len(t) = "
             f"{len(t)}, got {values.shape}"
         )
-    if not np.all(np.isfinite(t)) or not np.all(np.isfinite(values)):
-        bad = np.argwhere(~np.isfinite(values))
-        where = (
-            f" (first at sample {bad[0][0]}, column {bad[0][1]})" if bad.size else ""
-        )
-        raise TrajectoryError(f"the trajectory contains NaN or inf{where}")
+    _check_finite(t, values)
     if len(t) < 2 or np.any(np.diff(t) <= 0):
         k = int(np.flatnonzero(np.diff(t) <= 0)[0]) if len(t) >= 2 else 0
         raise TrajectoryError(f"time must increase strictly; it does not at sample {k}")
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    if np.any(steps > _MAX_GAP * dt):
+        k = int(np.argmax(steps > _MAX_GAP * dt))
+        raise TrajectoryError(
+            f"the time column has a gap of {steps[k]:.4g} s after sample {k} (the "
+            f"median step is {dt:.4g} s): resampling would draw a straight line "
+            "through it; cut the record there or fill it"
+        )
     found = estimate_period(t, values)
+    if found.seconds is not None and found.seconds > _MAX_PERIOD:
+        raise TrajectoryError(
+            f"the period is {found.seconds:.4g} s, more than a minute: is the time "
+            "column in milliseconds? give it in seconds"
+        )
     if found.seconds is None or found.confidence < min_periodicity:
         what = (
             "no period within half the record"
@@ -131,6 +174,13 @@ def _to_radians(values, units):
         raise TrajectoryError(
             f"the angles reach {peak:.4g} rad, more than a full turn: the file most "
             "likely holds degrees; declare units=deg"
+        )
+    if units == "rad" and peak > _PLAUSIBLE_RADIANS:
+        warnings.warn(
+            f"the angles reach {peak:.3g} rad ({np.degrees(peak):.0f} deg), beyond a "
+            "leg joint's range: if the file holds degrees, declare units=deg",
+            TrajectoryWarning,
+            stacklevel=3,
         )
     if units == "deg" and 0 < np.radians(peak) < _MIN_PEAK_RADIANS:
         warnings.warn(
@@ -169,14 +219,46 @@ def _check_columns(names, expected):
         )
 
 
+def _kind(head: bytes) -> str | None:
+    """What the first bytes ``head`` of a file say it is, or None for text."""
+    for magic, kind in _MAGIC.items():
+        if head.startswith(magic):
+            return kind
+    if head[:1] == b"\x80" and head[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05"):
+        return "a Python pickle"
+    if b"\x00" in head:
+        return "binary data"
+    return None
+
+
+def _regular_head(path) -> bytes:
+    """The first bytes of ``path``, once it is known to be a regular file: a FIFO
+    would block the read and a device (``/dev/zero``) would never end."""
+    import stat
+
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise TrajectoryError(
+            f"{path} is not a regular file (a FIFO, device or socket); give a file"
+        )
+    with open(path, "rb") as f:
+        return f.read(64)
+
+
 def _read_npz(path):
     """``(names, values, units, t, sample_rate)`` of an NPZ trajectory."""
+    head = _regular_head(path)
+    if not head.startswith(b"PK"):
+        kind = _kind(head) or "text"
+        raise TrajectoryError(
+            f"{path} is not an .npz archive: it holds {kind}; write one with "
+            "numpy.savez(path, t=..., values=..., joint_names=..., units=...)"
+        )
     with open(path, "rb") as handle:  # closed also when numpy cannot read it
         try:
             data = np.load(handle, allow_pickle=False)
         except (ValueError, EOFError, zipfile.BadZipFile) as err:
             raise TrajectoryError(
-                f"{path} is not a readable .npz archive ({err})"
+                f"{path} is not a readable .npz archive ({type(err).__name__})"
             ) from None
         return _npz_fields(path, data)
 
@@ -195,12 +277,23 @@ def _npz_fields(path, data):
             )
         try:
             names = tuple(str(n) for n in np.atleast_1d(data["joint_names"]))
-            values = np.asarray(data["values"], np.float64)
+            raw = {k: data[k] for k in ("values", "t") if k in data}
             units = str(data["units"]) if "units" in data else None
-            t = np.asarray(data["t"], np.float64) if "t" in data else None
             rate = data["sample_rate"].item() if "sample_rate" in data else None
         except ValueError as err:
-            raise TrajectoryError(f"{path}: an array is not numeric ({err})") from None
+            if "allow_pickle" in str(err):  # onn_jax never unpickles
+                raise TrajectoryError(
+                    f"{path}: an array holds pickled Python objects, which are never "
+                    "loaded; store numbers and strings"
+                ) from None
+            raise TrajectoryError(f"{path}: an array is not readable ({err})") from None
+        for key, a in raw.items():
+            if np.iscomplexobj(a):
+                raise TrajectoryError(f"{path}: {key} is complex; store real numbers")
+            if not np.issubdtype(a.dtype, np.number):
+                raise TrajectoryError(f"{path}: {key} is {a.dtype}, not numeric")
+        values = np.asarray(raw["values"], np.float64)
+        t = np.asarray(raw["t"], np.float64) if "t" in raw else None
     if values.ndim != 2 or values.shape[1] != len(names):
         raise TrajectoryError(
             f"{path}: values must have shape (T, {len(names)}) for its "
@@ -212,6 +305,9 @@ def _npz_fields(path, data):
 def _read_csv(path):
     """``(names, values, units, t, sample_rate)`` of a CSV trajectory. The numbers
     are parsed by NumPy's C reader: millions of rows load in seconds."""
+    kind = _kind(_regular_head(path))
+    if kind is not None:
+        raise TrajectoryError(f"{path} is not a text CSV: it holds {kind}")
     meta, header, body = {}, None, []
     with open(path, newline="", encoding="utf-8-sig") as f:
         for line in f:
@@ -228,6 +324,9 @@ def _read_csv(path):
                 break
     if header is None:
         raise TrajectoryError(f"{path} has no header row")
+    twice = sorted({h for h in header if header.count(h) > 1})
+    if twice:
+        raise TrajectoryError(f"{path}: the columns {twice} appear more than once")
     text = "".join(body)
     data = np.zeros((0, len(header)))  # a header and no samples
     try:
@@ -274,8 +373,12 @@ def load_trajectory(
             f"{path} holds {len(values)} sample{'s' * (len(values) != 1)}: a "
             f"trajectory needs whole cycles of at least {min_samples_per_cycle} each"
         )
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise TrajectoryError(f"{path}: the joints {twice} appear more than once")
     _check_columns(names, expected)
     values = values[:, [names.index(n) for n in expected]]
+    _check_finite(np.asarray(t), values)
     values = _to_radians(values, units or file_units)
     traj = Trajectory(t=t, values=values, joint_names=expected)
     period, confidence = validate_trajectory(
