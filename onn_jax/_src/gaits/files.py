@@ -128,6 +128,10 @@ def validate_trajectory(
     if len(t) < 2 or np.any(np.diff(t) <= 0):
         k = int(np.flatnonzero(np.diff(t) <= 0)[0]) if len(t) >= 2 else 0
         raise TrajectoryError(f"time must increase strictly; it does not at sample {k}")
+    if values.size and not np.any(np.ptp(values, axis=0) > 0):
+        raise TrajectoryError(
+            "the signal is constant: no joint moves, nothing to learn"
+        )
     steps = np.diff(t)
     dt = float(np.median(steps))
     if np.any(steps > _MAX_GAP * dt):

@@ -98,7 +98,14 @@ def _controller_fields(path, data):
             )
         j, n = params.w.shape
         inputs = ("pa", "pb", "pc")
-        if all(f"gain_{k}" in z for k in inputs):
+        present = [k for k in inputs if f"gain_{k}" in z]
+        if present and len(present) < len(inputs):
+            absent = [f"gain_{k}" for k in inputs if k not in present]
+            raise ValueError(
+                f"{path} holds some feedback gains but lacks {absent}: a controller "
+                "has all three (gain_pa, gain_pb, gain_pc) or none (open loop)"
+            )
+        if present:
             gains = FeedbackGains(
                 *(jnp.asarray(z[f"gain_{k}"], jnp.float32) for k in inputs)
             )
@@ -107,7 +114,15 @@ def _controller_fields(path, data):
         # Controllers written before the set-point reflex existed have none: zero.
         setpoint = z["gain_setpoint"] if "gain_setpoint" in z else None
         setpoint = jnp.zeros(gains.pa.shape[:-1]) if setpoint is None else setpoint
-    return params, gains._replace(setpoint=jnp.asarray(setpoint, jnp.float32))
+    gains = gains._replace(setpoint=jnp.asarray(setpoint, jnp.float32))
+    stored = {
+        **params._asdict(),
+        **{f"gain_{k}": v for k, v in gains._asdict().items()},
+    }
+    for name, value in stored.items():
+        if not bool(jnp.all(jnp.isfinite(value))):
+            raise ValueError(f"{path}: {name} holds NaN or inf")
+    return params, gains
 
 
 def _stored(path: str, key: str):

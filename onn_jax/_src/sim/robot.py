@@ -520,8 +520,8 @@ def initial_qpos(
         setpoints = np.asarray(setpoints, np.float64)
         if setpoints.shape != (rmap.num_outputs,):
             raise MappingError(
-                f"setpoints must have shape ({rmap.num_outputs},), got "
-                f"{setpoints.shape}"
+                f"the controller has {setpoints.size} joints, the mapping "
+                f"{rmap.num_outputs} outputs: train one for it (onn-jax control)"
             )
         scale, offset = np.asarray(rmap.out_scale), np.asarray(rmap.out_offset)
         qpos[list(rmap.qpos_index)] = offset + scale * setpoints

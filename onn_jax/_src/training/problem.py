@@ -86,12 +86,23 @@ def frequency_bands(spec, config, t, y, period) -> list[tuple[float, float]]:
             else:
                 bands = [(0.5 * omega, (n + 0.5) * omega)] * n
     bands = [(lo, min(hi, spec.v1_max)) for lo, hi in bands]
-    for lo, hi in bands:
-        if not lo < hi:
+    for k, (lo, hi) in enumerate(bands):
+        if lo < hi:
+            continue
+        if config.v1_range is None and period is not None:
+            # Neuron k's band starts at (k + 1/2) omega: those below v1_max fit.
+            most = max(0, math.ceil(spec.v1_max / omega + 0.5) - 1)
             raise ValueError(
-                f"the frequency band [{lo:.3g}, {hi:.3g}] rad/s is empty: "
-                f"spec.v1_max = {spec.v1_max} is too low for this trajectory's period"
+                f"neuron {k + 1}'s frequency band [{lo:.3g}, {hi:.3g}] rad/s is "
+                f"empty: with a {period:.3g} s period a network of v1_max = "
+                f"{spec.v1_max:g} rad/s holds at most {most} neurons a joint; use "
+                f"{most} or fewer, or a shorter Euler step dt, which allows a higher "
+                "v1_max (T2 v1_max^2 dt < 1; onn-jax: --neurons auto)"
             )
+        raise ValueError(
+            f"the frequency band [{lo:.3g}, {hi:.3g}] rad/s is empty: it lies above "
+            f"the network's v1_max = {spec.v1_max:g} rad/s"
+        )
     return bands
 
 
@@ -135,7 +146,8 @@ def harmonic_start(spec: NetworkSpec, t, y_teach, period, bounds: Bounds) -> np.
 
 def validate_inputs(spec, t, y_teach, config, period=None):
     """Check what :func:`train` and :func:`sweep` are given, before anything
-    compiles: ``t (T,)`` and ``y_teach (T, J)`` finite and within the output clip,
+    compiles: ``t (T,)`` and ``y_teach (T, J)`` finite, not constant and within the
+    output clip,
     ``t`` strictly increasing, the sample grid a simulated fitness needs,
     ``fisher_samples`` within ``[3 N + 2, T]``, a shallow coupling graph, and a
     given ``period`` positive and at most half the record (two cycles). Raises
@@ -166,6 +178,11 @@ def validate_inputs(spec, t, y_teach, config, period=None):
                 f"period must be positive and at most half the record ({span:.4g} s), "
                 f"for two cycles; got {period}"
             )
+    if not np.any(np.ptp(y, axis=0) > 0):
+        raise ValueError(
+            "y_teach is constant: every joint holds one value, there is no rhythm "
+            "to learn"
+        )
     peak = float(np.max(np.abs(y)))
     if peak > spec.M1:
         raise ValueError(
