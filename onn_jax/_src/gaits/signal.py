@@ -3,12 +3,14 @@ network's time step, with its period and where that period came from.
 
 A recording's period is detected on its own samples (:func:`load_trajectory`) before
 it is cut to whole cycles, averaged into one mean cycle or resampled onto the network's
-Euler step ``dt``; a period given by the user overrides it but must leave at
+Euler step ``dt`` (and a record longer than :data:`MAX_SAMPLES` steps cut to its first
+whole cycles within them); a period given by the user overrides it but must leave at
 least two cycles in the record, since the search bands and the yardstick both need two.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from typing import NamedTuple
 
@@ -17,6 +19,10 @@ import numpy as np
 from onn_jax._src.gaits.cycles import ensemble_cycle, trim_cycles
 from onn_jax._src.gaits.files import load_trajectory, resample
 from onn_jax._src.gaits.walk import Gait, nao_walk, steady_cycles
+
+# The most samples a recording's teaching signal keeps on the network's step: a longer
+# record is cut to its first whole cycles within this many, and the source says so.
+MAX_SAMPLES = 1 << 15
 
 
 class TeachingSignal(NamedTuple):
@@ -77,6 +83,14 @@ def teaching_signal(
                     "cycle, or keep the whole record"
                 )
         fine = resample(traj, dt)
+        if len(fine.t) > MAX_SAMPLES:
+            # A periodic fit learns the rhythm from a few hundred cycles; more only
+            # costs memory and time (two million rows asked for 46 GB).
+            cycles = int(MAX_SAMPLES * dt / traj.period)
+            keep = round(cycles * traj.period / dt)
+            total = len(fine.t) * dt / traj.period
+            fine = dataclasses.replace(fine, t=fine.t[:keep], values=fine.values[:keep])
+            source = f"{source} (its first {cycles} of {total:.0f} cycles)"
         signal = TeachingSignal(
             fine.t, fine.values, traj.period, source, "detected",
             traj.period_confidence, traj.period,
