@@ -7,6 +7,8 @@ mid-run (65536 particles of the default training plan about 10 GB on a CPU).
 :func:`compile_checked` compiles a jitted function once for each set of static
 arguments and argument shapes, compares XLA's plan with what the device has free,
 and refuses a program that cannot fit with both figures and a size that would.
+What is built on the host before any program (a batch of controllers, a gait, a
+history) is estimated from its sizes and checked the same way (:func:`check_host`).
 """
 
 from __future__ import annotations
@@ -21,24 +23,44 @@ class MemoryPlanError(ValueError):
     """A compiled program needs more memory than its device has free."""
 
 
+def host_free_bytes() -> int | None:
+    """The host's available memory (``MemAvailable`` of ``/proc/meminfo`` on Linux,
+    else free pages), or None where the system does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_host(need: float, what: str, *, each: float | None = None, unit: str = ""):
+    """Raise :class:`MemoryPlanError` before anything is allocated when ``need``
+    bytes (an estimate from the sizes: a lower bound) exceed the host's available
+    memory, naming ``what`` and, given the bytes of ``each`` ``unit``, the most that
+    fit."""
+    free = host_free_bytes()
+    if free is None or need <= free:
+        return
+    most = f": at most about {int(free // each)} {unit}" if each else ""
+    raise MemoryPlanError(
+        f"{what} needs at least {_gb(need)} of memory and {_gb(free)} are free{most}"
+    )
+
+
 def free_bytes(device=None) -> int | None:
     """Bytes free for a new program on ``device`` (default: the first device), or
     None where the platform does not say: for a CPU the host's available memory
-    (``MemAvailable`` of ``/proc/meminfo`` on Linux), for an accelerator its
-    allocator's limit less what is in use."""
+    (:func:`host_free_bytes`), for an accelerator its allocator's limit less what is
+    in use."""
     device = jax.devices()[0] if device is None else device
     if device.platform == "cpu":
-        try:
-            with open("/proc/meminfo") as f:
-                for line in f:
-                    if line.startswith("MemAvailable:"):
-                        return int(line.split()[1]) * 1024
-        except OSError:
-            pass
-        try:
-            return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-        except (ValueError, OSError, AttributeError):
-            return None
+        return host_free_bytes()
     stats = device.memory_stats() if hasattr(device, "memory_stats") else None
     if not stats or "bytes_limit" not in stats:
         return None

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from onn_jax._src.fitness import overall_rmse
-from onn_jax._src.memory import compile_checked
+from onn_jax._src.memory import check_host, compile_checked
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.pso import PSOHyperparams
 from onn_jax._src.training.checkpoint import (
@@ -142,6 +142,9 @@ def train(
     settings, rules = config.settings(shard), config.rules()
     stages = stages_in_use(config) or (("all", 0),)
     capacity = sum(budget for _, budget in stages) + config.chunk
+    row = 8 * (spec.num_joints + 1)  # a history row: float32 RMSEs and a stage, twice
+    check_host(capacity * row, f"a history of {capacity} iterations", each=row,
+               unit="iterations in all")  # fmt: skip
     wall = time.perf_counter()
     problem = jax.device_put(prepare(spec, config, t, y, period))
     on_device = callback is None and checkpoint is None
@@ -156,11 +159,19 @@ def train(
     if checkpoint is not None:
         fp = fingerprint(spec, config, hp, t, y, problem.bounds, key)
     elapsed = 0.0
-    if resume and checkpoint is not None and os.path.exists(checkpoint):
-        like = jax.eval_shape(
-            lambda k, p: initial_loop(k, _init_jit(spec, settings, k, p), capacity),
-            key, problem,
+    like = jax.eval_shape(
+        lambda k, p: initial_loop(k, _init_jit(spec, settings, k, p), capacity),
+        key, problem,
+    )  # fmt: skip
+    # The step is compiled, and its plan checked, before the swarm is drawn: a swarm
+    # that fits alone but not with the step's temporaries is refused unallocated.
+    program = None
+    if not shard:
+        program = compile_checked(
+            _stages_jit if on_device else _chunk_jit, (spec, settings),
+            (problem, hp, rules, like), **_what(settings),
         )  # fmt: skip
+    if resume and checkpoint is not None and os.path.exists(checkpoint):
         budgets = [budget for _, budget in stages]
         loop, elapsed = load_checkpoint(checkpoint, fp, like, budgets)
     else:
@@ -174,13 +185,14 @@ def train(
             raise ValueError("checkpoints of a multi-process run are not supported yet")
         loop = loop._replace(states=shard_swarms(loop.states))
     dynamic = (problem, hp, rules, loop)
+    if program is None:
+        jitted = _stages_jit if on_device else _chunk_jit
+        program = compile_checked(jitted, (spec, settings), dynamic, **_what(settings))
     if on_device:
-        run = compile_checked(_stages_jit, (spec, settings), dynamic, **_what(settings))
-        loop = run(*dynamic)
+        loop = program(*dynamic)
     else:
-        step = compile_checked(_chunk_jit, (spec, settings), dynamic, **_what(settings))
         saved = (checkpoint, fp, elapsed - wall)
-        loop = _drive(step, problem, hp, rules, loop, stages, callback, saved,
+        loop = _drive(program, problem, hp, rules, loop, stages, callback, saved,
                       checkpoint_every)  # fmt: skip
     gbest = jnp.asarray(to_host(loop.states.gbest))
     params, per_joint = _final_jit(spec, settings, problem, gbest)
