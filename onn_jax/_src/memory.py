@@ -14,43 +14,10 @@ history) is estimated from its sizes and checked the same way (:func:`check_host
 from __future__ import annotations
 
 import collections
-import os
 
 import jax
 
-
-class MemoryPlanError(ValueError):
-    """A compiled program needs more memory than its device has free."""
-
-
-def host_free_bytes() -> int | None:
-    """The host's available memory (``MemAvailable`` of ``/proc/meminfo`` on Linux,
-    else free pages), or None where the system does not say."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def check_host(need: float, what: str, *, each: float | None = None, unit: str = ""):
-    """Raise :class:`MemoryPlanError` before anything is allocated when ``need``
-    bytes (an estimate from the sizes: a lower bound) exceed the host's available
-    memory, naming ``what`` and, given the bytes of ``each`` ``unit``, the most that
-    fit."""
-    free = host_free_bytes()
-    if free is None or need <= free:
-        return
-    most = f": at most about {int(free // each)} {unit}" if each else ""
-    raise MemoryPlanError(
-        f"{what} needs at least {_gb(need)} of memory and {_gb(free)} are free{most}"
-    )
+from onn_jax._src.host import MemoryPlanError, gb, host_free_bytes
 
 
 def free_bytes(device=None) -> int | None:
@@ -80,10 +47,6 @@ def planned_bytes(compiled) -> int | None:
         + analysis.temp_size_in_bytes
         - analysis.alias_size_in_bytes
     )
-
-
-def _gb(x: float) -> str:
-    return f"{x / 1e9:.3g} GB"
 
 
 # Compiled programs, least recently used first.
@@ -120,8 +83,8 @@ def compile_checked(fn, static: tuple, dynamic: tuple, *, scale: int, what: str)
         if need is not None and free is not None and need > free:
             fits = max(int(scale * free / need), 0)
             raise MemoryPlanError(
-                f"this run needs {_gb(need)} on {device.platform} (XLA's plan for "
-                f"{scale} {what}) and {_gb(free)} are free: use at most about "
+                f"this run needs {gb(need)} on {device.platform} (XLA's plan for "
+                f"{scale} {what}) and {gb(free)} are free: use at most about "
                 f"{fits} {what}"
             )
     _COMPILED[tag] = compiled  # now the most recently used

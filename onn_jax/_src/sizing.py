@@ -47,6 +47,14 @@ def neurons_needed(
     if int(max_neurons) != max_neurons or max_neurons < 1:
         raise ValueError(f"max_neurons must be a positive integer, got {max_neurons}")
     y = np.asarray(y, np.float64).reshape(len(t), -1)
+    # A period of P / dt samples holds harmonics below its Nyquist frequency only.
+    per_period = period / float(np.median(np.diff(t)))
+    most = max(1, math.floor((per_period - 1) / 2))
+    if max_neurons > most:
+        raise ValueError(
+            f"max_neurons must be at most {most}: a period of {per_period:.4g} samples "
+            f"holds harmonics up to {most} (its Nyquist frequency), got {max_neurons}"
+        )
     errors = np.stack(
         [harmonic_fit(t, y, period, n)[1] for n in range(1, max_neurons + 1)]
     )  # (N_max, J)

@@ -14,6 +14,7 @@ import time
 
 from onn_jax._src.atomic import check_target
 from onn_jax._src.cli import console, robots, write
+from onn_jax._src.host import check_host
 
 # The largest seed: jax.random.key takes a 64-bit integer, and sweep adds the run.
 MAX_SEED = 2**62 - 1
@@ -29,6 +30,9 @@ def simulate(args: argparse.Namespace) -> int:
         raise ValueError(f"--out must end in .png, .pdf or .svg, got {args.out!r}")
     check_target(args.out)  # before the work, not after it
     spec = getattr(NetworkSpec, args.preset)()
+    # The outputs and the neurons' states, float64 on the host for the plot.
+    row = 8 * spec.num_joints * (1 + 3 * spec.neurons_per_joint)
+    check_host(args.steps * row, f"--steps {args.steps}", each=row, unit="steps")
     params = init_params(jax.random.key(args.seed), spec)
     write.parent_directory(args.out)
     title = f"{args.preset} network, random parameters (seed {args.seed})"
@@ -282,6 +286,14 @@ def sweep(args: argparse.Namespace) -> int:
                     f"target: {target:.4g} rad, the least-squares fit of a bias and "
                     f"{n} harmonics of the period"
                 )
+        settings = len(args.inertia) * len(args.c1) * len(args.c2) * len(args.c3)
+        runs = settings * args.seeds
+        # A run's swarms (position, velocity, best: float32) and its history.
+        dims = spec.num_joints * (3 * spec.neurons_per_joint + 2)
+        budget = sum(n for _, n in config.stages) + config.chunk
+        each = 12 * config.num_particles * dims + 4 * budget * (spec.num_joints + 1)
+        check_host(runs * each, f"a sweep of {runs} runs ({settings} settings x "
+                   f"{args.seeds} seeds)", each=each, unit="runs")  # fmt: skip
         grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
         rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
         keys = jnp.stack([jax.random.key(args.seed + r[0]) for r in rows])

@@ -12,6 +12,8 @@ import sys
 from typing import NamedTuple
 
 from onn_jax._src.cli import console, write
+from onn_jax._src.fields import MAX_COUNT
+from onn_jax._src.host import check_host
 
 
 def load_robot(args, setpoints):
@@ -174,7 +176,18 @@ def rollout(args: argparse.Namespace) -> int:
             f"the robot's mapping has {robot.map.num_sensors}"
         )
     steps = round(args.seconds / spec.dt)
+    if steps > MAX_COUNT:
+        raise ValueError(
+            f"--seconds must be at most {MAX_COUNT * spec.dt:.4g} ({MAX_COUNT} control "
+            f"steps of {spec.dt:g} s), got {args.seconds:g}"
+        )
     n = args.rollouts
+    # A rollout's controller (float32, batched) and its engine's state buffers.
+    leaves = jax.tree.leaves((params, gains))
+    model = robot.model
+    state = model.nq + model.nv + model.na + model.nu + model.nsensordata
+    each = 8 * sum(int(np.size(x)) for x in leaves) + 128 * state
+    check_host(n * each, f"a batch of {n} rollouts", each=each, unit="rollouts")
     batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), (params, gains))
     push = start = None
     k_push = jax.random.key(args.seed)  # the pushes of earlier versions, kept

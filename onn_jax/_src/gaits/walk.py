@@ -22,7 +22,12 @@ import numpy as np
 from onn_jax._src.gaits import nao
 from onn_jax._src.gaits.ik import GaitLimitError, sagittal_ik
 from onn_jax._src.gaits.preview import preview_controller, track_zmp
+from onn_jax._src.host import check_host
 from onn_jax._src.network import BIPED_JOINTS
+
+# Bytes a gait sample takes while the plan is built (lists of small arrays, the ZMP
+# preview's arrays): about 700 measured; the estimate refuses a gait that cannot fit.
+_SAMPLE_BYTES = 1024
 
 
 class JointLimitError(GaitLimitError):
@@ -136,6 +141,11 @@ def nao_walk(
     n_stand = round(stand_time / dt)
     margin = math.ceil(preview_time / step_period) + 1
     num_steps = 2 + 2 * num_cycles + margin
+    samples = 2 * n_stand + num_steps * n_step
+    check_host(
+        samples * _SAMPLE_BYTES, f"a gait of {samples} samples (its cycles over dt)",
+        each=_SAMPLE_BYTES, unit="samples",
+    )  # fmt: skip
 
     zmp_ref, feet_x, lift, support = [], [], [], []
     feet = np.zeros(2)  # (left, right) foothold x

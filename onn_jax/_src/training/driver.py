@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from onn_jax._src.fitness import overall_rmse
-from onn_jax._src.memory import check_host, compile_checked
+from onn_jax._src.host import check_host
+from onn_jax._src.memory import compile_checked
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.pso import PSOHyperparams
 from onn_jax._src.training.checkpoint import (
