@@ -173,8 +173,10 @@ def test_every_option_has_help_and_shows_its_default():
     assert "onn_ngpso" in methods.help and "cds_ods" in methods.help
 
 
-def _interrupted_train(out, wait_for: str, stages: str) -> tuple[int, str]:
-    """``onn-jax train`` in a subprocess, sent SIGINT once its stderr says
+def _interrupted_train(
+    out, wait_for: str, stages: str, signum=signal.SIGINT
+) -> tuple[int, str]:
+    """``onn-jax train`` in a subprocess, sent ``signum`` once its stderr says
     ``wait_for``: ``(exit status, what it wrote after the signal)``."""
     argv = [sys.executable, "-m", "onn_jax.cli", "train", "--out", str(out),
             "--particles", "4", "--stages", stages, "--checkpoint-every", "5",
@@ -189,7 +191,7 @@ def _interrupted_train(out, wait_for: str, stages: str) -> tuple[int, str]:
             line = proc.stderr.readline()
             assert line, seen
             seen += line
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         rest = proc.stderr.read()
         return proc.wait(timeout=120), rest
 
@@ -219,6 +221,40 @@ def test_ctrl_c_during_the_compile_or_the_run_exits_130(tmp_path):
     assert code == 130 and "Traceback" not in rest, rest
     assert "state saved" in rest, rest
     assert (out / "checkpoint.npz").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_sigterm_saves_the_run_and_exits_143(tmp_path):
+    out = tmp_path / "run"
+    code, rest = _interrupted_train(
+        out, "compiled and ran the first chunk", "bias:5,neurons:100000",
+        signal.SIGTERM,
+    )  # fmt: skip
+    assert code == 143 and "Traceback" not in rest, rest
+    assert "terminated: state saved" in rest, rest
+    assert (out / "checkpoint.npz").stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", (0.2, 0.6, 1.5))
+def test_ctrl_c_while_python_imports_is_one_line_and_130(tmp_path, delay):
+    """In the first seconds the interpreter imports the command, then JAX: once a
+    bare KeyboardInterrupt or an ImportError's traceback, or a signal lost in JAX's
+    garbage-collector callback and the run finishing."""
+    argv = [sys.executable, "-m", "onn_jax.cli", "train", "--out", str(tmp_path),
+            "--particles", "4", "--stages", "bias:5,neurons:100000",
+            "--patience", "1000000"]  # fmt: skip
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    with subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, env=env) as proc:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        err = proc.stderr.read()
+        code = proc.wait(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 130 and "Traceback" not in err, (code, err)
+    # Progress lines may come first (the compile); the interruption is said once.
+    assert "interrupted" in lines[-1], lines
+    assert sum("interrupted" in line for line in lines) == 1, lines
 
 
 def test_a_ctrl_c_that_python_dropped_stops_training_at_the_next_chunk():

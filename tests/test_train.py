@@ -516,8 +516,10 @@ def test_an_edited_checkpoint_is_refused_field_by_field(walk, tmp_path):
     path = tmp_path / "ckpt.npz"
 
     def run(resume):
-        return train(jax.random.key(0), spec, t, y, config, period=period,
-                     callback=lambda *_: None, checkpoint=str(path), resume=resume)  # fmt: skip
+        return train(
+            jax.random.key(0), spec, t, y, config, period=period,
+            callback=lambda *_: None, checkpoint=str(path), resume=resume,
+        )  # fmt: skip
 
     run(False)
     with np.load(path) as data:

@@ -261,13 +261,14 @@ def sweep(args: argparse.Namespace) -> int:
     import numpy as np
 
     from onn_jax._src.pso import PSOHyperparams
-    from onn_jax._src.training.driver import sweep
+    from onn_jax._src.training.driver import sweep, sweep_budget
 
     if args.seed + args.seeds > MAX_SEED:
         raise ValueError(f"--seed + --seeds must be at most {MAX_SEED}")
     with write.output_directory(args.out) as out:
         spec, signal, needed = network_and_signal(args)
         config = train_config(args)
+        sweep_budget(config)  # before the target's fit and the compile
         say_signal(args, spec, signal, needed)
         target = args.target
         if target is None:  # the yardstick: a start near it, training below it

@@ -200,6 +200,19 @@ def train(
     return _result(params, per_joint, loop, stages, settings, wall, elapsed)
 
 
+def sweep_budget(config: TrainConfig) -> int:
+    """The iterations of a sweep's runs: ValueError where the stages have none (a
+    sweep compares runs by their iterations)."""
+    total = sum(budget for _, budget in stages_in_use(config))
+    if total == 0:
+        raise ValueError(
+            f"stages {','.join(f'{n}:{i}' for n, i in config.stages)} have no "
+            "iterations: a sweep compares runs by their iterations, so give at least "
+            "one"
+        )
+    return total
+
+
 def _drive(step, problem, hp, rules, loop, stages, callback, saved, every) -> Loop:
     """The stage loop a step at a time from the host (:func:`loop_step`), for
     callbacks and checkpoints; ``saved = (path, fingerprint, elapsed - wall)``."""
@@ -308,14 +321,7 @@ def sweep(
     )
     hps = loop_hyperparams(config, hps)
     settings = config.settings()
-    stages = stages_in_use(config) or (("all", 0),)
-    total = sum(budget for _, budget in stages)
-    if total == 0:
-        raise ValueError(
-            f"stages {','.join(f'{n}:{i}' for n, i in config.stages)} have no "
-            "iterations: a sweep compares runs by their iterations, so give at least "
-            "one"
-        )
+    total = sweep_budget(config)
     problem = jax.device_put(prepare(spec, config, t, y, period))
     dynamic = (keys, hps, problem, StopRules.never())
     program = compile_checked(
