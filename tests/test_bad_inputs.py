@@ -136,6 +136,8 @@ def _cases(f, out):
         ([*tr, "--trajectory", f["zero"]], "not a regular file"),
         ([*ro, "--params", f["partial"]], "lacks ['gain_pb', 'gain_pc']"),
         ([*ro, "--params", f["nan"]], "gain_pa holds NaN or inf"),
+        ([*ro, "--params", f["pickle.npz"]], "it holds a Python pickle"),
+        ([*ro, "--params", f["array.npz"]], "it holds a single NumPy array (.npy)"),
         (
             [*ro, "--params", f["open"], "--robot", f["xml"], "--map", f["five"]],
             "6 joints, the mapping 5 outputs",

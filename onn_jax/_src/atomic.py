@@ -4,6 +4,9 @@ complete. A rename replaces a symbolic link at the target instead of following i
 a link planted in an output folder cannot redirect a write; a reader never sees half a
 file; a failed write (a full disk) leaves the earlier file as it was and raises.
 
+And a file is read only once it is known to be what it should be: a regular file
+(:func:`regular_head`), of the kind its first bytes say (:func:`file_kind`).
+
 No JAX here: the command line imports it before JAX.
 """
 
@@ -31,6 +34,40 @@ def check_target(path: str) -> None:
         raise ValueError(
             f"{path} is not a regular file (a device, FIFO or socket); give a file name"
         )
+
+
+# The first bytes of formats a trajectory file is mistaken for.
+_MAGIC = {
+    b"\x1f\x8b": "gzip",
+    b"PK": "a ZIP archive (an .npz?)",
+    b"\x93NUMPY": "a single NumPy array (.npy)",
+    b"BZh": "bzip2",
+    b"\xfd7zXZ": "xz",
+}
+
+
+def file_kind(head: bytes) -> str | None:
+    """What the first bytes ``head`` of a file say it is, or None for text."""
+    for magic, kind in _MAGIC.items():
+        if head.startswith(magic):
+            return kind
+    if head[:1] == b"\x80" and head[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05"):
+        return "a Python pickle"
+    if b"\x00" in head:
+        return "binary data"
+    return None
+
+
+def regular_head(path, error=ValueError) -> bytes:
+    """The first 64 bytes of ``path``, once it is known to be a regular file (else
+    ``error``): a FIFO would block the read and a device (``/dev/zero``) would never
+    end."""
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise error(
+            f"{path} is not a regular file (a FIFO, device or socket); give a file"
+        )
+    with open(path, "rb") as f:
+        return f.read(64)
 
 
 @contextlib.contextmanager

@@ -35,7 +35,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from onn_jax._src.atomic import replacing
+from onn_jax._src.atomic import file_kind, regular_head, replacing
 from onn_jax._src.gaits.period import estimate_period
 from onn_jax._src.network import BIPED_JOINTS
 
@@ -55,14 +55,6 @@ _MIN_PEAK_RADIANS = 0.1
 _PLAUSIBLE_RADIANS = 2.5  # past a human knee's 2.4 rad of flexion
 _MAX_PERIOD = 60.0  # s: a gait's period is seconds, never minutes
 _MAX_GAP = 2.0  # median steps
-# The first bytes of formats a trajectory file is mistaken for.
-_MAGIC = {
-    b"\x1f\x8b": "gzip",
-    b"PK": "a ZIP archive (an .npz?)",
-    b"\x93NUMPY": "a single NumPy array (.npy)",
-    b"BZh": "bzip2",
-    b"\xfd7zXZ": "xz",
-}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,36 +215,11 @@ def _check_columns(names, expected):
         )
 
 
-def _kind(head: bytes) -> str | None:
-    """What the first bytes ``head`` of a file say it is, or None for text."""
-    for magic, kind in _MAGIC.items():
-        if head.startswith(magic):
-            return kind
-    if head[:1] == b"\x80" and head[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05"):
-        return "a Python pickle"
-    if b"\x00" in head:
-        return "binary data"
-    return None
-
-
-def _regular_head(path) -> bytes:
-    """The first bytes of ``path``, once it is known to be a regular file: a FIFO
-    would block the read and a device (``/dev/zero``) would never end."""
-    import stat
-
-    if not stat.S_ISREG(os.stat(path).st_mode):
-        raise TrajectoryError(
-            f"{path} is not a regular file (a FIFO, device or socket); give a file"
-        )
-    with open(path, "rb") as f:
-        return f.read(64)
-
-
 def _read_npz(path):
     """``(names, values, units, t, sample_rate)`` of an NPZ trajectory."""
-    head = _regular_head(path)
+    head = regular_head(path, TrajectoryError)
     if not head.startswith(b"PK"):
-        kind = _kind(head) or "text"
+        kind = file_kind(head) or "text"
         raise TrajectoryError(
             f"{path} is not an .npz archive: it holds {kind}; write one with "
             "numpy.savez(path, t=..., values=..., joint_names=..., units=...)"
@@ -309,7 +276,7 @@ def _npz_fields(path, data):
 def _read_csv(path):
     """``(names, values, units, t, sample_rate)`` of a CSV trajectory. The numbers
     are parsed by NumPy's C reader: millions of rows load in seconds."""
-    kind = _kind(_regular_head(path))
+    kind = file_kind(regular_head(path, TrajectoryError))
     if kind is not None:
         raise TrajectoryError(f"{path} is not a text CSV: it holds {kind}")
     meta, header, body = {}, None, []

@@ -14,13 +14,14 @@ and dtype against the fresh loop's, the counters against the stages' budgets.
 from __future__ import annotations
 
 import hashlib
+import os
 import zipfile
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from onn_jax._src.atomic import replacing
+from onn_jax._src.atomic import regular_head, replacing
 from onn_jax._src.interrupts import sigint_after
 from onn_jax._src.pso import SwarmState
 from onn_jax._src.training.loop import Loop
@@ -89,6 +90,13 @@ def load_checkpoint(
     ``jax.eval_shape``) and the stages' ``budgets``, if any field does not fit the
     run. Nothing in it is unpickled.
     """
+    if os.path.exists(path) and not regular_head(path, CheckpointError).startswith(
+        b"PK"
+    ):  # not a ZIP: np.load would take a pickle's hint or an .npy's array
+        raise CheckpointError(
+            f"checkpoint {path} is unreadable (not an .npz archive); remove it to "
+            "start afresh"
+        )
     try:
         with open(path, "rb") as handle, np.load(handle, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}

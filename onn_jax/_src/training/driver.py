@@ -164,6 +164,10 @@ def train(
         lambda k, p: initial_loop(k, _init_jit(spec, settings, k, p), capacity),
         key, problem,
     )  # fmt: skip
+    loop = None
+    if resume and checkpoint is not None and os.path.exists(checkpoint):
+        budgets = [budget for _, budget in stages]
+        loop, elapsed = load_checkpoint(checkpoint, fp, like, budgets)
     # The step is compiled, and its plan checked, before the swarm is drawn: a swarm
     # that fits alone but not with the step's temporaries is refused unallocated.
     program = None
@@ -172,10 +176,7 @@ def train(
             _stages_jit if on_device else _chunk_jit, (spec, settings),
             (problem, hp, rules, like), **_what(settings),
         )  # fmt: skip
-    if resume and checkpoint is not None and os.path.exists(checkpoint):
-        budgets = [budget for _, budget in stages]
-        loop, elapsed = load_checkpoint(checkpoint, fp, like, budgets)
-    else:
+    if loop is None:
         key, k_init = jax.random.split(key)
         draw = compile_checked(
             _init_jit, (spec, settings), (k_init, problem), **_what(settings)
