@@ -56,6 +56,7 @@ from jax import Array
 from mujoco import mjx
 
 from onn_jax._src.dynamics import network_init, network_output, network_step
+from onn_jax._src.memory import compile_checked
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.sim.engine import Action, MJXEngine, Observation, State
 from onn_jax._src.sim.inputs import FeedbackGains, Push, Start, feedback_inputs
@@ -476,8 +477,21 @@ def rollout(
     warp = robot.mjx_model.impl == mjx.Impl.WARP
     static = (spec, config, int(num_steps), bool(record), robot.map)
     model = (robot.model if warp else None, task, robot.mjx_model)
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(params))
+
+    def call(inputs, size, what):
+        if traced:  # inside a caller's jit: compiled with the caller's program
+            return _rollout_jit(*static, *model, *inputs)
+        # XLA's plan checked against the device's free memory before the run.
+        # MJX's model is a dynamic argument (a pytree of arrays), the others static.
+        dynamic = (model[-1], *inputs)
+        run = compile_checked(
+            _rollout_jit, (*static, *model[:-1]), dynamic, scale=size, what=what
+        )
+        return run(*dynamic)
+
     if batch <= max_batch:
-        return _rollout_jit(*static, *model, params, gains, push, start)
+        return call((params, gains, push, start), batch, "rollouts")
     parts = []
     for first in range(0, batch, int(max_batch)):
         # The last call is padded with copies of the last rollout: one shape, one
@@ -485,7 +499,7 @@ def rollout(
         rows = np.minimum(np.arange(first, first + int(max_batch)), batch - 1)
         inputs = (params, gains, push, start)
         inputs = jax.tree.map(lambda x, rows=rows: x[rows], inputs)
-        parts.append(_rollout_jit(*static, *model, *inputs))
+        parts.append(call(inputs, int(max_batch), "rollouts a call (max_batch)"))
     return jax.tree.map(lambda *x: jnp.concatenate(x, axis=0)[:batch], *parts)
 
 
