@@ -664,6 +664,26 @@ def test_sweep_runs_many_swarms_in_one_call_and_matches_train(walk, tmp_path):
     assert len(rows) == 1 + 4 and rows[0].startswith("seed,inertia,c1,c2,c3")
 
 
+def test_a_large_sweep_runs_in_calls_with_the_one_calls_results(tmp_path, monkeypatch):
+    """A grid past SWEEP_CALL runs goes through in calls (the last padded), with a
+    progress bar; each run is the same vmapped program, so the results agree with
+    one call's to float32 rounding of an RMSE (vmap may reorder a reduction)."""
+    from onn_jax._src.cli import commands
+
+    def rmse(out):
+        rows = (out / "sweep.csv").read_text().splitlines()[1:]
+        return np.array([float(r.split(",")[5]) for r in rows])
+
+    argv = ["sweep", "--particles", "8", "--stages", "bias:2,neurons:6", "--seeds",
+            "3", "--c3", "0", "0.5", "--quiet"]  # fmt: skip
+    assert cli.main([*argv, "--out", str(tmp_path / "one")]) == 0
+    monkeypatch.setattr(commands, "SWEEP_CALL", 4)  # 6 runs: a call of 4, then 2 + 2
+    assert cli.main([*argv, "--out", str(tmp_path / "calls")]) == 0
+    np.testing.assert_allclose(
+        rmse(tmp_path / "calls"), rmse(tmp_path / "one"), rtol=1e-5
+    )
+
+
 def test_a_sweep_run_is_the_training_run_of_its_key(walk):
     # sweep is a vmap of train's stage loop with stopping rules that never fire: run k
     # takes the steps of train(keys[k]) with the same hyperparameters. vmap may

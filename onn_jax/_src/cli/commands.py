@@ -255,10 +255,14 @@ def train(args: argparse.Namespace) -> int:
     return 0
 
 
+SWEEP_CALL = 1024  # runs a compiled call of `sweep`
+
+
 def sweep(args: argparse.Namespace) -> int:
     import jax
     import jax.numpy as jnp
     import numpy as np
+    from tqdm import tqdm
 
     from onn_jax._src.pso import PSOHyperparams
     from onn_jax._src.training.driver import sweep, sweep_budget
@@ -299,16 +303,25 @@ def sweep(args: argparse.Namespace) -> int:
         rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
         keys = jnp.stack([jax.random.key(args.seed + r[0]) for r in rows])
         cols = np.asarray([r[1:] for r in rows], np.float32)
-        hps = PSOHyperparams(*cols.T, v_max=0.2)
         budget = sum(n for _, n in config.stages)
-        text = (
-            f"compiling and running {len(rows)} runs of {budget} iterations in one call"
+        # Calls of at most SWEEP_CALL runs (the last padded: one compile), so that a
+        # large grid shows its progress and time left; the runs are independent.
+        size = min(len(rows), SWEEP_CALL)
+        calls = -(-len(rows) // size)
+        text = f"compiling and running {len(rows)} runs of {budget} iterations"
+        parts = []
+        with console.step(text, args.quiet or calls > 1):
+            for first in tqdm(range(0, len(rows), size), desc="sweep", unit="call",
+                              disable=args.quiet or calls == 1):  # fmt: skip
+                pick = np.minimum(np.arange(first, first + size), len(rows) - 1)
+                hps = PSOHyperparams(*cols[pick].T, v_max=0.2)
+                parts.append(sweep(
+                    keys[pick], spec, signal.t, signal.y, hps, config,
+                    target_rmse=target, period=signal.period,
+                ))  # fmt: skip
+        result = type(parts[0])(
+            *(np.concatenate(f)[: len(rows)] for f in zip(*parts, strict=True))
         )
-        with console.step(text, args.quiet):
-            result = sweep(
-                keys, spec, signal.t, signal.y, hps, config, target_rmse=target,
-                period=signal.period,
-            )  # fmt: skip
         runs = []
         for k, (seed, *g) in enumerate(rows):
             reached = int(result.iterations_to_target[k])
