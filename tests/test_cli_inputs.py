@@ -303,3 +303,18 @@ def test_a_dropped_ctrl_c_is_not_reported_and_other_dropped_errors_still_are(
         _DropsAnError(ValueError("a real bug"))
     assert seen == [ValueError]
     assert sys.unraisablehook is report
+
+
+def test_an_ignored_signal_stays_ignored_inside_and_after_a_handler_block():
+    """A background job's SIGINT (or one nohup ignores) is the caller's choice:
+    a command's handler block neither takes it over nor leaves its own behind."""
+    from onn_jax._src.interrupts import STOPS, sigint_handler
+
+    before = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        with sigint_handler(lambda *_: None, STOPS):
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGTERM, before)

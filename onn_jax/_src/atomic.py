@@ -70,6 +70,14 @@ def regular_head(path, error=ValueError) -> bytes:
         return f.read(64)
 
 
+def not_npz(path, error=ValueError) -> str | None:
+    """None where ``path`` (a regular file, else ``error``) is a ZIP archive, as an
+    ``.npz`` is; else what it holds, named before NumPy reads it (NumPy would load
+    an ``.npy`` as an array and answer a pickle with a hint to unpickle it)."""
+    head = regular_head(path, error)
+    return None if head.startswith(b"PK") else file_kind(head) or "text"
+
+
 @contextlib.contextmanager
 def replacing(path):
     """Yield a temporary path beside ``path``, with its extension (NumPy and

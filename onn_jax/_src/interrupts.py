@@ -22,7 +22,7 @@ def sigint_handler(handler, signums=(signal.SIGINT,)):
     try:
         if None in previous.values():  # a handler set outside Python: leave it alone
             raise ValueError
-        for s in signums:
+        for s in previous:
             signal.signal(s, handler)
     except ValueError:  # or not the main thread
         yield

@@ -272,7 +272,7 @@ def sweep(args: argparse.Namespace) -> int:
     with write.output_directory(args.out) as out:
         spec, signal, needed = network_and_signal(args)
         config = train_config(args)
-        sweep_budget(config)  # before the target's fit and the compile
+        budget = sweep_budget(config)  # before the target's fit and the compile
         say_signal(args, spec, signal, needed)
         target = args.target
         if target is None:  # the yardstick: a start near it, training below it
@@ -295,15 +295,14 @@ def sweep(args: argparse.Namespace) -> int:
         runs = settings * args.seeds
         # A run's swarms (position, velocity, best: float32) and its history.
         dims = spec.num_joints * (3 * spec.neurons_per_joint + 2)
-        budget = sum(n for _, n in config.stages) + config.chunk
-        each = 12 * config.num_particles * dims + 4 * budget * (spec.num_joints + 1)
+        rows_kept = budget + config.chunk
+        each = 12 * config.num_particles * dims + 4 * rows_kept * (spec.num_joints + 1)
         check_host(runs * each, f"a sweep of {runs} runs ({settings} settings x "
                    f"{args.seeds} seeds)", each=each, unit="runs")  # fmt: skip
         grid = list(itertools.product(args.inertia, args.c1, args.c2, args.c3))
         rows = [(seed, *g) for g in grid for seed in range(args.seeds)]
         keys = jnp.stack([jax.random.key(args.seed + r[0]) for r in rows])
         cols = np.asarray([r[1:] for r in rows], np.float32)
-        budget = sum(n for _, n in config.stages)
         # Calls of at most SWEEP_CALL runs (the last padded: one compile), so that a
         # large grid shows its progress and time left; the runs are independent.
         size = min(len(rows), SWEEP_CALL)

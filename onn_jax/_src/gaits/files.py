@@ -35,7 +35,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from onn_jax._src.atomic import file_kind, regular_head, replacing
+from onn_jax._src.atomic import file_kind, not_npz, regular_head, replacing
 from onn_jax._src.gaits.period import estimate_period
 from onn_jax._src.network import BIPED_JOINTS
 
@@ -81,6 +81,13 @@ def detect_period(t: np.ndarray, values: np.ndarray) -> tuple[float | None, floa
     within half the record."""
     found = estimate_period(t, values)
     return found.seconds, found.confidence
+
+
+def _once(path, names, what: str) -> None:
+    """Raise TrajectoryError where one of ``names`` (``what``) appears twice."""
+    twice = sorted({n for n in names if list(names).count(n) > 1})
+    if twice:
+        raise TrajectoryError(f"{path}: the {what} {twice} appear more than once")
 
 
 def _check_finite(t: np.ndarray, values: np.ndarray) -> None:
@@ -217,9 +224,8 @@ def _check_columns(names, expected):
 
 def _read_npz(path):
     """``(names, values, units, t, sample_rate)`` of an NPZ trajectory."""
-    head = regular_head(path, TrajectoryError)
-    if not head.startswith(b"PK"):
-        kind = file_kind(head) or "text"
+    kind = not_npz(path, TrajectoryError)
+    if kind is not None:
         raise TrajectoryError(
             f"{path} is not an .npz archive: it holds {kind}; write one with "
             "numpy.savez(path, t=..., values=..., joint_names=..., units=...)"
@@ -295,9 +301,7 @@ def _read_csv(path):
                 break
     if header is None:
         raise TrajectoryError(f"{path} has no header row")
-    twice = sorted({h for h in header if header.count(h) > 1})
-    if twice:
-        raise TrajectoryError(f"{path}: the columns {twice} appear more than once")
+    _once(path, header, "columns")
     text = "".join(body)
     data = np.zeros((0, len(header)))  # a header and no samples
     try:
@@ -344,9 +348,7 @@ def load_trajectory(
             f"{path} holds {len(values)} sample{'s' * (len(values) != 1)}: a "
             f"trajectory needs whole cycles of at least {min_samples_per_cycle} each"
         )
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise TrajectoryError(f"{path}: the joints {twice} appear more than once")
+    _once(path, names, "joints")
     _check_columns(names, expected)
     values = values[:, [names.index(n) for n in expected]]
     _check_finite(np.asarray(t), values)

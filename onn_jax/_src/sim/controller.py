@@ -16,7 +16,7 @@ import zipfile
 import jax.numpy as jnp
 import numpy as np
 
-from onn_jax._src.atomic import file_kind, regular_head, replacing, write_text
+from onn_jax._src.atomic import not_npz, replacing, write_text
 from onn_jax._src.gaits.walk import nao_walk
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.sim.inputs import FeedbackGains
@@ -76,11 +76,9 @@ def load_controller(path: str) -> tuple[ONNParams, FeedbackGains]:
             f"{path} is not an .npz controller: give params.npz of onn-jax train, or "
             "controller.npz of onn-jax train --fitness mjx or of onn-jax control"
         )
-    head = regular_head(path)
-    if not head.startswith(b"PK"):
-        raise ValueError(
-            f"{path} is not an .npz controller: it holds {file_kind(head) or 'text'}"
-        )
+    kind = not_npz(path)
+    if kind is not None:
+        raise ValueError(f"{path} is not an .npz controller: it holds {kind}")
     with open(path, "rb") as handle:  # closed also when numpy cannot read it
         try:
             data = np.load(handle, allow_pickle=False)

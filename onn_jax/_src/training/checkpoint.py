@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from onn_jax._src.atomic import regular_head, replacing
+from onn_jax._src.atomic import not_npz, replacing
 from onn_jax._src.interrupts import sigint_after
 from onn_jax._src.pso import SwarmState
 from onn_jax._src.training.loop import Loop
@@ -90,9 +90,7 @@ def load_checkpoint(
     ``jax.eval_shape``) and the stages' ``budgets``, if any field does not fit the
     run. Nothing in it is unpickled.
     """
-    if os.path.exists(path) and not regular_head(path, CheckpointError).startswith(
-        b"PK"
-    ):  # not a ZIP: np.load would take a pickle's hint or an .npy's array
+    if os.path.exists(path) and not_npz(path, CheckpointError) is not None:
         raise CheckpointError(
             f"checkpoint {path} is unreadable (not an .npz archive); remove it to "
             "start afresh"

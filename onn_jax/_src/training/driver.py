@@ -170,12 +170,12 @@ def train(
         loop, elapsed = load_checkpoint(checkpoint, fp, like, budgets)
     # The step is compiled, and its plan checked, before the swarm is drawn: a swarm
     # that fits alone but not with the step's temporaries is refused unallocated.
+    jitted = _stages_jit if on_device else _chunk_jit
     program = None
     if not shard:
         program = compile_checked(
-            _stages_jit if on_device else _chunk_jit, (spec, settings),
-            (problem, hp, rules, like), **_what(settings),
-        )  # fmt: skip
+            jitted, (spec, settings), (problem, hp, rules, like), **_what(settings)
+        )
     if loop is None:
         key, k_init = jax.random.split(key)
         draw = compile_checked(
@@ -187,8 +187,7 @@ def train(
             raise ValueError("checkpoints of a multi-process run are not supported yet")
         loop = loop._replace(states=shard_swarms(loop.states))
     dynamic = (problem, hp, rules, loop)
-    if program is None:
-        jitted = _stages_jit if on_device else _chunk_jit
+    if program is None:  # sharded: compiled for the swarms' placement
         program = compile_checked(jitted, (spec, settings), dynamic, **_what(settings))
     if on_device:
         loop = program(*dynamic)
