@@ -26,11 +26,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import jax
 import mujoco
 import numpy as np
+
+# The shared helpers beside this script, found however it is run or loaded.
+sys.path.insert(0, os.path.dirname(__file__))
 from _timing import write_result
 from mujoco import rollout as mj_rollout
 

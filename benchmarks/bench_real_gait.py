@@ -29,11 +29,16 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
+import sys
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+# The shared helpers beside this script, found however it is run or loaded.
+sys.path.insert(0, os.path.dirname(__file__))
 from _problem import evosax_pso, flat_box
 from _timing import write_result
 
