@@ -31,12 +31,15 @@ demo: $(STAMP)
 # so two at once use both cores of the CI machine. Modules marked xdist_group stay on
 # one worker, which computes their expensive fixtures once. `make test` leaves out the
 # few end-to-end checks marked slow (notebooks, several processes, Warp on a CPU);
-# `make test-slow` runs them, and CI runs both.
+# `make test-slow` runs them, and CI runs both. One BLAS thread a worker: OpenBLAS's
+# threads spin while they wait, and two workers' spinning threads on two cores slowed
+# NumPy's and SciPy's small products a hundredfold.
+TEST_ENV := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not slow"
+	$(TEST_ENV) $(BIN)/python -m pytest -q -n 2 --dist loadgroup -m "not slow"
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup -m slow
+	$(TEST_ENV) $(BIN)/python -m pytest -q -n 2 --dist loadgroup -m slow
 
 # The CPU suite at sizes that finish in under 10 minutes on 2 cores, into bench/ (the
 # committed figures in benchmarks/results/ come from the larger runs of benchmarks/README.md).

@@ -603,6 +603,10 @@ def test_cli_control_needs_a_suite_task_or_a_robot_with_a_reward(tmp_path, capsy
             ["control", "--suite", "hopper-stand", "--start-noise", "0.2"],
             "--start-noise is for --robot",
         ),
+        (
+            ["control", "--robot", str(xml), "--map", str(mp), "--protocol", "upright"],
+            "--protocol is for --suite",
+        ),
     ]
     for argv, words in cases:
         assert cli.main([*argv, "--out", str(tmp_path / "o")]) != 0

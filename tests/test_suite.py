@@ -172,6 +172,20 @@ def test_suite_starts_are_the_suites_own_episode_starts():
     assert not np.allclose(starts.qpos[0], starts.qpos[1])
 
 
+def test_upright_starts_are_the_standing_pose_with_the_evaluations_noise():
+    """``protocol="upright"`` draws what the upright evaluation starts from: the
+    model's standing pose plus uniform noise of the generator seeded by the seed."""
+    starts = suite.suite_starts("walker-walk", [3, 4], protocol="upright")
+    model = suite.suite_model("walker")
+    qpos, qvel = suite.upright_state(model, np.random.default_rng(4), 0.01)
+    np.testing.assert_array_equal(starts.qpos[1], qpos)
+    np.testing.assert_array_equal(starts.qvel[1], qvel)
+    assert np.max(np.abs(starts.qpos - model.qpos0)) <= 0.01
+    assert not np.array_equal(starts.qpos[0], starts.qpos[1])
+    with pytest.raises(ValueError, match="protocol must be"):
+        suite.suite_starts("walker-walk", [0], protocol="lying")
+
+
 @pytest.mark.parametrize("solver", [None, (10, 20)], ids=["model", "capped"])
 def test_mjx_physics_follows_dm_controls_on_the_same_actions(
     walker, trajectory, solver
@@ -292,10 +306,14 @@ def test_control_training_scores_what_rollout_reproduces(method, tmp_path):
     np.testing.assert_array_equal(params.w, res.params.w)
 
 
-def test_cli_control_then_evaluate_score_the_same_held_out_episodes(tmp_path, capsys):
+@pytest.mark.parametrize("protocol", ["suite", "upright"])
+def test_cli_control_then_evaluate_score_the_same_held_out_episodes(
+    protocol, tmp_path, capsys
+):
     """``onn-jax control`` (tiny) writes a controller with its network and its
     held-out score; ``onn-jax evaluate`` rebuilds the network from the file and
-    scores the same seeded dm_control episodes to the same return."""
+    scores the same seeded dm_control episodes (the same protocol) to the same
+    return."""
     import json
 
     from onn_jax import cli
@@ -303,15 +321,17 @@ def test_cli_control_then_evaluate_score_the_same_held_out_episodes(tmp_path, ca
     out = str(tmp_path / "ctl")
     argv = ["control", "--suite", "hopper-stand", "--particles", "2", "--iterations",
             "1", "--starts", "1", "--horizon", "10", "--episodes", "2", "--out", out,
-            "--quiet"]  # fmt: skip
+            "--protocol", protocol, "--quiet"]  # fmt: skip
     assert cli.main(argv) == 0
     with open(f"{out}/controller.json") as f:
         info = json.load(f)
     assert info["suite"] == "hopper-stand" and info["iterations"] == 1
     assert info["spec"]["num_joints"] == 4 and info["evaluation"]["episodes"] == 2
+    assert info["protocol"] == info["evaluation"]["protocol"] == protocol
     ev = str(tmp_path / "ev")
     argv = ["evaluate", "--suite", "hopper-stand", "--params", f"{out}/controller.npz",
-            "--episodes", "2", "--out", ev, "--quiet"]  # fmt: skip
+            "--episodes", "2", "--protocol", protocol, "--out", ev,
+            "--quiet"]  # fmt: skip
     assert cli.main(argv) == 0
     with open(f"{ev}/evaluation.json") as f:
         again = json.load(f)

@@ -1,10 +1,19 @@
-"""The host's memory, and what a command is about to build on it checked against it
-from its sizes before anything is allocated. No JAX here: the checks run before JAX
-loads, and in modules that never load it."""
+"""The host's cores and memory, and what a command is about to build on it checked
+against its memory from its sizes before anything is allocated. No JAX here: the
+checks run before JAX loads, and in modules that never load it."""
 
 from __future__ import annotations
 
 import os
+
+
+def cores() -> int:
+    """The cores this process may run on (its affinity mask, which ``taskset`` and
+    container limits narrow), else the machine's count."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 class MemoryPlanError(ValueError):

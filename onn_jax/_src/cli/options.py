@@ -406,6 +406,13 @@ def build_parser() -> argparse.ArgumentParser:
         "every joint's coordinate and velocity (default; --robot: its mapping's)",
     )
     co.add_argument(
+        "--protocol",
+        choices=("suite", "upright"),
+        default="suite",
+        help="with --suite, the starts of training and of the held-out score: the "
+        "suite's own episodes, or the standing pose with small noise",
+    )
+    co.add_argument(
         "--max-frequency",
         type=POSITIVE,
         default=3.0,

@@ -307,13 +307,14 @@ def _suite_task(args) -> _Task:
     def score(spec, params, gains, horizon):
         del horizon  # the suite's own episodes
         return evaluate(
-            spec, params, gains, task=args.suite, episodes=args.episodes,
-            seed=args.seed, mapping=mapping,
+            spec, params, gains, task=args.suite, protocol=args.protocol,
+            episodes=args.episodes, seed=args.seed, mapping=mapping,
         ).summary()  # fmt: skip
 
     return _Task(
         robot, mapping, task, args.suite, facts.episode_steps,
-        lambda seeds: suite_starts(args.suite, seeds), score, {"suite": args.suite},
+        lambda seeds: suite_starts(args.suite, seeds, args.protocol), score,
+        {"suite": args.suite, "protocol": args.protocol},
     )  # fmt: skip
 
 
@@ -329,6 +330,11 @@ def _robot_task(args) -> _Task:
     if args.sensors is not None:
         raise ValueError(
             "--sensors is for --suite: a robot's sensors are its mapping's"
+        )
+    if args.protocol != "suite":
+        raise ValueError(
+            "--protocol is for --suite: a robot's starts are its pose with "
+            "--start-noise"
         )
     robot = load_robot(args, None)
     mapping = load_mapping(args.map)

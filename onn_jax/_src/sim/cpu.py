@@ -10,13 +10,12 @@ float64 against JAX float32). Pushes go in through ``xfrc_applied``, which
 
 from __future__ import annotations
 
-import os
-
 import jax
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from onn_jax._src.host import cores
 from onn_jax._src.sim.engine import Action, Observation, State, holding, make_state
 from onn_jax._src.sim.inputs import Start
 from onn_jax._src.sim.robot import Robot
@@ -39,8 +38,8 @@ class CEngine:
 
     Args:
       robot: a :class:`onn_jax.sim.Robot`.
-      num_threads: threads of ``mujoco.rollout`` (default: one a core, at most one
-        a rollout).
+      num_threads: threads of ``mujoco.rollout`` (default: one a core this process
+        may use, at most one a rollout).
       task: a reward of the state (:mod:`sim.engine`), evaluated for the whole batch
         in one compiled call a step (a call a rollout cost more than the physics).
     """
@@ -60,7 +59,7 @@ class CEngine:
         actuator holding its joint where the rollout starts."""
         m, d0 = self.model, self._d0
         batch = start.qpos.shape[0]
-        nthread = self.num_threads or max(1, min(batch, os.cpu_count() or 1))
+        nthread = self.num_threads or max(1, min(batch, cores()))
         self._datas = [mujoco.MjData(m) for _ in range(nthread)]
         self._control = np.zeros((batch, 1, m.nu + 6 * m.nbody))
         actuators, joints = holding(self.rmap)

@@ -195,19 +195,36 @@ def suite_mapping(
     return mapping
 
 
-def suite_starts(name: str, seeds) -> Start:
-    """The initial states ``(len(seeds), n)`` of the suite's own episodes of task
-    ``name``, episode ``i`` seeded ``seeds[i]`` (``task_kwargs={"random": seed}``),
-    as ``dm_control``'s ``reset`` leaves them (random joint angles; the cheetah's
-    after its 200 settling steps)."""
+PROTOCOLS = ("suite", "upright")
+UPRIGHT_NOISE = 0.01  # the upright protocol's noise (rad or m, and per second)
+
+
+def suite_starts(
+    name: str, seeds, protocol: str = "suite", noise: float = UPRIGHT_NOISE
+) -> Start:
+    """The initial states ``(len(seeds), n)`` of episodes of task ``name``, episode
+    ``i`` seeded ``seeds[i]``.
+
+    ``protocol``: ``"suite"``, the suite's own episodes as ``dm_control``'s ``reset``
+    leaves them (``task_kwargs={"random": seed}``: random joint angles; the
+    cheetah's after its 200 settling steps), or ``"upright"``, the model's standing
+    pose with uniform noise ``+-noise`` (:func:`upright_state`, the generator
+    seeded ``seed``), as :func:`evaluate` draws them."""
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be 'suite' or 'upright', got {protocol!r}")
     suite = _suite()
     domain, task = split_name(name)
     qpos, qvel = [], []
+    model = suite_model(domain) if protocol == "upright" else None
     for seed in seeds:
-        env = suite.load(domain, task, task_kwargs={"random": int(seed)})
-        env.reset()
-        qpos.append(np.array(env.physics.data.qpos))
-        qvel.append(np.array(env.physics.data.qvel))
+        if protocol == "upright":
+            q, v = upright_state(model, np.random.default_rng(int(seed)), noise)
+        else:
+            env = suite.load(domain, task, task_kwargs={"random": int(seed)})
+            env.reset()
+            q, v = env.physics.data.qpos, env.physics.data.qvel
+        qpos.append(np.array(q))
+        qvel.append(np.array(v))
     return Start(np.stack(qpos), np.stack(qvel))
 
 
@@ -281,7 +298,7 @@ def evaluate(
     protocol: str = "suite",
     episodes: int = 20,
     seed: int = 0,
-    noise: float = 0.01,
+    noise: float = UPRIGHT_NOISE,
     steps: int | None = None,
     mapping: dict | None = None,
 ) -> SuiteReturns:
@@ -302,7 +319,7 @@ def evaluate(
     name = full_name(task)
     domain, task_name = split_name(name)
     facts = DOMAINS[domain]
-    if protocol not in ("suite", "upright"):
+    if protocol not in PROTOCOLS:
         raise ValueError(f"protocol must be 'suite' or 'upright', got {protocol!r}")
     if abs(spec.dt - facts.control_dt) > 1e-9:
         raise ValueError(
@@ -320,8 +337,7 @@ def evaluate(
         env.reset()
         start = None
         if protocol == "upright":
-            qpos, qvel = upright_state(model, np.random.default_rng(seed + e), noise)
-            start = Start(qpos[None], qvel[None])
+            start = suite_starts(name, [seed + e], protocol, noise)
         metrics, _ = closed_loop(
             spec, RolloutConfig(), rmap, *one, push, steps, SuiteEngine(env, rmap),
             start, record=False, scan=False,
