@@ -97,6 +97,7 @@ def _cases(f, out):
     tr = ["train", "--out", out]
     sw = ["sweep", "--out", out]
     ro = ["rollout", "--out", out]
+    co = ["control", "--suite", "hopper-stand", "--out", out]
     return [
         # Numbers outside the range where they mean something.
         ([*tr, "--c3", "1e10"], "--c3: must be <= 2"),
@@ -117,6 +118,8 @@ def _cases(f, out):
         ([*ro, "--seconds", "1e9"], "--seconds must be at most"),
         ([*tr, "--neurons", "4"], "holds at most 3 neurons a joint"),
         (["train", "--out", ""], "--out is empty"),
+        ([*co, "--neighbours", "-1"], "--neighbours: must be >= 0"),
+        ([*co, "--neighbours", "2", "--method", "cma_es"], "neighbours is PSO's ring"),
         # Files that are not what they say.
         ([*tr, "--trajectory", f["ms"]], "in milliseconds"),
         ([*tr, "--trajectory", f["dup"]], "appear more than once"),

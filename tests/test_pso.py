@@ -192,11 +192,13 @@ def test_bad_bounds_raise():
         Bounds.box([0.0, 1.0], [1.0])
 
 
-def numpy_step(state, r1, r2, hp, lower, upper, direction, fitness):
+def numpy_step(state, r1, r2, hp, lower, upper, direction, fitness, social=None):
     """Eq. 8-9, the clamp, reflection at the walls and Algorithm 1's bookkeeping, in
-    float64 NumPy from the same ``r1, r2``."""
+    float64 NumPy from the same ``r1, r2``; ``social (S, d)`` in place of ``gbest``
+    where given."""
     p, v = np.asarray(state.position, np.float64), np.asarray(state.velocity)
     pbest, gbest = np.asarray(state.pbest, np.float64), np.asarray(state.gbest)
+    gbest = gbest if social is None else social
     v = (
         hp.inertia * v
         + hp.c1 * r1 * (pbest - p)
@@ -214,6 +216,40 @@ def numpy_step(state, r1, r2, hp, lower, upper, direction, fitness):
     pbest = np.where(better[:, None], new, pbest)
     pbest_f = np.where(better, f, np.asarray(state.pbest_fitness))
     return new, v, pbest, pbest_f, pbest[np.argmin(pbest_f)], pbest_f.min()
+
+
+def test_a_ring_particle_follows_the_best_of_its_neighbourhood():
+    """The ring's attractor, against a loop over particles: particle ``i`` takes the
+    lowest personal best among ``i - k .. i + k`` (mod ``S``); a step with it is Eq.
+    8-9 with that attractor in place of ``gbest``; a ring as wide as the swarm is the
+    global best."""
+    box = Bounds.box(np.full(3, -1.0), np.full(3, 1.0), REFLECT)
+    k1, k2 = jax.random.split(jax.random.key(3))
+    state = start(k1, 9, box, lambda p: jnp.sum((p - 0.3) ** 2, axis=-1))
+    f = np.asarray(state.pbest_fitness)
+    for k in (1, 2):
+        want = np.stack([
+            np.asarray(state.pbest)[min((j % 9 for j in range(i - k, i + k + 1)),
+                                        key=lambda j: f[j])]
+            for i in range(9)
+        ])  # fmt: skip
+        np.testing.assert_array_equal(pso.neighbourhood_best(state, k), want)
+    np.testing.assert_array_equal(
+        pso.neighbourhood_best(state, 4), np.broadcast_to(state.gbest, (9, 3))
+    )
+    hp = PSOHyperparams(v_max=0.4)
+    positions, moved = pso.ask(k2, state, hp, box, neighbours=1)
+    told = pso.tell(moved, positions, jnp.sum((positions - 0.3) ** 2, axis=-1))
+    r1, r2 = (np.asarray(r, np.float64) for r in pso_coefficients(k2, (9, 3)))
+    social = np.asarray(pso.neighbourhood_best(state, 1), np.float64)
+    want = numpy_step(
+        state, r1, r2, hp, -np.ones(3), np.ones(3), 0.0,
+        lambda p: ((p - 0.3) ** 2).sum(-1), social,
+    )  # fmt: skip
+    eps = 4 * 16 * np.finfo(np.float32).eps
+    np.testing.assert_allclose(told.position, want[0], rtol=eps, atol=eps)
+    with pytest.raises(ValueError, match="neighbours must be"):
+        pso.PSO(9, box, neighbours=0)
 
 
 @pytest.mark.parametrize("with_mask", [False, True])

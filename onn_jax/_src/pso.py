@@ -6,6 +6,12 @@ best gbest, with r1, r2 uniform in [0, 1] drawn per particle and dimension,
     v_i <- w v_i + c1 r1 (pbest_i - p_i) + c2 r2 (gbest - p_i) + c3 NG(p_i)   (Eq. 8)
     p_i <- p_i + v_i                                                        (Eq. 9)
 
+The paper's swarm is fully connected (every particle follows ``gbest``). With a ring
+of ``k`` neighbours a side (Kennedy's "lbest"), particle ``i`` follows instead the
+best personal best among particles ``i - k .. i + k`` (indices mod ``S``): news of a
+good region travels ``k`` places an iteration, so the swarm takes longer to gather
+on the first good optimum it finds, which in many dimensions is often not the best.
+
 then velocity clamping ``|v| <= v_max (upper - lower)``, bounds handling per dimension
 (clip, reflect or periodic) and Algorithm 1's bookkeeping: a particle whose new fitness
 is lower than its personal best replaces it, and the lowest personal best is the global
@@ -177,28 +183,56 @@ def pso_coefficients(key: Array, shape, dtype=jnp.float32) -> tuple[Array, Array
     return low, high
 
 
+def _check_neighbours(neighbours) -> None:
+    if neighbours is not None and (
+        isinstance(neighbours, bool)
+        or not isinstance(neighbours, int | np.integer)
+        or neighbours < 1
+    ):
+        raise ValueError(
+            f"neighbours must be None (the whole swarm) or a positive integer, got "
+            f"{neighbours!r}"
+        )
+
+
+def neighbourhood_best(state: SwarmState, neighbours: int | None) -> Array:
+    """Each particle's social attractor ``(S, d)``: the global best (``neighbours``
+    None), or the best personal best among the ``neighbours`` particles on each side
+    of it on the ring and itself (module docstring; ties go to the lowest offset)."""
+    if neighbours is None:
+        return jnp.broadcast_to(state.gbest, state.pbest.shape)
+    _check_neighbours(neighbours)
+    size = state.pbest.shape[0]
+    offsets = np.arange(-int(neighbours), int(neighbours) + 1)
+    members = jnp.asarray((np.arange(size)[:, None] + offsets) % size)  # (S, 2k + 1)
+    pick = jnp.argmin(state.pbest_fitness[members], axis=1)
+    return state.pbest[jnp.take_along_axis(members, pick[:, None], axis=1)[:, 0]]
+
+
 def ask(
     key: Array,
     state: SwarmState,
     hp: PSOHyperparams,
     bounds: Bounds,
     direction: Array | None = None,
+    neighbours: int | None = None,
 ) -> tuple[Array, SwarmState]:
     """Eq. 8-9 with the velocity clamp and the bounds: ``(positions (S, d), state)``.
 
-    ``v <- clip(w v + c1 r1 (pbest - p) + c2 r2 (gbest - p) + c3 direction, +-v_max
+    ``v <- clip(w v + c1 r1 (pbest - p) + c2 r2 (social - p) + c3 direction, +-v_max
     (upper - lower))``, ``p <- p + v``, then each dimension's handling (a clipped
-    coordinate stops at the wall, a reflected one turns). ``direction (S, d)`` is the
-    natural-gradient term (a descent direction of the fitness); None is plain PSO.
-    The returned state carries the new velocities; :func:`tell` takes the positions
-    with their fitness.
+    coordinate stops at the wall, a reflected one turns). ``social`` is ``gbest``, or
+    with ``neighbours`` the ring's best (:func:`neighbourhood_best`). ``direction
+    (S, d)`` is the natural-gradient term (a descent direction of the fitness); None
+    is plain PSO. The returned state carries the new velocities; :func:`tell` takes
+    the positions with their fitness.
     """
     p = state.position
     r1, r2 = pso_coefficients(key, p.shape, p.dtype)
     v = (
         hp.inertia * state.velocity
         + hp.c1 * r1 * (state.pbest - p)
-        + hp.c2 * r2 * (state.gbest - p)
+        + hp.c2 * r2 * (neighbourhood_best(state, neighbours) - p)
     )
     if direction is not None:
         v = v + hp.c3 * direction
@@ -265,10 +299,13 @@ class PSO:
     Attributes:
       num_particles: the swarm's size ``S``.
       bounds: the box and its handling per dimension, ``(d,)`` each.
+      neighbours: None, every particle follows the swarm's best (the paper's); or
+        ``k``, a ring of ``k`` neighbours a side (module docstring).
     """
 
     num_particles: int
     bounds: Bounds
+    neighbours: int | None = None
 
     def __post_init__(self):
         if isinstance(self.num_particles, bool) or not (
@@ -279,6 +316,7 @@ class PSO:
             )
         if not isinstance(self.bounds, Bounds):
             raise ValueError("bounds must be a Bounds (Bounds.box(lower, upper))")
+        _check_neighbours(self.neighbours)
 
     @property
     def num_dims(self) -> int:
@@ -313,7 +351,7 @@ class PSO:
         """Eq. 8-9 with the clamp and the bounds (:func:`ask`): ``(positions (S, d),
         state)``; ``direction (S, d)`` is the natural-gradient term, weighed by
         ``params.c3``."""
-        return ask(key, state, params, self.bounds, direction)
+        return ask(key, state, params, self.bounds, direction, self.neighbours)
 
     def tell(
         self, positions: Array, fitness: Array, state: SwarmState

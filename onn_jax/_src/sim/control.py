@@ -222,8 +222,9 @@ class _Search(NamedTuple):
 
 
 def _pso(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
-    """(NG-)PSO (Eq. 8-9) in the box; the eNAC direction where configured."""
-    swarm = pso.PSO(config.num_particles, bounds)
+    """(NG-)PSO (Eq. 8-9) in the box, on a ring of ``config.neighbours`` a side
+    (0: the whole swarm); the eNAC direction where configured."""
+    swarm = pso.PSO(config.num_particles, bounds, neighbours=config.neighbours or None)
     r = (bounds.upper - bounds.lower) / 2
 
     def init(key, first):

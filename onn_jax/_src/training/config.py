@@ -447,6 +447,10 @@ class ControlConfig:
         "none", "PSO's natural-gradient term: eNAC, or none (plain PSO)",
         flag="--estimator", choices=("enac", "none"),
     )  # fmt: skip
+    neighbours: int = _field(
+        1, "PSO's ring: particles a side whose best each particle follows (0: the "
+        "whole swarm's best, the paper's)", flag="--neighbours", low=0, metavar="K",
+    )  # fmt: skip
     num_episodes: int = _field(8, "eNAC's perturbed rollouts a particle", low=2)
     es_sigma: float = _field(
         0.1, "the evosax strategies' initial standard deviation (box half-widths, in "
@@ -478,6 +482,8 @@ class ControlConfig:
             raise ValueError(
                 f"estimator='enac' is PSO's term; method is {self.method!r}"
             )
+        if self.neighbours != 1 and self.method != "pso":
+            raise ValueError(f"neighbours is PSO's ring; method is {self.method!r}")
 
     @property
     def label(self) -> str:
