@@ -135,6 +135,8 @@ def main(argv=None) -> None:
                 "rollouts": per_iteration * res.iterations,
                 "horizon_steps": args.horizon,
                 "training_starts": args.starts,
+                # PSO's ring (0: the whole swarm); rows without it predate the ring.
+                "neighbours": config.neighbours if config.method == "pso" else None,
                 "wall_s": wall,
                 "train_return": res.train_return,
                 "held_out": held_out,

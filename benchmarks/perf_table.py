@@ -368,6 +368,15 @@ def suite_rows():
     return out
 
 
+def _swarm(row) -> str:
+    """A control row's method, with PSO's neighbourhood: the whole swarm where the
+    row does not say (it was measured before the ring existed), or the ring's."""
+    if row["method"] not in ("PSO", "NG-PSO", "sine"):
+        return row["method"]
+    k = row.get("neighbours") or 0
+    return f"{row['method']} ({f'ring of {k} a side' if k else 'whole swarm'})"
+
+
 def control_rows():
     """One row a task and method of ``bench_control.py``: the held-out dm_control
     return after the same budget, parameters and starts."""
@@ -395,7 +404,7 @@ def control_rows():
             h = r["held_out"]
             out.append(
                 (
-                    f"control {r['task']}, {r['method']}: held-out dm_control return, "
+                    f"control {r['task']}, {_swarm(r)}: held-out dm_control return, "
                     "mean +- std (min)",
                     card,
                     f"{r['parameters']} parameters, {r['training_starts']} training "

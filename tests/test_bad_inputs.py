@@ -80,6 +80,9 @@ def _files(tmp):
         tmp / "nan.npz", **params, gain_pa=gain + np.nan, gain_pb=gain, gain_pc=gain
     )
     files["partial"], files["nan"] = str(tmp / "partial.npz"), str(tmp / "nan.npz")
+    g3 = dict(gain_pa=gain, gain_pb=gain, gain_pc=gain)
+    np.savez(tmp / "mode.npz", **params, **g3, gain_recover=np.zeros((3, 6)))
+    files["mode"] = str(tmp / "mode.npz")
     (tmp / "biped.xml").write_text(biped_xml())
     five = biped_mapping()
     five["outputs"] = five["outputs"][:5]
@@ -139,6 +142,7 @@ def _cases(f, out):
         ([*tr, "--trajectory", f["zero"]], "not a regular file"),
         ([*ro, "--params", f["partial"]], "lacks ['gain_pb', 'gain_pc']"),
         ([*ro, "--params", f["nan"]], "gain_pa holds NaN or inf"),
+        ([*ro, "--params", f["mode"]], "holds part of a get-up mode but lacks"),
         ([*ro, "--params", f["pickle.npz"]], "it holds a Python pickle"),
         ([*ro, "--params", f["array.npz"]], "it holds a single NumPy array (.npy)"),
         (

@@ -120,11 +120,15 @@ def test_the_hopper_runs_through_the_same_path_on_both_engines():
     np.testing.assert_allclose(m_jax.effort, m_c.effort, rtol=1e-3)
 
 
-def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
-    """With the neurons' gains zero the network runs free, so each set point is
-    ``clip(offset + scale (free output + K_q s))`` with ``s`` the signals of the
-    state the step starts from: here joint coordinates, read off the recorded
-    trajectory (the C engine's float64 states)."""
+REFLEX = [[[0.6, -0.4], [1.5, 0.7]], [[-0.9, 0.3], [0.2, -1.2]]]  # (B, S, J)
+
+
+def _reflex_run(mode=None, n=30):
+    """Two rollouts of the hopper on the C engine with the neurons' gains zero, the
+    reflex :data:`REFLEX` and ``mode`` (the get-up mode's gains, or None): the
+    recorded set points ``(B, n, J)``, the signals of the states each step starts
+    from ``(B, n, S)``, the free networks' outputs ``(B, n, J)`` and the mapping's
+    ``y -> clip(offset + scale y)``."""
     from onn_jax._src.sim.rollout import RolloutConfig, closed_loop, prepare_rollout
     from onn_jax.sim import CEngine, Push, Start
 
@@ -134,9 +138,9 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     params, gains = _controllers(2)
     start = oj.closed_form(SPEC, jax.tree.map(lambda x: x[0], params), jnp.zeros(1))
     robot = make_robot(HOPPER, mapping, setpoints=np.asarray(start[0]))
-    reflex = jnp.asarray([[[0.6, -0.4], [1.5, 0.7]], [[-0.9, 0.3], [0.2, -1.2]]])
-    gains = jax.tree.map(jnp.zeros_like, gains)._replace(setpoint=reflex)
-    n = 30
+    gains = jax.tree.map(jnp.zeros_like, gains)._replace(
+        setpoint=jnp.asarray(REFLEX), **(mode or {})
+    )
     config = RolloutConfig()
     params, gains = prepare_rollout(SPEC, config, robot, params, n, gains)
     _, (qpos, setpoints) = closed_loop(
@@ -146,21 +150,56 @@ def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
     )  # fmt: skip
     before = np.concatenate([np.broadcast_to(robot.qpos0, (2, 1, robot.model.nq)),
                              qpos[:, :-1]], axis=1)  # fmt: skip
-    signals = np.stack([before[..., 2], 3.0 * before[..., 1]], axis=-1)  # (B, n, S)
+    signals = np.stack([before[..., 2], 3.0 * before[..., 1]], axis=-1)
+    free = np.stack([
+        np.asarray(oj.simulate(SPEC, jax.tree.map(operator.itemgetter(b), params), n))
+        for b in range(2)
+    ])  # fmt: skip
     rmap = robot.map
 
     def mapped(y):
         out = np.asarray(rmap.out_offset) + np.asarray(rmap.out_scale) * y
         return np.clip(out, rmap.setpoint_lo, rmap.setpoint_hi)
 
+    return np.asarray(setpoints), signals, free, mapped
+
+
+def test_the_set_point_reflex_adds_its_gains_times_the_observed_signals():
+    """With the neurons' gains zero the network runs free, so each set point is
+    ``clip(offset + scale (free output + K_q s))`` with ``s`` the signals of the
+    state the step starts from: here joint coordinates, read off the recorded
+    trajectory (the C engine's float64 states)."""
+    setpoints, signals, free, mapped = _reflex_run()
     for b in range(2):
-        one = jax.tree.map(operator.itemgetter(b), params)
-        free = np.asarray(oj.simulate(SPEC, one, n))
-        want = mapped(free + signals[b] @ np.asarray(reflex[b]))
+        want = mapped(free[b] + signals[b] @ np.asarray(REFLEX[b]))
         # float32 sums of a few terms of unit size: 1e-6; the free network is the
         # rollout's own to 1e-6 (test_sim).
         np.testing.assert_allclose(setpoints[b], want, rtol=0, atol=1e-5)
-        assert np.max(np.abs(setpoints[b] - mapped(free))) > 1e-2  # the reflex acts
+        assert np.max(np.abs(setpoints[b] - mapped(free[b]))) > 1e-2  # the reflex acts
+
+
+def test_the_get_up_mode_blends_its_law_in_by_its_gate():
+    """With the get-up mode each set point is ``clip(offset + scale ((1 - g) (free +
+    K_q s) + g (r_0 + K_r s)))``, ``g = sigmoid(w_g . s + c_g)``, from the same
+    signals (float64 NumPy against the float32 loop): the gate half open here, so
+    both laws show."""
+    mode = dict(
+        recover=jnp.asarray([[[0.5, 0.2], [-0.3, 0.8]], [[0.1, -0.6], [0.4, 0.0]]]),
+        recover_bias=jnp.asarray([[0.2, -0.1], [-0.3, 0.25]]),
+        gate=jnp.asarray([[4.0, -2.0], [-3.0, 1.5]]),
+        gate_bias=jnp.asarray([0.3, -0.2]),
+    )
+    setpoints, signals, free, mapped = _reflex_run(mode)
+    m = {k: np.asarray(v, np.float64) for k, v in mode.items()}
+    for b in range(2):
+        s = signals[b]
+        g = 1 / (1 + np.exp(-(s @ m["gate"][b] + m["gate_bias"][b])))[:, None]
+        one = free[b] + s @ np.asarray(REFLEX[b])
+        other = m["recover_bias"][b] + s @ m["recover"][b]
+        np.testing.assert_allclose(
+            setpoints[b], mapped((1 - g) * one + g * other), rtol=0, atol=1e-5
+        )
+        assert 0.05 < g.min() and g.max() < 0.95  # neither law alone
 
 
 def test_train_walking_moves_the_reflex_only_inside_its_range():

@@ -263,12 +263,16 @@ def test_a_robots_network_follows_its_mapping_and_eulers_bound():
         robot_spec(robot, max_frequency=30.0)
 
 
-@pytest.mark.parametrize("method", ["pso", "cma_es", "open_es"])
-def test_control_training_scores_what_rollout_reproduces(method, tmp_path):
+@pytest.mark.parametrize(
+    "method, get_up",
+    [("pso", "none"), ("cma_es", "none"), ("open_es", "none"), ("pso", "gate")],
+)
+def test_control_training_scores_what_rollout_reproduces(method, get_up, tmp_path):
     """The returned training return is the mean task return of the best controller
     over the training starts, as a rollout from the same starts on the same engine
-    gives it, for the swarm and for evosax's strategies; the best never worsens; the
-    controller file keeps the network."""
+    gives it, for the swarm and for evosax's strategies, with and without the get-up
+    mode; the best never worsens; the controller file keeps the network and the
+    mode."""
     from onn_jax.sim import (
         ControlConfig,
         load_controller,
@@ -285,8 +289,9 @@ def test_control_training_scores_what_rollout_reproduces(method, tmp_path):
     spec = robot_spec(robot)
     starts = suite.suite_starts(name, [11, 12])
     config = ControlConfig(
-        method=method, num_particles=4, iterations=2, starts=2, horizon=15
-    )
+        method=method, num_particles=4, iterations=2, starts=2, horizon=15,
+        get_up=get_up,
+    )  # fmt: skip
     res = train_control(
         jax.random.key(0), robot, spec, suite.suite_task(name, model), starts, config
     )
@@ -302,18 +307,25 @@ def test_control_training_scores_what_rollout_reproduces(method, tmp_path):
     path = str(tmp_path / "c.npz")
     save_controller(path, res.params, res.gains, spec=spec)
     assert load_spec(path) == spec
-    params, _ = load_controller(path)
+    params, gains = load_controller(path)
     np.testing.assert_array_equal(params.w, res.params.w)
+    assert gains.has_mode == res.gains.has_mode == (get_up == "gate")
+    for got, want in zip(gains, res.gains, strict=True):
+        np.testing.assert_array_equal(got, want)
+    if get_up == "gate":  # the mode's shape is the robot's: S sensors, J joints
+        assert gains.recover.shape == (robot.map.num_sensors, spec.num_joints)
+        assert gains.gate.shape == (robot.map.num_sensors,)
+        assert gains.gate_bias.shape == ()
 
 
-@pytest.mark.parametrize("protocol", ["suite", "upright"])
+@pytest.mark.parametrize("protocol, get_up", [("suite", "none"), ("upright", "gate")])
 def test_cli_control_then_evaluate_score_the_same_held_out_episodes(
-    protocol, tmp_path, capsys
+    protocol, get_up, tmp_path, capsys
 ):
     """``onn-jax control`` (tiny) writes a controller with its network and its
-    held-out score; ``onn-jax evaluate`` rebuilds the network from the file and
-    scores the same seeded dm_control episodes (the same protocol) to the same
-    return."""
+    held-out score; ``onn-jax evaluate`` rebuilds the network (and the get-up mode)
+    from the file and scores the same seeded dm_control episodes (the same protocol)
+    to the same return."""
     import json
 
     from onn_jax import cli
@@ -321,7 +333,7 @@ def test_cli_control_then_evaluate_score_the_same_held_out_episodes(
     out = str(tmp_path / "ctl")
     argv = ["control", "--suite", "hopper-stand", "--particles", "2", "--iterations",
             "1", "--starts", "1", "--horizon", "10", "--episodes", "2", "--out", out,
-            "--protocol", protocol, "--quiet"]  # fmt: skip
+            "--protocol", protocol, "--get-up", get_up, "--quiet"]  # fmt: skip
     assert cli.main(argv) == 0
     with open(f"{out}/controller.json") as f:
         info = json.load(f)

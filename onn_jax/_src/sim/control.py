@@ -13,10 +13,12 @@ A particle is ``theta = [ravel_params(onn), K_a, K_c, K_q]`` (:func:`sim.learn.p
 in the box of :func:`control_box`: amplitudes ``w`` in ``[0, amplitude]``, every
 neuron's ``v1`` in the band, phases ``v2`` and ``d`` in ``[-pi, pi]``, biases in
 ``+-bias``, the neurons' sensor gains in ``+-gain`` and the set-point reflex in
-``+-reflex`` (network output units per sensor unit). Fitness, lower is better, is the
-negated mean task return over the ``K`` training starts (one fixed set for the run,
-so that personal bests stay comparable); the reported score is the mean over held-out
-starts, which the search never saw.
+``+-reflex`` (network output units per sensor unit); with ``get_up="gate"`` the
+get-up mode of :mod:`sim.inputs` after them: its law ``K_r`` in ``+-reflex`` and
+``r_0`` in ``+-bias``, the gate's weights and bias in ``+-gate``. Fitness, lower is
+better, is the negated mean task return over the ``K`` training starts (one fixed set
+for the run, so that personal bests stay comparable); the reported score is the mean
+over held-out starts, which the search never saw.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from onn_jax._src import pso
 from onn_jax._src.network import NetworkSpec, ONNParams, ravel_params
 from onn_jax._src.pso import Bounds, PSOHyperparams
 from onn_jax._src.sim.inputs import FeedbackGains, Start
-from onn_jax._src.sim.learn import pack, parameter_noise_enac, unpack
+from onn_jax._src.sim.learn import mode_size, pack, parameter_noise_enac, unpack
 from onn_jax._src.sim.robot import Robot
 from onn_jax._src.sim.rollout import rollout
 from onn_jax._src.training.config import ControlConfig
@@ -100,14 +102,15 @@ def control_box(spec: NetworkSpec, num_sensors: int, config: ControlConfig) -> B
         return np.asarray(ravel_params(parts))
 
     k = num_sensors * j
-    lower = np.concatenate([
-        flat(0.0, lo_v1, -math.pi, -config.bias, -math.pi),
-        np.full(k, -config.gain), np.full(k, -config.gain), np.full(k, -config.reflex),
-    ])  # fmt: skip
-    upper = np.concatenate([
-        flat(config.amplitude, spec.v1_max, math.pi, config.bias, math.pi),
-        np.full(k, config.gain), np.full(k, config.gain), np.full(k, config.reflex),
-    ])  # fmt: skip
+    half = [config.gain] * 2 * k + [config.reflex] * k
+    if config.get_up == "gate":
+        half += [config.reflex] * k + [config.bias] * j + [config.gate] * (
+            num_sensors + 1)  # fmt: skip
+    half = np.asarray(half)
+    lower = np.concatenate([flat(0.0, lo_v1, -math.pi, -config.bias, -math.pi), -half])
+    upper = np.concatenate(
+        [flat(config.amplitude, spec.v1_max, math.pi, config.bias, math.pi), half]
+    )
     return Bounds.box(jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32))
 
 
@@ -160,7 +163,19 @@ def train_control(
     if params is not None:
         if gains is None:
             gains = FeedbackGains.zeros(spec, num_sensors=num_sensors)
-        first = jnp.clip(pack(params, gains, reflex=True), bounds.lower, bounds.upper)
+        first = pack(params, gains, reflex=True)
+        if config.get_up == "gate" and not gains.has_mode:
+            # The mode nearly shut: no law and the gate's bias at its lowest, so
+            # the set points are the warm start's times 1 - sigmoid(-gate).
+            shut = jnp.zeros(mode_size(num_sensors, spec.num_joints)).at[-1].set(
+                -config.gate)  # fmt: skip
+            first = jnp.concatenate([first, shut])
+        if first.shape != bounds.lower.shape:
+            raise ValueError(
+                "the warm start holds a get-up mode and this search none "
+                "(get_up='none'): search with get_up='gate'"
+            )
+        first = jnp.clip(first, bounds.lower, bounds.upper)
     search = (_pso if config.method == "pso" else _evosax)(fitness, bounds, config, hp)
     state, best = search.init(k_init, first)
     history = [float(best[1])]

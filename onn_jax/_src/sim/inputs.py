@@ -8,7 +8,16 @@ velocities, scaled: :mod:`sim.robot`) reach the controller two ways:
     q*  += sum_s K_q[s] s       the set points directly: a postural reflex, (J,)
 
 with ``K_x`` of shape ``(S, J, N)`` and ``K_q`` of ``(S, J)`` (:class:`FeedbackGains`;
-zero gains are the open loop exactly). A :class:`Push` is a force on the mapping's
+zero gains are the open loop exactly). A second mode, for getting up, may take over the
+set points where the state says so:
+
+    g   = sigmoid(sum_s w_g[s] s + c_g)                      the gate, in (0, 1)
+    q*  = (1 - g) q* + g (r_0 + sum_s K_r[s] s)              a linear recovery law
+
+with ``w_g (S,)``, ``c_g ()``, ``K_r (S, J)`` and ``r_0 (J,)`` (the gains' ``gate``,
+``gate_bias``, ``recover`` and ``recover_bias``; None, the default: one mode, ``g =
+0``). The network keeps running underneath, so the rhythm resumes where the gate
+closes. A :class:`Push` is a force on the mapping's
 push body along its direction, from ``start`` for ``duration``. A :class:`Start` is
 each rollout's initial ``(qpos, qvel)``; :meth:`Start.noisy` draws the robot's pose
 with uniform noise ``+-noise`` on every joint coordinate (quaternions left unit) and
@@ -33,12 +42,23 @@ class FeedbackGains(NamedTuple):
     """Gains from the sensors to the neurons' inputs: ``pa, pb, pc`` each
     ``(S, J, N)`` for the robot's ``S`` mapped sensors (the biped's three:
     :data:`sim.model.SENSORS`), and to the set points: ``setpoint (S, J)``,
-    in the network's output units per sensor unit (None: zero)."""
+    in the network's output units per sensor unit (None: zero). The get-up mode
+    (module docstring): ``recover (S, J)``, ``recover_bias (J,)``, ``gate (S,)``
+    and ``gate_bias ()``, all four or none."""
 
     pa: Array
     pb: Array
     pc: Array
     setpoint: Array | None = None
+    recover: Array | None = None
+    recover_bias: Array | None = None
+    gate: Array | None = None
+    gate_bias: Array | None = None
+
+    @property
+    def has_mode(self) -> bool:
+        """Whether the gains hold the get-up mode (module docstring)."""
+        return self.recover is not None
 
     @staticmethod
     def zeros(
@@ -143,6 +163,19 @@ class Start(NamedTuple):
                 )
             out.append((np if host else jnp).broadcast_to(x, (batch, n)))
         return Start(*out)
+
+
+MODE_FIELDS = ("recover", "recover_bias", "gate", "gate_bias")
+
+
+def mode_setpoints(gains: FeedbackGains, y: Array, signals: Array) -> Array:
+    """One rollout's set points ``(J,)`` in network output units: ``y`` (the network's
+    output plus the reflex) where the gains hold no get-up mode, else ``(1 - g) y + g
+    (r_0 + s K_r)`` with the gate ``g = sigmoid(s . w_g + c_g)`` (module docstring)."""
+    if not gains.has_mode:
+        return y
+    g = jax.nn.sigmoid(signals @ gains.gate + gains.gate_bias)
+    return (1 - g) * y + g * (gains.recover_bias + signals @ gains.recover)
 
 
 def feedback_inputs(gains: FeedbackGains, signals: Array) -> NeuronInputs:

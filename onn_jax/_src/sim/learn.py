@@ -56,15 +56,27 @@ class WalkTrainResult(NamedTuple):
     wall_time: float
 
 
+def mode_size(num_sensors: int, num_joints: int) -> int:
+    """The get-up mode's entries in ``theta``: ``K_r (S J)``, ``r_0 (J)``, ``w_g (S)``
+    and ``c_g (1)``."""
+    return num_sensors * num_joints + num_joints + num_sensors + 1
+
+
 def pack(params: ONNParams, gains: FeedbackGains, reflex: bool = False) -> jnp.ndarray:
     """``theta`` from a controller (gains averaged over each joint's neurons), with
-    the set-point reflex ``k_q`` at the end if ``reflex``."""
+    the set-point reflex ``k_q`` at the end if ``reflex``, and after it the get-up
+    mode ``[K_r, r_0, w_g, c_g]`` where the gains hold one."""
     ka = jnp.mean(gains.pa, axis=-1).reshape(-1)
     kc = jnp.mean(gains.pc, axis=-1).reshape(-1)
     parts = [ravel_params(params), ka, kc]
     if reflex:
         kq = jnp.zeros_like(ka) if gains.setpoint is None else gains.setpoint
         parts.append(jnp.reshape(kq, -1))
+        if gains.has_mode:
+            parts += [jnp.reshape(jnp.asarray(gains.recover), -1),
+                      jnp.reshape(jnp.asarray(gains.recover_bias), -1),
+                      jnp.reshape(jnp.asarray(gains.gate), -1),
+                      jnp.reshape(jnp.asarray(gains.gate_bias), -1)]  # fmt: skip
     return jnp.concatenate(parts)
 
 
@@ -72,21 +84,32 @@ def unpack(
     spec: NetworkSpec, theta, num_sensors: int, setpoint=None
 ) -> tuple[ONNParams, FeedbackGains]:
     """The controller of ``theta (..., P + 2 S J)``, or ``(..., P + 3 S J)`` with the
-    reflex; a reflex that ``theta`` does not hold is ``setpoint (S, J)`` (or zero)."""
+    reflex, or that and :func:`mode_size` more with the get-up mode; a reflex that
+    ``theta`` does not hold is ``setpoint (S, J)`` (or zero)."""
     d = spec.num_params
-    k = num_sensors * spec.num_joints
+    j = spec.num_joints
+    k = num_sensors * j
     theta = jnp.asarray(theta)
     batch = theta.shape[:-1]
-    shape = batch + (num_sensors, spec.num_joints, 1)
-    full = batch + (num_sensors, spec.num_joints, spec.neurons_per_joint)
+    shape = batch + (num_sensors, j, 1)
+    full = batch + (num_sensors, j, spec.neurons_per_joint)
     ka = jnp.broadcast_to(theta[..., d : d + k].reshape(shape), full)
     kc = jnp.broadcast_to(theta[..., d + k : d + 2 * k].reshape(shape), full)
-    if theta.shape[-1] == d + 3 * k:
-        kq = theta[..., d + 2 * k :].reshape(shape[:-1])
+    mode = {}
+    if theta.shape[-1] in (d + 3 * k, d + 3 * k + mode_size(num_sensors, j)):
+        kq = theta[..., d + 2 * k : d + 3 * k].reshape(shape[:-1])
+        rest = theta[..., d + 3 * k :]
+        if rest.shape[-1]:
+            mode = dict(
+                recover=rest[..., :k].reshape(shape[:-1]),
+                recover_bias=rest[..., k : k + j],
+                gate=rest[..., k + j : k + j + num_sensors],
+                gate_bias=rest[..., -1],
+            )
     else:
         kq = jnp.zeros(shape[:-1]) if setpoint is None else setpoint
         kq = jnp.broadcast_to(jnp.asarray(kq, theta.dtype), shape[:-1])
-    gains = FeedbackGains(ka, jnp.zeros(full), kc, kq)
+    gains = FeedbackGains(ka, jnp.zeros(full), kc, kq, **mode)
     return unravel_params(spec, theta[..., :d]), gains
 
 

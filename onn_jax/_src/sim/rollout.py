@@ -7,6 +7,7 @@ spec.dt``, ``substeps`` physics steps inside), for the mapped joints ``q``:
 
     q*_k   = clip(offset + scale (network_output(state_k)      set points, Eq. 7,
                   + sum_s K_q[s] s_{k-1}), setpoint range)      with a reflex term
+             (blended with the get-up mode's where the gains hold one: sim.inputs)
     I_k    = clip(I_{k-1} + (q*_k - q_k) dt, +-I_max)           integral of the PID
     u_k    = q*_k + (ki / kp_servo) I_k                         position servos, or
     u_k    = kp (q*_k - q_k) - kd qdot_k + ki I_k               torque motors
@@ -59,7 +60,14 @@ from onn_jax._src.dynamics import network_init, network_output, network_step
 from onn_jax._src.memory import compile_checked
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.sim.engine import Action, MJXEngine, Observation, State
-from onn_jax._src.sim.inputs import FeedbackGains, Push, Start, feedback_inputs
+from onn_jax._src.sim.inputs import (
+    MODE_FIELDS,
+    FeedbackGains,
+    Push,
+    Start,
+    feedback_inputs,
+    mode_setpoints,
+)
 from onn_jax._src.sim.model import (
     BipedConfig,
     biped_mapping,
@@ -170,7 +178,24 @@ def prepare_rollout(spec, config, robot, params, num_steps, gains):
             f"got {tuple(jnp.shape(setpoint))}"
         )
     gains = gains._replace(setpoint=setpoint)
-    return params, FeedbackGains(*(jnp.asarray(g, jnp.float32) for g in gains))
+    modes = [getattr(gains, k) is not None for k in MODE_FIELDS]
+    if any(modes) and not all(modes):
+        raise ValueError(
+            f"gains: the get-up mode needs all of {', '.join(MODE_FIELDS)} or none"
+        )
+    if all(modes):
+        batch, sensors, joints = want[:3]
+        shapes = [(batch, sensors, joints), (batch, joints), (batch, sensors), (batch,)]
+        shapes = dict(zip(MODE_FIELDS, shapes, strict=True))
+        for name, shape in shapes.items():
+            if tuple(jnp.shape(getattr(gains, name))) != shape:
+                raise ValueError(
+                    f"gains.{name} must have shape {shape}, got "
+                    f"{tuple(jnp.shape(getattr(gains, name)))}"
+                )
+    return params, FeedbackGains(
+        *(None if g is None else jnp.asarray(g, jnp.float32) for g in gains)
+    )
 
 
 def sensor_signals(rmap: RobotMap, qpos, qvel, sensordata) -> Array:
@@ -285,8 +310,8 @@ def _act(spec, rmap, params, gains, push, ctl: ControlState, obs: Observation, k
     lo, hi = _per_output(rmap, "setpoint_lo"), _per_output(rmap, "setpoint_hi")
     scale, offset = _per_output(rmap, "out_scale"), _per_output(rmap, "out_offset")
 
-    def one(p, reflex, net, s, q, qdot, integral, force, start, duration):
-        y = network_output(spec, p, net) + s @ reflex
+    def one(p, g, net, s, q, qdot, integral, force, start, duration):
+        y = mode_setpoints(g, network_output(spec, p, net) + s @ g.setpoint, s)
         setpoint = jnp.clip(offset + scale * y, lo, hi)
         u, integral = control(rmap, setpoint, q, qdot, integral, spec.dt)
         t = k * spec.dt
@@ -296,7 +321,7 @@ def _act(spec, rmap, params, gains, push, ctl: ControlState, obs: Observation, k
     q, qdot = _joints(rmap, obs)
     s = _signals(rmap, obs)
     setpoint, u, integral, force = jax.vmap(one)(
-        params, gains.setpoint, ctl.net, s, q, qdot, ctl.integral, *push
+        params, gains, ctl.net, s, q, qdot, ctl.integral, *push
     )
     ctrl = jnp.zeros((u.shape[0], rmap.nu), u.dtype).at[:, list(rmap.actuator)].set(u)
     return setpoint, Action(ctrl, force), u, ctl._replace(integral=integral)

@@ -471,6 +471,13 @@ class ControlConfig:
         1.0, "largest |set-point reflex gain|", flag="--reflex", low=0
     )
     min_frequency: float = _field(0.3, "lowest neuron frequency (Hz)", above=0)
+    get_up: str = _field(
+        "none", "a second mode that takes over the set points where a learnt gate of "
+        "the sensors opens (a linear law for getting up), or none", flag="--get-up",
+        choices=("none", "gate"),
+    )  # fmt: skip
+    gate: float = _field(5.0, "largest |gate weight| (per sensor unit) and |gate bias|",
+                         above=0)  # fmt: skip
     engine: str = _field(
         "cpu", "physics engine of training: MJX or MuJoCo's C engine",
         flag="--engine", choices=ENGINES,
