@@ -13,6 +13,16 @@ import pytest
 from onn_jax._src import cli
 
 
+@pytest.fixture(autouse=True)
+def live_sigint():
+    """SIGINT as an interactive shell leaves it (Python's KeyboardInterrupt), also
+    where the suite itself runs as a background job, which starts with SIGINT
+    ignored: these tests send it, and a child process inherits an ignored signal."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 def _csv(path, text):
     path.write_text(text)
     return str(path)
