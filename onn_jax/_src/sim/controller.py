@@ -19,7 +19,7 @@ import numpy as np
 from onn_jax._src.atomic import not_npz, replacing, write_text
 from onn_jax._src.gaits.walk import nao_walk
 from onn_jax._src.network import NetworkSpec, ONNParams
-from onn_jax._src.sim.inputs import MODE_FIELDS, FeedbackGains
+from onn_jax._src.sim.inputs import MODE_FIELDS, FeedbackGains, check_mode
 
 _DATA = os.path.join(os.path.dirname(__file__), "data")
 
@@ -119,20 +119,13 @@ def _controller_fields(path, data):
         # Controllers written before the set-point reflex existed have none: zero.
         setpoint = z["gain_setpoint"] if "gain_setpoint" in z else None
         setpoint = jnp.zeros(gains.pa.shape[:-1]) if setpoint is None else setpoint
-        mode = [k for k in MODE_FIELDS if f"gain_{k}" in z]
-        if mode and len(mode) < len(MODE_FIELDS):
-            absent = [f"gain_{k}" for k in MODE_FIELDS if k not in mode]
-            raise ValueError(f"{path} holds part of a get-up mode but lacks {absent}")
-        mode = {k: jnp.asarray(z[f"gain_{k}"], jnp.float32) for k in mode}
+        mode = {
+            k: jnp.asarray(z[f"gain_{k}"], jnp.float32)
+            for k in MODE_FIELDS
+            if f"gain_{k}" in z
+        }
     gains = gains._replace(setpoint=jnp.asarray(setpoint, jnp.float32), **mode)
-    s, j = gains.setpoint.shape
-    shapes = {"recover": (s, j), "recover_bias": (j,), "gate": (s,), "gate_bias": ()}
-    for name, value in mode.items():
-        if value.shape != shapes[name]:
-            raise ValueError(
-                f"{path}: gain_{name} has shape {value.shape}, a controller of {s} "
-                f"sensors and {j} joints has {shapes[name]}"
-            )
+    check_mode(gains, (), path, "gain_")
     stored = {
         **params._asdict(),
         **{f"gain_{k}": v for k, v in gains._asdict().items() if v is not None},

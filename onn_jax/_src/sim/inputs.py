@@ -168,6 +168,28 @@ class Start(NamedTuple):
 MODE_FIELDS = ("recover", "recover_bias", "gate", "gate_bias")
 
 
+def check_mode(gains: FeedbackGains, batch: tuple[int, ...], where: str, prefix: str):
+    """Raise ValueError unless ``gains`` hold all four arrays of the get-up mode or
+    none, each of its shape (a leading ``batch``; ``S`` and ``J`` from
+    ``gains.setpoint``); messages name ``where`` and each array as ``prefix +
+    field``."""
+    present = [k for k in MODE_FIELDS if getattr(gains, k) is not None]
+    if not present:
+        return
+    if len(present) < len(MODE_FIELDS):
+        absent = [prefix + k for k in MODE_FIELDS if k not in present]
+        raise ValueError(f"{where} holds part of a get-up mode but lacks {absent}")
+    sensors, joints = jnp.shape(gains.setpoint)[-2:]
+    shapes = [(sensors, joints), (joints,), (sensors,), ()]
+    for name, shape in zip(MODE_FIELDS, shapes, strict=True):
+        got = tuple(jnp.shape(getattr(gains, name)))
+        if got != batch + shape:
+            raise ValueError(
+                f"{where}: {prefix}{name} has shape {got}; {sensors} sensors and "
+                f"{joints} joints give {batch + shape}"
+            )
+
+
 def mode_setpoints(gains: FeedbackGains, y: Array, signals: Array) -> Array:
     """One rollout's set points ``(J,)`` in network output units: ``y`` (the network's
     output plus the reflex) where the gains hold no get-up mode, else ``(1 - g) y + g

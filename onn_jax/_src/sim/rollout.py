@@ -61,10 +61,10 @@ from onn_jax._src.memory import compile_checked
 from onn_jax._src.network import NetworkSpec, ONNParams
 from onn_jax._src.sim.engine import Action, MJXEngine, Observation, State
 from onn_jax._src.sim.inputs import (
-    MODE_FIELDS,
     FeedbackGains,
     Push,
     Start,
+    check_mode,
     feedback_inputs,
     mode_setpoints,
 )
@@ -178,21 +178,7 @@ def prepare_rollout(spec, config, robot, params, num_steps, gains):
             f"got {tuple(jnp.shape(setpoint))}"
         )
     gains = gains._replace(setpoint=setpoint)
-    modes = [getattr(gains, k) is not None for k in MODE_FIELDS]
-    if any(modes) and not all(modes):
-        raise ValueError(
-            f"gains: the get-up mode needs all of {', '.join(MODE_FIELDS)} or none"
-        )
-    if all(modes):
-        batch, sensors, joints = want[:3]
-        shapes = [(batch, sensors, joints), (batch, joints), (batch, sensors), (batch,)]
-        shapes = dict(zip(MODE_FIELDS, shapes, strict=True))
-        for name, shape in shapes.items():
-            if tuple(jnp.shape(getattr(gains, name))) != shape:
-                raise ValueError(
-                    f"gains.{name} must have shape {shape}, got "
-                    f"{tuple(jnp.shape(getattr(gains, name)))}"
-                )
+    check_mode(gains, want[:1], "gains", "gains.")
     return params, FeedbackGains(
         *(None if g is None else jnp.asarray(g, jnp.float32) for g in gains)
     )

@@ -332,12 +332,15 @@ def evaluate(
     one = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32)[None], (params, gains))
     push = Push(*(jnp.zeros(1) for _ in range(3)))
     returns = []
+    upright = None
+    if protocol == "upright":
+        upright = suite_starts(name, seed + np.arange(episodes), protocol, noise)
     for e in range(episodes):
         env = suite.load(domain, task_name, task_kwargs={"random": seed + e})
         env.reset()
         start = None
-        if protocol == "upright":
-            start = suite_starts(name, [seed + e], protocol, noise)
+        if upright is not None:
+            start = Start(upright.qpos[e : e + 1], upright.qvel[e : e + 1])
         metrics, _ = closed_loop(
             spec, RolloutConfig(), rmap, *one, push, steps, SuiteEngine(env, rmap),
             start, record=False, scan=False,
