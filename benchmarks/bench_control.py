@@ -7,7 +7,9 @@ and OpenAI-ES), :func:`onn_jax.sim.train_control` searches the same box (the rob
 network and its feedback, :func:`onn_jax.sim.control_box`) from the same ``--starts``
 training starts of the suite's own episodes for ``--minutes``, then
 :func:`onn_jax.suite.evaluate` runs the best controller in ``dm_control`` on
-``--episodes`` held-out episodes (seeded from 0; training's from 1,000,000). A row has
+``--episodes`` held-out episodes (seeded from 0; training's from 1,000,000, each
+method's own way: PSO one set, evosax's methods fresh starts every iteration and the
+choice on validation starts, :func:`onn_jax.sim.training_seeds`). A row has
 the parameters, the rollouts run, the wall time, and the held-out return's mean, std
 and min. The ``sine`` row is the baseline: one O-neuron a joint and no feedback, an
 open-loop sine gait tuned by the same PSO on the same budget.
@@ -48,6 +50,8 @@ from onn_jax.sim import (
     robot_spec,
     task_returns,
     train_control,
+    training_seeds,
+    validation_seeds,
 )
 
 METHODS = {
@@ -99,8 +103,12 @@ def main(argv=None) -> None:
         model = suite.suite_model(domain)
         robot = make_robot(model, mapping)
         task = suite.suite_task(name, model)
-        seeds = 1_000_000 + np.arange(args.starts)
-        starts = suite.suite_starts(name, seeds)
+
+        def draw(iteration, name=name):
+            seeds = training_seeds(args.seed, args.starts, iteration)
+            return suite.suite_starts(name, seeds)
+
+        starts = draw(0)
         for batch in args.throughput:
             rates.append(throughput(name, robot, task, batch, args.steps, args.seed))
             print(rates[-1], flush=True)
@@ -115,12 +123,19 @@ def main(argv=None) -> None:
             robot = make_robot(model, used)
             spec = robot_spec(robot, neurons_per_joint=1 if label == "sine" else 2)
             dims = control_box(spec, robot.map.num_sensors, config).lower.shape[0]
+            validation = None
+            if config.fresh_starts:
+                seeds = validation_seeds(args.seed, config.validation)
+                validation = suite.suite_starts(name, seeds)
             began = time.perf_counter()
             res = train_control(
-                jax.random.key(args.seed), robot, spec, task, starts, config
-            )
+                jax.random.key(args.seed), robot, spec, task, starts, config,
+                draw=draw, validation=validation,
+            )  # fmt: skip
             wall = time.perf_counter() - began
             per_iteration = config.num_particles * args.starts
+            if config.fresh_starts:
+                per_iteration += config.validation
             if config.estimator == "enac":
                 per_iteration *= 1 + config.num_episodes
             held_out = suite.evaluate(
@@ -135,6 +150,8 @@ def main(argv=None) -> None:
                 "rollouts": per_iteration * res.iterations,
                 "horizon_steps": args.horizon,
                 "training_starts": args.starts,
+                # fresh each iteration or one set; rows without it had one set.
+                "fresh_starts": config.fresh_starts,
                 # PSO's ring (0: the whole swarm); rows without it predate the ring.
                 "neighbours": config.neighbours if config.method == "pso" else None,
                 "wall_s": wall,

@@ -407,7 +407,8 @@ def control_rows():
                     f"control {r['task']}, {_swarm(r)}: held-out dm_control return, "
                     "mean +- std (min)",
                     card,
-                    f"{r['parameters']} parameters, {r['training_starts']} training "
+                    f"{r['parameters']} parameters, {r['training_starts']} "
+                    f"{'fresh ' if r.get('fresh_starts') else ''}training "
                     f"starts of {r['horizon_steps']} steps, "
                     f"{r['wall_s'] / 60:.0f} min, {h['episodes']} episodes",
                     f"{h['mean']:.1f} +- {h['std']:.1f} ({h['min']:.1f})",

@@ -6,12 +6,16 @@ Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
 
 from onn_jax._src.sim.control import (
+    TRAIN_SEEDS,
+    VALIDATION_SEEDS,
     ControlResult,
     control_box,
     noisy_starts,
     robot_spec,
     task_returns,
     train_control,
+    training_seeds,
+    validation_seeds,
 )
 from onn_jax._src.sim.controller import (
     load_controller,
@@ -79,6 +83,8 @@ from onn_jax._src.training.config import (
 
 __all__ = [
     "ENGINES",
+    "TRAIN_SEEDS",
+    "VALIDATION_SEEDS",
     "Action",
     "BipedConfig",
     "CEngine",
@@ -123,6 +129,8 @@ __all__ = [
     "task_returns",
     "train_control",
     "train_walking",
+    "training_seeds",
+    "validation_seeds",
     "walker_params",
     "walking_gait",
 ]

@@ -123,6 +123,9 @@ def _cases(f, out):
         (["train", "--out", ""], "--out is empty"),
         ([*co, "--neighbours", "-1"], "--neighbours: must be >= 0"),
         ([*co, "--neighbours", "2", "--method", "cma_es"], "neighbours is PSO's ring"),
+        ([*co, "--training-starts", "fresh"], "training_starts='fresh' is for evosax"),
+        ([*co, "--training-starts", "every"], "--training-starts: invalid choice"),
+        ([*co, "--method", "cma_es", "--validation", "0"], "--validation: must be"),
         # Files that are not what they say.
         ([*tr, "--trajectory", f["ms"]], "in milliseconds"),
         ([*tr, "--trajectory", f["dup"]], "appear more than once"),

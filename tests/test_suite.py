@@ -2,6 +2,7 @@
 reward and physics checked against dm_control's own."""
 
 import copy
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -268,11 +269,11 @@ def test_a_robots_network_follows_its_mapping_and_eulers_bound():
     [("pso", "none"), ("cma_es", "none"), ("open_es", "none"), ("pso", "gate")],
 )
 def test_control_training_scores_what_rollout_reproduces(method, get_up, tmp_path):
-    """The returned training return is the mean task return of the best controller
-    over the training starts, as a rollout from the same starts on the same engine
-    gives it, for the swarm and for evosax's strategies, with and without the get-up
-    mode; the best never worsens; the controller file keeps the network and the
-    mode."""
+    """With fixed training starts, the returned training return is the mean task
+    return of the best controller over the training starts, as a rollout from the
+    same starts on the same engine gives it, for the swarm and for evosax's
+    strategies, with and without the get-up mode; the best never worsens; the
+    controller file keeps the network and the mode."""
     from onn_jax.sim import (
         ControlConfig,
         load_controller,
@@ -290,7 +291,7 @@ def test_control_training_scores_what_rollout_reproduces(method, get_up, tmp_pat
     starts = suite.suite_starts(name, [11, 12])
     config = ControlConfig(
         method=method, num_particles=4, iterations=2, starts=2, horizon=15,
-        get_up=get_up,
+        get_up=get_up, training_starts="fixed",
     )  # fmt: skip
     res = train_control(
         jax.random.key(0), robot, spec, suite.suite_task(name, model), starts, config
@@ -316,6 +317,79 @@ def test_control_training_scores_what_rollout_reproduces(method, get_up, tmp_pat
         assert gains.recover.shape == (robot.map.num_sensors, spec.num_joints)
         assert gains.gate.shape == (robot.map.num_sensors,)
         assert gains.gate_bias.shape == ()
+
+
+def test_fresh_training_starts_return_the_mean_that_validates_best():
+    """evosax's methods draw new training starts every iteration (asked for in
+    order) and return the search's mean chosen on the validation starts: the
+    returned return is a rollout's from those starts, the choice never worsens, and
+    with no iteration it is the warm start itself; a run without draws or validation
+    starts is refused, and so is PSO with fresh starts."""
+    from onn_jax.sim import ControlConfig, make_robot, robot_spec, train_control
+
+    name = "hopper-hop"
+    model = suite.suite_model("hopper")
+    robot = make_robot(model, suite.suite_mapping("hopper"))
+    spec = robot_spec(robot)
+    task = suite.suite_task(name, model)
+    asked = []
+
+    def draw(i):
+        asked.append(i)
+        return suite.suite_starts(name, [100 + 2 * i, 101 + 2 * i])
+
+    validation = suite.suite_starts(name, [50, 51, 52])
+    config = ControlConfig(
+        method="cma_es", num_particles=4, iterations=3, starts=2, horizon=15
+    )
+    assert config.fresh_starts and not ControlConfig().fresh_starts  # PSO: fixed
+    res = train_control(
+        jax.random.key(0), robot, spec, task, draw(0), config, draw=draw,
+        validation=validation,
+    )  # fmt: skip
+    assert asked == [0, 1, 2, 3] and np.all(np.diff(res.history) <= 0)
+    one = jax.tree.map(
+        lambda x: jnp.repeat(x[None], 3, axis=0), (res.params, res.gains)
+    )
+    m = rollout(robot, spec, one[0], 15, one[1], engine="cpu", task=task,
+                start=validation)  # fmt: skip
+    assert res.train_return == pytest.approx(float(np.mean(m.task_return)), abs=1e-5)
+    warm = train_control(
+        jax.random.key(1), robot, spec, task, draw(0),
+        dataclasses.replace(config, iterations=0), params=res.params,
+        gains=res.gains, draw=draw, validation=validation,
+    )  # fmt: skip
+    np.testing.assert_allclose(warm.params.w, res.params.w, atol=1e-6)
+    assert warm.train_return == pytest.approx(res.train_return, abs=1e-5)
+    with pytest.raises(ValueError, match="give draw and validation"):
+        train_control(jax.random.key(0), robot, spec, task, draw(0), config)
+    with pytest.raises(ValueError, match="training_starts='fresh' is for evosax"):
+        ControlConfig(training_starts="fresh")
+
+
+def test_the_cli_draws_training_validation_and_held_out_seeds_apart():
+    """The training starts of every iteration, the validation starts and the
+    held-out episodes (seeded from 0) never share a seed, and a run's draws are the
+    same for the same seed."""
+    from onn_jax.sim import (
+        TRAIN_SEEDS,
+        VALIDATION_SEEDS,
+        training_seeds,
+        validation_seeds,
+    )
+
+    first = training_seeds(0, 8, 0)
+    np.testing.assert_array_equal(first, TRAIN_SEEDS + np.arange(8))
+    later = np.concatenate([training_seeds(0, 8, i) for i in range(1, 200)])
+    np.testing.assert_array_equal(later[:8], training_seeds(0, 8, 1))
+    assert later.min() >= TRAIN_SEEDS and later.max() < 2**31 - 1
+    validation = validation_seeds(0, 16)
+    assert validation.min() == VALIDATION_SEEDS
+    held_out = np.arange(20)
+    drawn = np.concatenate([first, later])
+    assert not set(drawn) & set(validation) and not set(drawn) & set(held_out)
+    assert not set(validation) & set(held_out)
+    assert len(set(later)) > 0.99 * len(later)  # fresh starts, not a few repeated
 
 
 @pytest.mark.parametrize("protocol, get_up", [("suite", "none"), ("upright", "gate")])

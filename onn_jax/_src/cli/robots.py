@@ -260,10 +260,6 @@ def rollout(args: argparse.Namespace) -> int:
 
 # -- control and evaluate -------------------------------------------------------------
 
-# Training starts are drawn from the suite's episodes seeded here and on; evaluation's
-# episodes are seeded from --seed (default 0), so the two never meet.
-TRAIN_SEEDS = 1_000_000
-
 
 def suite_robot(name: str, sensors: str):
     """The robot, its mapping, the reward and the domain facts of the suite's task
@@ -398,10 +394,14 @@ def control(args: argparse.Namespace) -> int:
     """``onn-jax control``: a controller learnt from a task's own return (a suite
     task, or the reward of a robot's mapping)."""
     import jax
-    import numpy as np
 
     from onn_jax._src.cli.commands import config_from
-    from onn_jax._src.sim.control import robot_spec, train_control
+    from onn_jax._src.sim.control import (
+        robot_spec,
+        train_control,
+        training_seeds,
+        validation_seeds,
+    )
     from onn_jax._src.sim.controller import save_controller
     from onn_jax._src.training.config import ControlConfig
 
@@ -416,15 +416,21 @@ def control(args: argparse.Namespace) -> int:
     config = dataclasses.replace(config, horizon=horizon)
     spec = robot_spec(t.robot, args.neurons, args.max_frequency)
     with write.output_directory(args.out) as out:
-        seeds = TRAIN_SEEDS + args.seed * config.starts + np.arange(config.starts)
+        seeds = training_seeds(args.seed, config.starts, 0)
+        validation, held_aside = None, []
         with console.step(
             f"drawing {config.starts} training starts of {t.name}", args.quiet
         ):
             starts = t.draw(seeds)
+            if config.fresh_starts:
+                held_aside = validation_seeds(args.seed, config.validation)
+                validation = t.draw(held_aside)
         if not args.quiet:
+            each = "fresh each iteration" if config.fresh_starts else "fixed"
             print(
                 f"control {config.label} on {t.name}: {config.num_particles} "
-                f"particles x {config.starts} starts, {horizon} control steps each, "
+                f"particles x {config.starts} starts ({each}), {horizon} control "
+                "steps each, "
                 f"{spec.num_joints} joints x {spec.neurons_per_joint} neurons, for at "
                 f"most {config.minutes:g} min (the first iteration compiles)",
                 file=sys.stderr,
@@ -437,9 +443,10 @@ def control(args: argparse.Namespace) -> int:
             if args.quiet:
                 return
             if best != said["best"] or elapsed - said["at"] >= 30:
+                on = "validation" if config.fresh_starts else "training"
                 print(
                     f"control {iteration}: best mean return {-best:.1f} over the "
-                    f"training starts ({elapsed / 60:.1f} of {config.minutes:g} min)",
+                    f"{on} starts ({elapsed / 60:.1f} of {config.minutes:g} min)",
                     file=sys.stderr,
                 )
                 said.update(best=best, at=elapsed)
@@ -448,6 +455,8 @@ def control(args: argparse.Namespace) -> int:
         res = train_control(
             jax.random.key(args.seed), t.robot, spec, t.reward, starts, config,
             params=params, gains=gains, callback=progress,
+            draw=lambda i: t.draw(training_seeds(args.seed, config.starts, i)),
+            validation=validation,
         )  # fmt: skip
         with console.step(f"scoring on {args.episodes} held-out episodes", args.quiet):
             held_out = t.score(spec, res.params, res.gains, horizon)
@@ -456,13 +465,15 @@ def control(args: argparse.Namespace) -> int:
             **t.record,
             "method": config.label,
             "train_return": res.train_return,
+            "chosen_on": "validation" if config.fresh_starts else "training",
             "iterations": res.iterations,
             "wall_time_s": res.wall_time,
             "history": res.history.tolist(),
             "config": dataclasses.asdict(config),
             "spec": dataclasses.asdict(spec),
             "mapping": t.mapping,
-            "training_seeds": [int(s) for s in seeds],
+            "training_seeds": [int(s) for s in seeds],  # the first iteration's
+            "validation_seeds": [int(s) for s in held_aside],
             "init": args.init,
             "evaluation": held_out,
         }
@@ -472,7 +483,8 @@ def control(args: argparse.Namespace) -> int:
             f"{t.name}: mean return {held_out['mean']:.1f} (std "
             f"{held_out['std']:.1f}, min {held_out['min']:.1f}) over "
             f"{args.episodes} held-out episodes ({held_out['protocol']} starts); "
-            f"{res.train_return:.1f} on the training starts after "
+            f"{res.train_return:.1f} on the "
+            f"{'validation' if config.fresh_starts else 'training'} starts after "
             f"{res.iterations} iterations"
         )
         print(f"wrote {path} and controller.json")

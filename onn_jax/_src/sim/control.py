@@ -16,9 +16,14 @@ neuron's ``v1`` in the band, phases ``v2`` and ``d`` in ``[-pi, pi]``, biases in
 ``+-reflex`` (network output units per sensor unit); with ``get_up="gate"`` the
 get-up mode of :mod:`sim.inputs` after them: its law ``K_r`` in ``+-reflex`` and
 ``r_0`` in ``+-bias``, the gate's weights and bias in ``+-gate``. Fitness, lower is
-better, is the negated mean task return over the ``K`` training starts (one fixed set
-for the run, so that personal bests stay comparable); the reported score is the mean
-over held-out starts, which the search never saw.
+better, is the negated mean task return over ``K`` training starts, the same ``K`` for
+every particle of an iteration. PSO keeps one set for the run (its personal bests
+compare across iterations) and returns its best particle. evosax's methods draw ``K``
+fresh starts every iteration (``config.fresh_starts``): a best sample on one fixed set
+is chosen for that set's luck (the largest of many noisy means), so the controller
+returned is the search's mean ``m_t`` of the iteration ``t`` that scores best on ``V``
+held-aside validation starts, ``argmin_t F_val(m_t)``. The reported score is the mean
+over held-out starts, which neither the search nor the choice saw.
 """
 
 from __future__ import annotations
@@ -71,8 +76,10 @@ def robot_spec(
 
 
 class ControlResult(NamedTuple):
-    """The best controller, its mean training return, the best fitness after the
-    first draw and after every iteration, the iterations run and the wall time (s)."""
+    """The controller returned, its mean return on the starts that chose it (the
+    training starts, or the validation starts with fresh training starts), that
+    choice's fitness after the first draw and after every iteration, the iterations
+    run and the wall time (s)."""
 
     params: ONNParams
     gains: FeedbackGains
@@ -125,6 +132,8 @@ def train_control(
     params: ONNParams | None = None,
     gains: FeedbackGains | None = None,
     callback=None,
+    draw=None,
+    validation: Start | None = None,
 ) -> ControlResult:
     """PSO, NG-PSO, CMA-ES or OpenAI-ES (``config.method``, ``config.estimator``) on
     the task's return (module docstring); ``config.horizon`` control steps a rollout
@@ -136,7 +145,8 @@ def train_control(
       spec: its network (:func:`robot_spec`).
       task: the reward (:mod:`sim.tasks`), a hashable ``reward(TaskInputs)``.
       starts: the training starts, :class:`Start` fields ``(K, n)`` (the suite's:
-        :func:`onn_jax.suite.suite_starts`).
+        :func:`onn_jax.suite.suite_starts`): the first iteration's, or the run's
+        with fixed training starts.
       config: :class:`ControlConfig`.
       hp: Eq. 8's hyperparameters (default Clerc's constriction, ``c3 = 0.5`` with
         eNAC).
@@ -144,6 +154,11 @@ def train_control(
         clipped into the box.
       callback: ``callback(iteration, best_fitness, elapsed_s)`` after every
         iteration; a true return stops the run.
+      draw: with fresh training starts, ``draw(iteration) -> Start`` (fields ``(K,
+        n)``), iteration ``i``'s starts for ``i >= 1``, from the same distribution
+        as ``starts`` and never the validation's or the held-out's.
+      validation: with fresh training starts, the ``V`` starts (fields ``(V, n)``)
+        that choose the controller returned (module docstring).
     """
     config = ControlConfig() if config is None else config
     c3 = 0.5 if config.estimator == "enac" else 0.0
@@ -151,12 +166,29 @@ def train_control(
     num_sensors = robot.map.num_sensors
     bounds = control_box(spec, num_sensors, config)
     steps = config.horizon or 1000
+    fresh = config.fresh_starts
+    if fresh and (draw is None or validation is None):
+        raise ValueError(
+            f"{config.label} draws fresh training starts (config.fresh_starts): give "
+            "draw and validation, or training_starts='fixed'"
+        )
     began = time.perf_counter()
+    current = [starts]  # this iteration's training starts
 
-    def fitness(theta):
+    def fitness(theta, on=None):
         p, g = unpack(spec, theta, num_sensors)
-        returns = task_returns(robot, spec, p, g, task, starts, steps, config.engine)
+        on = current[0] if on is None else on
+        returns = task_returns(robot, spec, p, g, task, on, steps, config.engine)
         return -jnp.mean(returns, axis=1)
+
+    def chosen(state, best, last):
+        """The controller to return and its fitness: the best sample, or the
+        search's mean where it validates better than ``last``'s."""
+        if not fresh:
+            return best
+        mean = search.mean(state)
+        f = fitness(mean[None], validation)[0]
+        return (mean, f) if last is None or f < last[1] else last
 
     k_init, key = jax.random.split(key)
     first = None
@@ -178,21 +210,25 @@ def train_control(
         first = jnp.clip(first, bounds.lower, bounds.upper)
     search = (_pso if config.method == "pso" else _evosax)(fitness, bounds, config, hp)
     state, best = search.init(k_init, first)
-    history = [float(best[1])]
+    pick = chosen(state, best, None)
+    history = [float(pick[1])]
     it = 0
     while it < config.iterations:
         key, k_gen = jax.random.split(key)
+        if fresh:
+            current[0] = draw(it + 1)
         state, best = search.step(k_gen, state, best)
         it += 1
-        history.append(float(best[1]))
+        pick = chosen(state, best, pick)
+        history.append(float(pick[1]))
         elapsed = time.perf_counter() - began
         if callback is not None and callback(it, history[-1], elapsed):
             break
         if elapsed > 60 * config.minutes:
             break
-    best_p, best_g = unpack(spec, best[0], num_sensors)
+    best_p, best_g = unpack(spec, pick[0], num_sensors)
     return ControlResult(
-        best_p, best_g, -float(best[1]), np.asarray(history), it,
+        best_p, best_g, -float(pick[1]), np.asarray(history), it,
         time.perf_counter() - began,
     )  # fmt: skip
 
@@ -218,6 +254,28 @@ def task_returns(
     return jnp.asarray(m.task_return).reshape(num, k)
 
 
+# A run's training starts are episodes seeded from TRAIN_SEEDS on, its validation
+# starts from VALIDATION_SEEDS; held-out episodes are seeded from 0, so none meet.
+TRAIN_SEEDS = 1_000_000
+VALIDATION_SEEDS = 500_000
+
+
+def training_seeds(seed: int, starts: int, iteration: int) -> np.ndarray:
+    """The ``(starts,)`` episode seeds of run ``seed``'s ``iteration``: for 0 (the
+    first, or the run's with fixed training starts) ``TRAIN_SEEDS + seed starts +
+    arange(starts)``, after it draws in ``[2 TRAIN_SEEDS, 2^31 - 1)`` by a generator
+    seeded ``(seed, iteration)``."""
+    if iteration == 0:
+        return TRAIN_SEEDS + seed * starts + np.arange(starts)
+    rng = np.random.default_rng([seed, iteration])
+    return rng.integers(2 * TRAIN_SEEDS, 2**31 - 1, starts)
+
+
+def validation_seeds(seed: int, count: int) -> np.ndarray:
+    """The ``(count,)`` episode seeds of run ``seed``'s validation starts."""
+    return VALIDATION_SEEDS + seed * count + np.arange(count)
+
+
 def noisy_starts(robot: Robot, seeds, noise: float) -> Start:
     """One start a seed (fields ``(K, n)``), :meth:`Start.noisy` of that seed's key:
     a robot's own start distribution where it has no suite."""
@@ -230,10 +288,12 @@ def noisy_starts(robot: Robot, seeds, noise: float) -> Start:
 class _Search(NamedTuple):
     """A search of :func:`train_control`: ``init(key, first) -> (state, best)`` and
     ``step(key, state, best) -> (state, best)``, ``best = (theta, fitness)`` the best
-    scored so far; ``first``, a warm start or None."""
+    scored so far; ``first``, a warm start or None; ``mean(state) -> theta``, the
+    centre of the search's distribution (None for PSO, which has none)."""
 
     init: object
     step: object
+    mean: object = None
 
 
 def _pso(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
@@ -315,4 +375,4 @@ def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
             jnp.where(better, f[i], best[1]),
         )
 
-    return _Search(init, step)
+    return _Search(init, step, lambda state: theta(state.mean))

@@ -451,6 +451,18 @@ class ControlConfig:
         1, "PSO's ring: particles a side whose best each particle follows (0: the "
         "whole swarm's best, the paper's)", flag="--neighbours", low=0, metavar="K",
     )  # fmt: skip
+    training_starts: str | None = _field(
+        None, "'fresh': K new training starts every iteration, the controller "
+        "returned the search's mean that scores best on --validation held-aside "
+        "starts; 'fixed': one set for the run, the controller its best sample "
+        "(default: fresh for evosax's methods, fixed for PSO, whose personal bests "
+        "must compare across iterations)", flag="--training-starts",
+        choices=("fresh", "fixed"),
+    )  # fmt: skip
+    validation: int = _field(
+        16, "held-aside starts that choose among the search's means (fresh training "
+        "starts)", flag="--validation", low=1, metavar="V",
+    )  # fmt: skip
     num_episodes: int = _field(8, "eNAC's perturbed rollouts a particle", low=2)
     es_sigma: float = _field(
         0.1, "the evosax strategies' initial standard deviation (box half-widths, in "
@@ -491,6 +503,19 @@ class ControlConfig:
             )
         if self.neighbours != 1 and self.method != "pso":
             raise ValueError(f"neighbours is PSO's ring; method is {self.method!r}")
+        if self.training_starts == "fresh" and self.method == "pso":
+            raise ValueError(
+                "training_starts='fresh' is for evosax's methods: PSO's personal "
+                "bests compare across iterations only on one set of starts"
+            )
+
+    @property
+    def fresh_starts(self) -> bool:
+        """Whether every iteration draws new training starts (``training_starts``,
+        or the method's default)."""
+        if self.training_starts is None:
+            return self.method != "pso"
+        return self.training_starts == "fresh"
 
     @property
     def label(self) -> str:
