@@ -147,6 +147,7 @@ def main(argv=None) -> None:
                 "method": label,
                 "parameters": dims,
                 "iterations": res.iterations,
+                "restarts": res.restarts,
                 "rollouts": per_iteration * res.iterations,
                 "horizon_steps": args.horizon,
                 "training_starts": args.starts,

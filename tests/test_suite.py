@@ -322,9 +322,10 @@ def test_control_training_scores_what_rollout_reproduces(method, get_up, tmp_pat
 def test_fresh_training_starts_return_the_mean_that_validates_best():
     """evosax's methods draw new training starts every iteration (asked for in
     order) and return the search's mean chosen on the validation starts: the
-    returned return is a rollout's from those starts, the choice never worsens, and
-    with no iteration it is the warm start itself; a run without draws or validation
-    starts is refused, and so is PSO with fresh starts."""
+    returned return is a rollout's from those starts, the choice never worsens, the
+    strategy restarts exactly where the choice stalled, and with no iteration it is
+    the warm start itself; a run without draws or validation starts is refused, and
+    so is PSO with fresh starts or restarts."""
     from onn_jax.sim import ControlConfig, make_robot, robot_spec, train_control
 
     name = "hopper-hop"
@@ -354,6 +355,13 @@ def test_fresh_training_starts_return_the_mean_that_validates_best():
     m = rollout(robot, spec, one[0], 15, one[1], engine="cpu", task=task,
                 start=validation)  # fmt: skip
     assert res.train_return == pytest.approx(float(np.mean(m.task_return)), abs=1e-5)
+    # A restart after every iteration that found no better mean, and only then.
+    again = train_control(
+        jax.random.key(2), robot, spec, task, draw(0),
+        dataclasses.replace(config, iterations=6, restart=1), draw=draw,
+        validation=validation,
+    )  # fmt: skip
+    assert 0 < again.restarts == int(np.sum(np.diff(again.history) >= 0))
     warm = train_control(
         jax.random.key(1), robot, spec, task, draw(0),
         dataclasses.replace(config, iterations=0), params=res.params,
@@ -365,6 +373,8 @@ def test_fresh_training_starts_return_the_mean_that_validates_best():
         train_control(jax.random.key(0), robot, spec, task, draw(0), config)
     with pytest.raises(ValueError, match="training_starts='fresh' is for evosax"):
         ControlConfig(training_starts="fresh")
+    with pytest.raises(ValueError, match="restart is evosax's"):
+        ControlConfig(restart=5)
 
 
 def test_the_cli_draws_training_validation_and_held_out_seeds_apart():

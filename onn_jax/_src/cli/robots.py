@@ -467,6 +467,7 @@ def control(args: argparse.Namespace) -> int:
             "train_return": res.train_return,
             "chosen_on": "validation" if config.fresh_starts else "training",
             "iterations": res.iterations,
+            "restarts": res.restarts,
             "wall_time_s": res.wall_time,
             "history": res.history.tolist(),
             "config": dataclasses.asdict(config),

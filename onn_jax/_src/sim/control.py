@@ -22,8 +22,12 @@ compare across iterations) and returns its best particle. evosax's methods draw 
 fresh starts every iteration (``config.fresh_starts``): a best sample on one fixed set
 is chosen for that set's luck (the largest of many noisy means), so the controller
 returned is the search's mean ``m_t`` of the iteration ``t`` that scores best on ``V``
-held-aside validation starts, ``argmin_t F_val(m_t)``. The reported score is the mean
-over held-out starts, which neither the search nor the choice saw.
+held-aside validation starts, ``argmin_t F_val(m_t)``. After ``config.restart``
+iterations without a better choice, an evosax strategy starts again from the
+controller chosen with its initial standard deviation, as IPOP-CMA-ES restarts a
+stalled search (a shrunk step size samples too near the mean to find what is left to
+gain). The reported score is the mean over held-out starts, which neither the
+search nor the choice saw.
 """
 
 from __future__ import annotations
@@ -79,7 +83,7 @@ class ControlResult(NamedTuple):
     """The controller returned, its mean return on the starts that chose it (the
     training starts, or the validation starts with fresh training starts), that
     choice's fitness after the first draw and after every iteration, the iterations
-    run and the wall time (s)."""
+    run, the wall time (s) and the strategy's restarts."""
 
     params: ONNParams
     gains: FeedbackGains
@@ -87,6 +91,7 @@ class ControlResult(NamedTuple):
     history: np.ndarray
     iterations: int
     wall_time: float
+    restarts: int = 0
 
 
 def control_box(spec: NetworkSpec, num_sensors: int, config: ControlConfig) -> Bounds:
@@ -212,7 +217,7 @@ def train_control(
     state, best = search.init(k_init, first)
     pick = chosen(state, best, None)
     history = [float(pick[1])]
-    it = 0
+    it = stalled = restarts = 0
     while it < config.iterations:
         key, k_gen = jax.random.split(key)
         if fresh:
@@ -221,6 +226,11 @@ def train_control(
         it += 1
         pick = chosen(state, best, pick)
         history.append(float(pick[1]))
+        stalled = 0 if history[-1] < history[-2] else stalled + 1
+        if search.restart is not None and stalled == config.restart > 0:
+            key, k_restart = jax.random.split(key)
+            state = search.restart(k_restart, pick[0])
+            stalled, restarts = 0, restarts + 1
         elapsed = time.perf_counter() - began
         if callback is not None and callback(it, history[-1], elapsed):
             break
@@ -229,7 +239,7 @@ def train_control(
     best_p, best_g = unpack(spec, pick[0], num_sensors)
     return ControlResult(
         best_p, best_g, -float(pick[1]), np.asarray(history), it,
-        time.perf_counter() - began,
+        time.perf_counter() - began, restarts,
     )  # fmt: skip
 
 
@@ -289,11 +299,13 @@ class _Search(NamedTuple):
     """A search of :func:`train_control`: ``init(key, first) -> (state, best)`` and
     ``step(key, state, best) -> (state, best)``, ``best = (theta, fitness)`` the best
     scored so far; ``first``, a warm start or None; ``mean(state) -> theta``, the
-    centre of the search's distribution (None for PSO, which has none)."""
+    centre of the search's distribution, and ``restart(key, theta) -> state``, the
+    search begun again there (both None for PSO)."""
 
     init: object
     step: object
     mean: object = None
+    restart: object = None
 
 
 def _pso(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
@@ -375,4 +387,7 @@ def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
             jnp.where(better, f[i], best[1]),
         )
 
-    return _Search(init, step, lambda state: theta(state.mean))
+    def restart(key, at):
+        return es.init(key, (at - centre) / half, es_params)
+
+    return _Search(init, step, lambda state: theta(state.mean), restart)

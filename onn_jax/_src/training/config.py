@@ -463,6 +463,11 @@ class ControlConfig:
         16, "held-aside starts that choose among the search's means (fresh training "
         "starts)", flag="--validation", low=1, metavar="V",
     )  # fmt: skip
+    restart: int = _field(
+        30, "evosax's methods: iterations without a better choice of controller "
+        "after which the strategy starts again from the one chosen, at its initial "
+        "standard deviation (0: never)", flag="--restart", low=0, metavar="N",
+    )  # fmt: skip
     num_episodes: int = _field(8, "eNAC's perturbed rollouts a particle", low=2)
     es_sigma: float = _field(
         0.1, "the evosax strategies' initial standard deviation (box half-widths, in "
@@ -503,6 +508,8 @@ class ControlConfig:
             )
         if self.neighbours != 1 and self.method != "pso":
             raise ValueError(f"neighbours is PSO's ring; method is {self.method!r}")
+        if self.restart != 30 and self.method == "pso":
+            raise ValueError(f"restart is evosax's methods'; method is {self.method!r}")
         if self.training_starts == "fresh" and self.method == "pso":
             raise ValueError(
                 "training_starts='fresh' is for evosax's methods: PSO's personal "
