@@ -109,6 +109,10 @@ def main(argv=None) -> None:
             return suite.suite_starts(name, seeds)
 
         starts = draw(0)
+        # evosax's methods choose on these (ControlConfig's default count), PSO not.
+        validation = suite.suite_starts(
+            name, validation_seeds(args.seed, ControlConfig().validation)
+        )
         for batch in args.throughput:
             rates.append(throughput(name, robot, task, batch, args.steps, args.seed))
             print(rates[-1], flush=True)
@@ -123,10 +127,6 @@ def main(argv=None) -> None:
             robot = make_robot(model, used)
             spec = robot_spec(robot, neurons_per_joint=1 if label == "sine" else 2)
             dims = control_box(spec, robot.map.num_sensors, config).lower.shape[0]
-            validation = None
-            if config.fresh_starts:
-                seeds = validation_seeds(args.seed, config.validation)
-                validation = suite.suite_starts(name, seeds)
             began = time.perf_counter()
             res = train_control(
                 jax.random.key(args.seed), robot, spec, task, starts, config,
@@ -134,10 +134,10 @@ def main(argv=None) -> None:
             )  # fmt: skip
             wall = time.perf_counter() - began
             per_iteration = config.num_particles * args.starts
-            if config.fresh_starts:
-                per_iteration += config.validation
             if config.estimator == "enac":
                 per_iteration *= 1 + config.num_episodes
+            if config.fresh_starts:  # the mean's score on the validation starts
+                per_iteration += config.validation
             held_out = suite.evaluate(
                 spec, res.params, res.gains, task=name, episodes=args.episodes,
                 seed=args.seed, mapping=used,

@@ -425,6 +425,7 @@ def control(args: argparse.Namespace) -> int:
             if config.fresh_starts:
                 held_aside = validation_seeds(args.seed, config.validation)
                 validation = t.draw(held_aside)
+        chosen_on = "validation" if config.fresh_starts else "training"
         if not args.quiet:
             each = "fresh each iteration" if config.fresh_starts else "fixed"
             print(
@@ -443,10 +444,10 @@ def control(args: argparse.Namespace) -> int:
             if args.quiet:
                 return
             if best != said["best"] or elapsed - said["at"] >= 30:
-                on = "validation" if config.fresh_starts else "training"
                 print(
                     f"control {iteration}: best mean return {-best:.1f} over the "
-                    f"{on} starts ({elapsed / 60:.1f} of {config.minutes:g} min)",
+                    f"{chosen_on} starts ({elapsed / 60:.1f} of {config.minutes:g} "
+                    "min)",
                     file=sys.stderr,
                 )
                 said.update(best=best, at=elapsed)
@@ -465,7 +466,7 @@ def control(args: argparse.Namespace) -> int:
             **t.record,
             "method": config.label,
             "train_return": res.train_return,
-            "chosen_on": "validation" if config.fresh_starts else "training",
+            "chosen_on": chosen_on,
             "iterations": res.iterations,
             "restarts": res.restarts,
             "wall_time_s": res.wall_time,
@@ -484,8 +485,7 @@ def control(args: argparse.Namespace) -> int:
             f"{t.name}: mean return {held_out['mean']:.1f} (std "
             f"{held_out['std']:.1f}, min {held_out['min']:.1f}) over "
             f"{args.episodes} held-out episodes ({held_out['protocol']} starts); "
-            f"{res.train_return:.1f} on the "
-            f"{'validation' if config.fresh_starts else 'training'} starts after "
+            f"{res.train_return:.1f} on the {chosen_on} starts after "
             f"{res.iterations} iterations"
         )
         print(f"wrote {path} and controller.json")

@@ -355,6 +355,9 @@ def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
     def theta(z):
         return jnp.clip(centre + half * z, bounds.lower, bounds.upper)
 
+    def box_coordinates(t):
+        return (t - centre) / half
+
     n = config.num_particles
     if config.method == "cma_es":
         es = CMA_ES(population_size=n, solution=zeros)
@@ -369,7 +372,7 @@ def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
         es_params = es.default_params
 
     def init(key, first):
-        mean = zeros if first is None else (first - centre) / half
+        mean = zeros if first is None else box_coordinates(first)
         state = es.init(key, mean, es_params)
         f = fitness(theta(mean)[None])[0]
         return state, (theta(mean), f)
@@ -388,6 +391,6 @@ def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
         )
 
     def restart(key, at):
-        return es.init(key, (at - centre) / half, es_params)
+        return es.init(key, box_coordinates(at), es_params)
 
     return _Search(init, step, lambda state: theta(state.mean), restart)
