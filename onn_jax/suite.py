@@ -1,6 +1,6 @@
-"""The DeepMind control suite's locomotion domains (walker, cheetah, hopper): their
-models, their tasks' rewards in JAX, their episodes' starts, and the evaluation of a
-controller by dm_control itself (needs the ``control-suite`` extra).
+"""The DeepMind control suite's locomotion domains (walker, cheetah, hopper and
+quadruped): their models, their tasks' rewards in JAX, their episodes' starts, and the
+evaluation of a controller by dm_control itself (needs the ``control-suite`` extra).
 
 Public API: the names in ``__all__``. The code lives in
 ``onn_jax._src``, which may change between releases."""
@@ -24,6 +24,7 @@ from onn_jax._src.sim.tasks import (
     TASKS,
     CheetahTask,
     HopperTask,
+    QuadrupedTask,
     TaskInputs,
     WalkerTask,
     tolerance,
@@ -36,6 +37,7 @@ __all__ = [
     "TASKS",
     "CheetahTask",
     "HopperTask",
+    "QuadrupedTask",
     "SuiteReturns",
     "TaskInputs",
     "WalkerTask",

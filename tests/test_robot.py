@@ -15,7 +15,7 @@ import pytest
 import onn_jax as oj
 from onn_jax import cli, fitness
 from onn_jax._src.sim.model import biped_mapping, biped_model, biped_xml, standing_qpos
-from onn_jax._src.sim.rollout import actuator_power, control
+from onn_jax._src.sim.rollout import actuator_power, control, output_coordinates
 from onn_jax.sim import (
     FeedbackGains,
     MappingError,
@@ -327,8 +327,9 @@ def test_control_and_power_match_mujocos_actuators():
     for _ in range(5):
         data.qpos[:] = rng.normal(scale=0.5, size=model.nq)
         data.qvel[:] = rng.normal(scale=3.0, size=model.nv)
-        q = data.qpos[list(rmap.qpos_index)].astype(np.float32)
-        qdot = data.qvel[list(rmap.qvel_index)].astype(np.float32)
+        q, qdot = (
+            np.asarray(x) for x in output_coordinates(rmap, data.qpos, data.qvel)
+        )
         setpoint = rng.normal(scale=1.5, size=2).astype(np.float32)
         u, _ = control(rmap, setpoint, q, qdot, np.zeros(2, np.float32), 0.01)
         u = np.asarray(u)
@@ -719,3 +720,76 @@ def test_a_robot_without_sensors_runs_the_open_loop_of_zero_gains():
         )
         runs.append(np.asarray(qpos))
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+TENDONS = """
+<mujoco>
+  <worldbody>
+    <body name="thigh">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="hip" type="hinge" axis="0 1 0"/>
+      <geom type="capsule" size="0.05" fromto="0 0 0 0 0 -0.4" mass="1"/>
+      <site name="a" pos="0.05 0 -0.1"/>
+      <body name="shin" pos="0 0 -0.4">
+        <joint name="knee" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" size="0.04" fromto="0 0 0 0 0 -0.4" mass="1"/>
+        <site name="b" pos="0.05 0 -0.1"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon>
+    <fixed name="lift">
+      <joint joint="hip" coef="0.5"/><joint joint="knee" coef="-0.25"/>
+    </fixed>
+    <spatial name="cable"><site site="a"/><site site="b"/></spatial>
+  </tendon>
+  <actuator>
+    <general name="lift" tendon="lift" gainprm="100" biasprm="0 -100"
+             biastype="affine" dyntype="filter" dynprm="0.1" gear="2"/>
+    <motor name="pull" tendon="cable"/>
+    <general name="hip_filtered" joint="hip" dyntype="filter" dynprm="0.1"/>
+  </actuator>
+</mujoco>
+"""
+TENDON_MAP = {"outputs": [{"actuator": "lift"}], "forward": {"joint": "x"}}
+
+
+def test_an_output_on_a_fixed_tendon_reads_its_length_as_mujoco_does():
+    """A position servo on a fixed tendon with a filter on its control: its output's
+    coordinate and rate are MuJoCo's tendon length and velocity (float32 of sums of
+    two products of order 1), its power MuJoCo's force times its velocity."""
+    model = mujoco.MjModel.from_xml_string(TENDONS)
+    rmap = robot_map(model, TENDON_MAP)
+    assert rmap.names == ("lift",) and not rmap.torque[0]
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        data.qpos[:] = rng.normal(size=model.nq)
+        data.qvel[:] = rng.normal(scale=3.0, size=model.nv)
+        data.ctrl[:] = rng.normal(size=model.nu)
+        data.act[:] = data.ctrl[[0, 2]]  # the filters settled: forces read controls
+        mujoco.mj_forward(model, data)
+        q, qdot = output_coordinates(rmap, data.qpos, data.qvel)
+        np.testing.assert_allclose(q, data.ten_length[:1], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(qdot, data.ten_velocity[:1], rtol=1e-6, atol=1e-6)
+        power = actuator_power(rmap, data.ctrl[:1].astype(np.float32), q, qdot)
+        want = abs(data.actuator_force[0] * data.actuator_velocity[0])
+        np.testing.assert_allclose(power, [want], rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("output", "words"),
+    [
+        ({"actuator": "pull", "mode": "torque", "kp": 1, "kd": 0},
+         ["outputs[0]", "'pull'", "spatial tendon"]),
+        ({"actuator": "hip_filtered", "mode": "torque", "kp": 1, "kd": 0},
+         ["outputs[0]", "'hip_filtered'", "activation dynamics", "'position'"]),
+        ({"joint": "knee"}, ["outputs[0]", "'knee'", "driven by 0 actuators"]),
+    ],
+)  # fmt: skip
+def test_a_tendon_or_filtered_actuator_that_cannot_be_driven_is_named(output, words):
+    model = mujoco.MjModel.from_xml_string(TENDONS)
+    with pytest.raises(MappingError) as info:
+        robot_map(model, {**TENDON_MAP, "outputs": [output]})
+    for word in words:
+        assert word in str(info.value), str(info.value)

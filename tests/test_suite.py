@@ -122,7 +122,10 @@ def _task_states(name, steps=30, seed=3):
     for speed in np.linspace(-1.0, 12.0, 14):
         with env.physics.reset_context():
             env.physics.data.qpos[:], env.physics.data.qvel[:] = q, v
-            env.physics.named.data.qvel["rootx"] = speed
+            if "rootx" in env.physics.named.data.qvel.axes.row.names:
+                env.physics.named.data.qvel["rootx"] = speed
+            else:  # a free root, its frame the world's at qpos0
+                env.physics.named.data.qvel["root"][0] = speed
         d = env.physics.data
         rows.append(suite.TaskInputs(
             d.qpos.copy(), d.qvel.copy(), d.ctrl.copy(), d.xpos.copy(),
@@ -236,6 +239,30 @@ def test_the_controller_in_dm_control_equals_the_c_engine_loop_and_mjx(walker):
     # carries the difference on; the open-loop physics test above bounds MJX).
     j = rollout(robot, SPEC, one[0], n, one[1], task=task)
     assert np.isfinite(j.task_return).all() and 0 < float(j.task_return[0]) <= n
+
+
+def test_the_quadrupeds_tendon_servos_in_the_c_engine_loop_equal_dm_control():
+    """The quadruped (twelve filtered position servos, eight on fixed tendons, a free
+    root) from the suite's own first episode: dm_control's physics and reward against
+    the project's loop on MuJoCo's C engine from the same state, 40 control steps with
+    some feedback of its torso's sensors. The same float64 physics and controls, so
+    the returns agree to float32 sums."""
+    model = suite.suite_model("quadruped")
+    mapping = suite.suite_mapping("quadruped", sensors="torso")
+    robot = make_robot(model, mapping)
+    spec = oj.sim.robot_spec(robot)
+    params = oj.init_params(jax.random.key(1), spec)
+    gains = oj.sim.FeedbackGains.zeros(spec, num_sensors=robot.map.num_sensors)
+    gains = gains._replace(pa=0.05 * jnp.ones_like(gains.pa))
+    n = 40
+    dm = suite.evaluate(spec, params, gains, task="quadruped-walk", episodes=1,
+                        steps=n, mapping=mapping)  # fmt: skip
+    one = jax.tree.map(lambda x: x[None], (params, gains))
+    start = suite.suite_starts("quadruped-walk", [0])
+    task = suite.suite_task("quadruped-walk", model)
+    c = rollout(robot, spec, one[0], n, one[1], engine="cpu", task=task, start=start)
+    assert 0 < float(dm.returns[0]) <= n
+    np.testing.assert_allclose(c.task_return, dm.returns, rtol=1e-5)
 
 
 def test_bad_evaluation_input_is_named():

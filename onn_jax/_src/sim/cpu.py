@@ -53,6 +53,14 @@ class CEngine:
         self._iq = _offset(m, int(_STATE.mjSTATE_QPOS))
         self._iv = _offset(m, int(_STATE.mjSTATE_QVEL))
         self._d0 = mujoco.MjData(m)
+        # Sensors of the acceleration stage keep the last physics step's values, as
+        # dm_control's step leaves them (it brings positions and velocities up to
+        # date, not accelerations).
+        acc = int(mujoco.mjtStage.mjSTAGE_ACC)
+        self._acc = np.concatenate([
+            np.arange(m.sensor_adr[s], m.sensor_adr[s] + m.sensor_dim[s])
+            for s in range(m.nsensor) if m.sensor_needstage[s] == acc
+        ] + [np.zeros(0, int)])  # fmt: skip
 
     def reset(self, start: Start) -> State:
         """The batch at ``start`` (float64 fields ``(B, n)``), at rest, each position
@@ -62,12 +70,12 @@ class CEngine:
         nthread = self.num_threads or max(1, min(batch, cores()))
         self._datas = [mujoco.MjData(m) for _ in range(nthread)]
         self._control = np.zeros((batch, 1, m.nu + 6 * m.nbody))
-        actuators, joints = holding(self.rmap)
+        actuators, joints, coef = holding(self.rmap)
         state = np.empty((batch, mujoco.mj_stateSize(m, _FULL)))
         sens = np.empty((batch, m.nsensordata))
         for b, (qpos, qvel) in enumerate(zip(*start, strict=True)):
             d0.qpos[:], d0.qvel[:] = qpos, qvel
-            d0.ctrl[actuators] = qpos[joints]
+            d0.ctrl[actuators] = np.sum(qpos[joints] * coef, -1)
             mujoco.mj_forward(m, d0)
             mujoco.mj_getState(m, d0, state[b], _FULL)
             sens[b] = d0.sensordata
@@ -90,11 +98,13 @@ class CEngine:
         xpos, xipos = np.empty((2, batch, m.nbody, 3))
         xmat = np.empty((batch, m.nbody, 9))
         sens = sens.copy()
+        last = sens[:, self._acc]
         for b in range(batch):
             mujoco.mj_setState(m, d0, data[b], _FULL)
             mujoco.mj_forward(m, d0)
             xpos[b], xmat[b], xipos[b] = d0.xpos, d0.xmat, d0.xipos
             sens[b] = d0.sensordata
+        sens[:, self._acc] = last
         obs = self._observe(data, sens)
         inputs = TaskInputs(
             obs.qpos, obs.qvel, control[:, 0, : m.nu], xpos,

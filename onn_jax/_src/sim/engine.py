@@ -77,11 +77,13 @@ class Engine(Protocol):
     def step(self, state: State, action: Action) -> State: ...
 
 
-def holding(rmap: RobotMap) -> tuple[list[int], list[int]]:
-    """``(actuators, qpos indices)``: set ``ctrl[actuators] = qpos[indices]`` to hold
-    a pose (the position servos at their joints' values; motors stay at zero)."""
-    servo = [j for j in range(rmap.num_outputs) if not rmap.torque[j]]
-    return [rmap.actuator[j] for j in servo], [rmap.qpos_index[j] for j in servo]
+def holding(rmap: RobotMap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(actuators (S,), qpos indices (S, T), coefficients (S, T))``: set
+    ``ctrl[actuators] = sum(qpos[indices] * coefficients, -1)`` to hold a pose (the
+    position servos at their lengths' values; motors stay at zero)."""
+    servo = np.array([j for j in range(rmap.num_outputs) if not rmap.torque[j]], int)
+    iq, _, c = rmap.coordinate_terms()
+    return np.asarray(rmap.actuator, int)[servo], iq[servo], c[servo]
 
 
 def is_alive(rmap: RobotMap, qpos, sensordata) -> Array:
@@ -156,10 +158,10 @@ class MJXEngine:
                 naconmax=batch * _WARP_CONTACTS_PER_WORLD,
                 njmax=_WARP_CONSTRAINTS_PER_WORLD,
             )  # fmt: skip
-        actuators, joints = (np.asarray(x, int) for x in holding(self.rmap))
+        actuators, joints, coef = holding(self.rmap)
 
         def one(qpos, qvel):
-            ctrl = data.ctrl.at[actuators].set(qpos[joints])
+            ctrl = data.ctrl.at[actuators].set(jnp.sum(qpos[joints] * coef, -1))
             d = data.replace(qpos=qpos, qvel=qvel, ctrl=ctrl)
             return mjx.forward(self.mjx_model, d)
 

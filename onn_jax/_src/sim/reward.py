@@ -43,7 +43,7 @@ import mujoco
 import numpy as np
 
 from onn_jax._src.sim.robot import MappingError, RobotMap, load_model, lookup, number
-from onn_jax._src.sim.rollout import actuator_power
+from onn_jax._src.sim.rollout import actuator_power, output_coordinates
 from onn_jax._src.sim.tasks import TaskInputs, tolerance
 
 _OBJ = mujoco.mjtObj
@@ -97,8 +97,7 @@ class MappedTask:
         elif kind == "power":
             rmap = self.rmap
             u = x.ctrl[jnp.asarray(rmap.actuator)]
-            q = x.qpos[jnp.asarray(rmap.qpos_index)]
-            qdot = x.qvel[jnp.asarray(rmap.qvel_index)]
+            q, qdot = output_coordinates(rmap, x.qpos, x.qvel)
             total = jnp.sum(actuator_power(rmap, u, q, qdot))
         else:  # alive
             total = jnp.ones(())

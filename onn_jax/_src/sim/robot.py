@@ -19,6 +19,11 @@ A mapping (a dict, or a JSON file of one) names, in the model's own terms:
   ``u_j = kp (q*_j - q_j) - kd qdot_j + ki I_j``, in the actuator's control units.
   Either way ``u`` is clipped to the actuator's ``ctrlrange`` where it is limited, as
   MuJoCo does, and ``I_j = clip(I_j + (q*_j - q_j) dt, +-integral_limit)``.
+  ``q_j`` is the length the actuator drives: its joint's coordinate, or a fixed
+  tendon's ``sum_i c_i q_i`` (an actuator named without its joint, as the control
+  suite's quadruped drives its legs). A position servo may have activation dynamics
+  (a ``filter`` on its control); its effort below then reads the control for the
+  activation it is filtered into.
 
 ``sensors`` (may be empty: the open loop), the signals ``s`` the feedback gains weigh
 (``P_x = sum_s K_x[s] s``)::
@@ -67,6 +72,16 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from onn_jax._src.sim.checks import (
+    MappingError,
+    check_keys,
+    check_list,
+    check_range,
+    component,
+    lookup,
+    number,
+)
+
 _OBJ = mujoco.mjtObj
 _TRN_JOINT = int(mujoco.mjtTrn.mjTRN_JOINT)
 _JNT = mujoco.mjtJoint
@@ -89,15 +104,12 @@ _TOP_KEYS = {
 }  # fmt: skip
 
 
-class MappingError(ValueError):
-    """A robot mapping that does not fit its model; the message names the entry."""
-
-
 @dataclasses.dataclass(frozen=True)
 class RobotMap:
     """A validated mapping as indices into the model's arrays (static, hashable).
 
-        Per output ``j`` (``J`` of them): ``qpos_index``, ``qvel_index``, ``actuator``;
+        Per output ``j`` (``J`` of them): ``coordinate`` (:meth:`coordinate_terms`),
+        ``actuator``;
         ``torque`` (the PD law is computed here) or a position servo of stiffness
         ``servo_kp``; ``kp, kd, ki``; the output's ``out_scale`` and ``out_offset``; set
         point and control bounds; the actuator's ``gear``, ``gain``, ``bias (3,)`` and
@@ -108,8 +120,7 @@ class RobotMap:
     """
 
     names: tuple[str, ...]
-    qpos_index: tuple[int, ...]
-    qvel_index: tuple[int, ...]
+    coordinate: tuple[tuple[tuple[int, int, float], ...], ...]
     actuator: tuple[int, ...]
     torque: tuple[bool, ...]
     servo_kp: tuple[float, ...]
@@ -142,7 +153,20 @@ class RobotMap:
 
     @property
     def num_outputs(self) -> int:
-        return len(self.qpos_index)
+        return len(self.actuator)
+
+    def coordinate_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(qpos index, qvel index, coefficient)``, each ``(J, T)``: output ``j``'s
+        coordinate is ``sum_t c[j, t] qpos[iq[j, t]]`` and its rate the same sum of
+        ``qvel[iv[j, t]]`` (a joint's own, or a fixed tendon's length; rows padded
+        with zero coefficients)."""
+        width = max(len(t) for t in self.coordinate)
+        iq, iv = np.zeros((2, self.num_outputs, width), np.int64)
+        c = np.zeros((self.num_outputs, width))
+        for j, terms in enumerate(self.coordinate):
+            for t, (q, v, coef) in enumerate(terms):
+                iq[j, t], iv[j, t], c[j, t] = q, v, coef
+        return iq, iv, c
 
     @property
     def num_sensors(self) -> int:
@@ -195,80 +219,6 @@ def load_mapping(mapping) -> dict:
     return data
 
 
-def lookup(model, kind, name, where: str) -> int:
-    """The index of the model's ``kind`` object ``name``, else a MappingError naming
-    ``where`` and listing the names the model has."""
-    if not isinstance(name, str):
-        raise MappingError(f"{where}: expected a name (string), got {name!r}")
-    i = mujoco.mj_name2id(model, kind, name)
-    if i < 0:
-        what, count = {
-            _OBJ.mjOBJ_JOINT: ("joint", model.njnt),
-            _OBJ.mjOBJ_ACTUATOR: ("actuator", model.nu),
-            _OBJ.mjOBJ_SENSOR: ("sensor", model.nsensor),
-            _OBJ.mjOBJ_BODY: ("body", model.nbody),
-            _OBJ.mjOBJ_KEY: ("keyframe", model.nkey),
-            _OBJ.mjOBJ_GEOM: ("geom", model.ngeom),
-        }[kind]
-        have = [mujoco.mj_id2name(model, kind, k) for k in range(count)]
-        raise MappingError(
-            f"{where}: the model has no {what} named {name!r} (it has "
-            f"{', '.join(repr(h) for h in have if h) or 'none'})"
-        )
-    return i
-
-
-def number(value, where: str, positive: bool = False) -> float:
-    """``value`` as a finite (``positive``: > 0) float, else a MappingError."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise MappingError(f"{where}: expected a number, got {value!r}")
-    if not math.isfinite(value) or (positive and value <= 0):
-        kind = "a positive finite" if positive else "a finite"
-        raise MappingError(f"{where}: expected {kind} number, got {value!r}")
-    return float(value)
-
-
-def _range(value, where: str) -> tuple[float, float]:
-    if not isinstance(value, list | tuple) or len(value) != 2:
-        raise MappingError(f"{where}: expected [lo, hi], got {value!r}")
-    lo, hi = (float(v) if isinstance(v, int | float) else None for v in value)
-    if lo is None or hi is None or math.isnan(lo) or math.isnan(hi) or lo >= hi:
-        raise MappingError(f"{where}: expected numbers lo < hi, got {value!r}")
-    return lo, hi
-
-
-def _keys(entry, allowed, where: str) -> dict:
-    if not isinstance(entry, dict):
-        raise MappingError(f"{where}: expected an object, got {entry!r}")
-    unknown = sorted(set(entry) - allowed)
-    if unknown:
-        raise MappingError(
-            f"{where}: unknown key(s) {unknown} (allowed: {sorted(allowed)})"
-        )
-    return entry
-
-
-def _list(mapping, key: str, required: bool = True, empty: bool = False) -> list:
-    if key not in mapping:
-        if required:
-            raise MappingError(f"mapping: '{key}' is missing")
-        return []
-    value = mapping[key]
-    if not isinstance(value, list) or not (value or empty):
-        kind = "a list" if empty else "a non-empty list"
-        raise MappingError(f"mapping.{key}: expected {kind}, got {value!r}")
-    return value
-
-
-def _component(entry, count: int, what: str, where: str) -> int:
-    """``entry``'s ``component`` (default 0), checked against the ``count`` there
-    are."""
-    k = entry.get("component", 0)
-    if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < count:
-        raise MappingError(f"{where}.component: {what}, got {k!r}")
-    return k
-
-
 def _joint_coordinate(model, entry, where: str, velocity: bool = False) -> int:
     """The qpos (or, with ``velocity``, qvel) address of a joint's ``component``."""
     j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
@@ -279,19 +229,56 @@ def _joint_coordinate(model, entry, where: str, velocity: bool = False) -> int:
     else:
         count, start = _QPOS_WIDTH[kind], model.jnt_qposadr
         what = f"joint {name!r} has {count} coordinate(s)"
-    return int(start[j]) + _component(entry, count, what, where)
+    return int(start[j]) + component(entry, count, what, where)
 
 
 def _sensor_component(model, entry, where: str) -> int:
     s = lookup(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
     dim = int(model.sensor_dim[s])
     what = f"sensor {entry['sensor']!r} has {dim} value(s)"
-    return int(model.sensor_adr[s]) + _component(entry, dim, what, where)
+    return int(model.sensor_adr[s]) + component(entry, dim, what, where)
+
+
+def _transmission(model, a: int, name: str, where: str):
+    """The terms ``((qpos address, dof address, coefficient), ...)`` whose sum is the
+    length that actuator ``a`` drives (a hinge's or slide's coordinate, or a fixed
+    tendon's weighted sum of them), and a name for it."""
+    kind, target = int(model.actuator_trntype[a]), int(model.actuator_trnid[a, 0])
+    if kind == _TRN_JOINT:
+        joints, coefs = [target], [1.0]
+        label = mujoco.mj_id2name(model, _OBJ.mjOBJ_JOINT, target) or f"joint {target}"
+    elif kind == int(mujoco.mjtTrn.mjTRN_TENDON):
+        first, count = int(model.tendon_adr[target]), int(model.tendon_num[target])
+        wraps = range(first, first + count)
+        if any(
+            int(model.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT) for w in wraps
+        ):
+            raise MappingError(
+                f"{where}: actuator {name!r} drives a spatial tendon; only joints "
+                "and fixed tendons are supported"
+            )
+        joints = [int(model.wrap_objid[w]) for w in wraps]
+        coefs = [float(model.wrap_prm[w]) for w in wraps]
+        label = mujoco.mj_id2name(model, _OBJ.mjOBJ_TENDON, target) or name
+    else:
+        raise MappingError(
+            f"{where}: actuator {name!r} must act on a joint or a fixed tendon"
+        )
+    for j in joints:
+        if int(model.jnt_type[j]) not in (_HINGE, _SLIDE):
+            raise MappingError(
+                f"{where}: the joints of {name!r} must be hinges or slides"
+            )
+    terms = tuple(
+        (int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j]), c)
+        for j, c in zip(joints, coefs, strict=True)
+    )
+    return terms, label
 
 
 def _output(model, entry, where: str) -> dict:
     """One output entry, checked against the model."""
-    entry = _keys(entry, _OUTPUT_KEYS, where)
+    entry = check_keys(entry, _OUTPUT_KEYS, where)
     if "joint" not in entry and "actuator" not in entry:
         raise MappingError(f"{where}: give 'joint', 'actuator' or both")
     if "actuator" in entry:
@@ -317,20 +304,21 @@ def _output(model, entry, where: str) -> dict:
                 f"{entry['joint']!r}"
             )
     name = mujoco.mj_id2name(model, _OBJ.mjOBJ_ACTUATOR, a) or f"actuator {a}"
-    if int(model.actuator_trntype[a]) != _TRN_JOINT:
-        raise MappingError(f"{where}: actuator {name!r} must act on a joint")
-    j = int(model.actuator_trnid[a, 0])
-    if int(model.jnt_type[j]) not in (_HINGE, _SLIDE):
-        raise MappingError(f"{where}: the joint of {name!r} must be a hinge or slide")
-    if int(model.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE):
-        raise MappingError(f"{where}: actuator {name!r} has activation dynamics")
+    terms, joint_name = _transmission(model, a, name, where)
+    mode = entry.get("mode", "position")
+    if int(model.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE) and (
+        mode == "torque"
+    ):
+        raise MappingError(
+            f"{where}: actuator {name!r} has activation dynamics: only a position "
+            "servo may (mode 'position')"
+        )
     affine = (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE))
     if (
         int(model.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED)
         or int(model.actuator_biastype[a]) not in affine
     ):
         raise MappingError(f"{where}: actuator {name!r} must have an affine force")
-    mode = entry.get("mode", "position")
     if mode not in ("position", "torque"):
         raise MappingError(f"{where}.mode: 'position' or 'torque', got {mode!r}")
     gain, bias = float(model.actuator_gainprm[a, 0]), model.actuator_biasprm[a, :3]
@@ -345,14 +333,13 @@ def _output(model, entry, where: str) -> dict:
             f"bias {bias[1]:g}); use mode 'torque' with kp and kd"
         )
     kp = number(entry.get("kp", gain), f"{where}.kp")
-    sp = _range(entry["setpoint_range"], f"{where}.setpoint_range") if (
+    sp = check_range(entry["setpoint_range"], f"{where}.setpoint_range") if (
         "setpoint_range" in entry) else (-math.inf, math.inf)  # fmt: skip
     limited = bool(model.actuator_ctrllimited[a])
     flimited = bool(model.actuator_forcelimited[a])
     return dict(
-        names=mujoco.mj_id2name(model, _OBJ.mjOBJ_JOINT, j) or f"joint {j}",
-        qpos_index=int(model.jnt_qposadr[j]),
-        qvel_index=int(model.jnt_dofadr[j]),
+        names=joint_name,
+        coordinate=terms,
         actuator=int(a),
         torque=torque,
         servo_kp=gain,
@@ -389,7 +376,7 @@ def _source(model, entry, where: str) -> tuple[str, int]:
 
 
 def _forward(model, entry, where="mapping.forward"):
-    entry = _keys(entry, {"joint", "sensor", "axis"}, where)
+    entry = check_keys(entry, {"joint", "sensor", "axis"}, where)
     if "axis" not in entry:
         source, index = _source(model, entry, where)
         if source == "qpos":
@@ -425,19 +412,19 @@ def robot_map(model, mapping) -> RobotMap:
     entry at fault: a missing or unknown key, a name the model lacks (with the names
     it has), a component out of range, an actuator that cannot do what is asked."""
     model, mapping = load_model(model), load_mapping(mapping)
-    _keys(mapping, _TOP_KEYS, "mapping")
+    check_keys(mapping, _TOP_KEYS, "mapping")
     outputs = [
         _output(model, e, f"mapping.outputs[{i}]")
-        for i, e in enumerate(_list(mapping, "outputs"))
+        for i, e in enumerate(check_list(mapping, "outputs"))
     ]
     used = [o["actuator"] for o in outputs]
     if len(set(used)) != len(used):
         raise MappingError("mapping.outputs: an actuator is driven by two outputs")
     mass = float(np.sum(model.body_mass))
     names, sources, scale, functions = [], [], [], []
-    for i, e in enumerate(_list(mapping, "sensors", required=False, empty=True)):
+    for i, e in enumerate(check_list(mapping, "sensors", required=False, empty=True)):
         where = f"mapping.sensors[{i}]"
-        e = _keys(e, _SENSOR_KEYS, where)
+        e = check_keys(e, _SENSOR_KEYS, where)
         sources.append(_source(model, e, where))
         s = e.get("scale", 1.0)
         scale.append(1.0 / (mass * G) if s == "1/weight" else number(s, where))
@@ -455,17 +442,17 @@ def robot_map(model, mapping) -> RobotMap:
         what = f"{function}({what})" if function else what
         names.append(f"{what}[{e.get('component', 0)}]")
     fall = []
-    for i, e in enumerate(_list(mapping, "fall", required=False, empty=True)):
+    for i, e in enumerate(check_list(mapping, "fall", required=False, empty=True)):
         where = f"mapping.fall[{i}]"
-        e = _keys(e, _FALL_KEYS, where)
+        e = check_keys(e, _FALL_KEYS, where)
         if "range" not in e:
             raise MappingError(f"{where}: 'range' is missing")
         source, k = _source(model, e, where)
-        fall.append((source, k, *_range(e["range"], f"{where}.range")))
+        fall.append((source, k, *check_range(e["range"], f"{where}.range")))
     if "forward" not in mapping:
         raise MappingError("mapping: 'forward' is missing")
     forward = _forward(model, mapping["forward"])
-    push = _keys(mapping.get("push", {}), {"body", "direction"}, "mapping.push")
+    push = check_keys(mapping.get("push", {}), {"body", "direction"}, "mapping.push")
     if "body" in push:
         body = lookup(model, _OBJ.mjOBJ_BODY, push["body"], "mapping.push.body")
     elif forward[0] == "qpos":
@@ -524,7 +511,9 @@ def initial_qpos(
                 f"{rmap.num_outputs} outputs: train one for it (onn-jax control)"
             )
         scale, offset = np.asarray(rmap.out_scale), np.asarray(rmap.out_offset)
-        qpos[list(rmap.qpos_index)] = offset + scale * setpoints
+        for j, terms in enumerate(rmap.coordinate):
+            if len(terms) == 1:  # a joint's own coordinate (a tendon's is left)
+                qpos[terms[0][0]] = offset[j] + scale[j] * setpoints[j]
     if "stand_on" in mapping:
         qpos = _stand(model, qpos, mapping["stand_on"])
     return qpos
@@ -533,7 +522,7 @@ def initial_qpos(
 def _stand(model, qpos, entry, where="mapping.stand_on"):
     """``qpos`` moved along ``entry``'s coordinate until the nearest geom that can
     collide with ``entry["geom"]`` touches it."""
-    entry = _keys(entry, {"geom", "joint", "component"}, where)
+    entry = check_keys(entry, {"geom", "joint", "component"}, where)
     for k in ("geom", "joint"):
         if k not in entry:
             raise MappingError(f"{where}: '{k}' is missing")

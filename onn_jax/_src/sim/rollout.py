@@ -275,11 +275,21 @@ def control(rmap: RobotMap, setpoint, q, qdot, integral, dt):
     ), integral
 
 
+def output_coordinates(rmap: RobotMap, qpos, qvel) -> tuple[Array, Array]:
+    """The lengths the mapped actuators drive and their rates, ``q, qdot (..., J)``,
+    from ``qpos (..., nq)`` and ``qvel (..., nv)`` (float32): a joint's coordinate, or
+    a fixed tendon's weighted sum (:meth:`RobotMap.coordinate_terms`). A gather and a
+    short sum, not a matrix product, so a joint's coordinate comes through exactly."""
+    iq, iv, c = rmap.coordinate_terms()
+    c = jnp.asarray(c, jnp.float32)
+    qpos = jnp.asarray(qpos, jnp.float32)
+    qvel = jnp.asarray(qvel, jnp.float32)
+    return jnp.sum(qpos[..., iq] * c, -1), jnp.sum(qvel[..., iv] * c, -1)
+
+
 def _joints(rmap: RobotMap, obs: Observation):
-    """The mapped joints' ``q, qdot (B, J)`` of an observation, float32."""
-    qpos = jnp.asarray(obs.qpos, jnp.float32)
-    qvel = jnp.asarray(obs.qvel, jnp.float32)
-    return qpos[:, list(rmap.qpos_index)], qvel[:, list(rmap.qvel_index)]
+    """The mapped outputs' ``q, qdot (B, J)`` of an observation, float32."""
+    return output_coordinates(rmap, obs.qpos, obs.qvel)
 
 
 def _signals(rmap: RobotMap, obs: Observation) -> Array:

@@ -1,6 +1,6 @@
 """The DeepMind control suite's locomotion domains as robots (the walker, the cheetah,
-the hopper), their tasks' rewards in JAX (:mod:`sim.tasks`), their own episodes'
-starts, and the evaluation of a controller in ``dm_control`` itself.
+the hopper, the quadruped), their tasks' rewards in JAX (:mod:`sim.tasks`), their own
+episodes' starts, and the evaluation of a controller in ``dm_control`` itself.
 
 The models come from the installed ``dm-control`` package (the ``control-suite``
 extra) at run time. A domain's default mapping drives each of its motors through a PD
@@ -10,11 +10,16 @@ subtree. The walker's six motors (hip, knee and ankle of each leg, gears 100, 50
 its joints turn about ``-y`` where the biped's turn about ``+y``, so each output
 enters with ``scale = -1`` and the signs are the biped's
 (:data:`onn_jax.network.BIPED_JOINTS`). The other domains' outputs are their
-actuators in the model's order.
+actuators in the model's order: the cheetah's and hopper's motors through the PD law,
+the quadruped's twelve position servos (a yaw joint and two tendons a leg, lift and
+extend, each filtered) with the network's output as their control. The quadruped has
+a free root: its sensors are the torso's accelerometer and gyro (times 0.1) and its
+velocimeter (at rest the accelerometer reads gravity in the torso's frame, the
+orientation a controller needs to right itself).
 
 An episode is 1000 control steps (the walker's of 25 ms, ten 2.5 ms physics steps
-each; the cheetah's of 10 ms; the hopper's of 20 ms); its return is the sum of the
-rewards (at most 1000).
+each; the cheetah's of 10 ms; the hopper's and the quadruped's of 20 ms); its return
+is the sum of the rewards (at most 1000).
 """
 
 from __future__ import annotations
@@ -52,13 +57,20 @@ def _suite():
 
 
 def suite_model(domain: str = "walker") -> mujoco.MjModel:
-    """A suite domain's ``MjModel`` (``walker``, ``cheetah`` or ``hopper``), from the
-    installed ``dm_control`` package."""
+    """A suite domain's ``MjModel`` (``walker``, ``cheetah``, ``hopper`` or
+    ``quadruped``), from the installed ``dm_control`` package; the quadruped's as its
+    walk and run build it (no walls, ball, terrain or rangefinders)."""
     if domain not in DOMAINS:
         raise ValueError(f"domain must be one of {sorted(DOMAINS)}, got {domain!r}")
     _suite()
     module = importlib.import_module(f"dm_control.suite.{domain}")
-    xml, assets = module.get_model_and_assets()
+    if domain == "quadruped":
+        from dm_control.suite import common
+
+        # The floor's size is only drawn (a plane collides everywhere).
+        xml, assets = module.make_model(floor_size=10), common.ASSETS
+    else:
+        xml, assets = module.get_model_and_assets()
     return mujoco.MjModel.from_xml_string(xml, assets)
 
 
@@ -145,19 +157,44 @@ def suite_mapping(
     domain's PD gains unless ``kp``, ``kd`` are given (control units per rad and per
     rad/s); substeps from the domain's control step.
 
-    ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3), or
-    ``"state"``, every joint's coordinate but the forward one (the sine and cosine of
-    an unlimited hinge's, the torso's pitch) and every joint's velocity times 0.1
-    (velocities run about ten times the angles), the state a controller needs to
-    right itself."""
+    ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3; the
+    quadruped's: its accelerometer, gyro and velocimeter, 9), or ``"state"``, every
+    joint's coordinate but the forward one (the sine and cosine of an unlimited
+    hinge's, the torso's pitch) and every joint's velocity times 0.1 (velocities run
+    about ten times the angles), the state a controller needs to right itself; a free
+    root's coordinates are left for the torso's sensors."""
     if sensors not in SENSORS:
         raise ValueError(f"sensors must be 'torso' or 'state', got {sensors!r}")
     facts = DOMAINS[domain]
     kp = facts.kp if kp is None else kp
     kd = facts.kd if kd is None else kd
     model = suite_model(domain)
+    free = [
+        j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
+    ]
     if domain == "walker":
         mapping = walker_mapping(kp, kd)
+    elif free:  # the quadruped: servos, a free root and the torso's own sensors
+        torso = [
+            {"sensor": name, "component": k, "scale": scale}
+            for name, scale in (
+                ("imu_accel", 0.1),
+                ("imu_gyro", 0.1),
+                ("velocimeter", 1.0),
+            )
+            for k in range(3)
+        ]
+        mapping = {
+            "outputs": [
+                {"actuator": model.actuator(a).name, "mode": "position"}
+                for a in range(model.nu)
+            ],
+            "sensors": torso,
+            "fall": [],
+            "forward": {"joint": model.joint(free[0]).name, "axis": [1.0, 0.0, 0.0]},
+            "push": {"body": "torso"},
+            "substeps": round(facts.control_dt / model.opt.timestep),
+        }
     else:
         outputs = []
         for a in range(model.nu):
@@ -179,7 +216,7 @@ def suite_mapping(
         coordinates = []
         for j in range(model.njnt):
             name = model.joint(j).name
-            if name == "rootx":
+            if name == "rootx" or j in free:  # a free root: the torso's sensors
                 continue
             if (
                 model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
@@ -188,10 +225,14 @@ def suite_mapping(
                 coordinates += [{"joint": name, "function": f} for f in ("sin", "cos")]
             else:
                 coordinates.append({"joint": name})
-        mapping["sensors"] = coordinates + [
+        velocities = [
             {"joint": model.joint(j).name, "velocity": True, "scale": 0.1}
             for j in range(model.njnt)
+            if j not in free
         ]
+        mapping["sensors"] = (
+            coordinates + velocities + (mapping["sensors"] if free else [])
+        )
     return mapping
 
 

@@ -15,8 +15,12 @@ factor ``tolerance(x, [lo, hi], margin, sigmoid, value at the margin)``):
     hopper   stand  = standing (4 + mean_i tol(u_i, [0, 0], 1, quadratic, 0)) / 5
              hop    = standing tol(v_x, [2, inf), 1, linear, 0.5)
                       standing = tol(z_torso - z_foot, [0.6, 2], 0)  (centres of mass)
+    quadruped walk, run = tol(R_zz(torso), [1, inf), 2, linear, 0)
+                      tol(v_x', [v*, inf), v*, linear, 0.5),  v* = 0.5, 5 m/s
 
-with ``v_x`` the torso subtree's linear velocity (its sensor), ``u`` the controls.
+with ``v_x`` the torso subtree's linear velocity (its sensor), ``v_x'`` the torso's
+own forward velocity in its frame (the quadruped's ``velocimeter``), ``u`` the
+controls.
 ``tolerance`` is 1 inside the bounds, else a sigmoid of the distance ``d`` to the
 nearer bound over the margin: ``exp(-d^2 ln(1 / a))`` (gaussian, ``a`` at ``d = 1``),
 ``max(1 - d (1 - a), 0)`` (linear) or ``max(1 - d^2 (1 - a), 0)`` (quadratic); with a
@@ -159,6 +163,31 @@ class HopperTask:
         return standing * (small + 4) / 5
 
 
+@dataclasses.dataclass(frozen=True)
+class QuadrupedTask:
+    """The quadruped's ``walk`` or ``run`` reward (module docstring): upright times
+    moving forward in the torso's own frame, so any heading counts."""
+
+    torso: int
+    velocity_index: int
+    move_speed: float
+
+    @staticmethod
+    def of(model: mujoco.MjModel, task: str = "walk") -> QuadrupedTask:
+        speeds = {"walk": 0.5, "run": 5.0}
+        if task not in speeds:
+            raise ValueError(f"task must be one of {sorted(speeds)}, got {task!r}")
+        return QuadrupedTask(
+            _body(model, "torso"), _sensor(model, "velocimeter"), speeds[task]
+        )
+
+    def __call__(self, x: TaskInputs):
+        upright = tolerance(x.xmat[self.torso, 2, 2], 1.0, math.inf, 2.0, "linear", 0.0)
+        speed = x.sensordata[self.velocity_index]
+        v = self.move_speed
+        return upright * tolerance(speed, v, math.inf, v, "linear", 0.5)
+
+
 class SuiteDomain(NamedTuple):
     """A suite domain's facts: its tasks' reward class, the control step (s), the
     episode's control steps, and the default mapping's PD gains (control units per
@@ -171,12 +200,14 @@ class SuiteDomain(NamedTuple):
     kd: float
 
 
-# Control steps and time limits as dm_control.suite's walker.py, cheetah.py and
-# hopper.py set them; the PD gains make a 0.5 rad error about a half-scale control.
+# Control steps and time limits as dm_control.suite's walker.py, cheetah.py,
+# hopper.py and quadruped.py set them; the PD gains make a 0.5 rad error about a
+# half-scale control (the quadruped's position servos need none).
 DOMAINS = {
     "walker": SuiteDomain(WalkerTask, 0.025, 1000, 2.0, 0.1),
     "cheetah": SuiteDomain(CheetahTask, 0.01, 1000, 2.0, 0.05),
     "hopper": SuiteDomain(HopperTask, 0.02, 1000, 2.0, 0.05),
+    "quadruped": SuiteDomain(QuadrupedTask, 0.02, 1000, 0.0, 0.0),
 }
 
 TASKS = SUITE_TASKS
