@@ -56,11 +56,8 @@ class CEngine:
         # Sensors of the acceleration stage keep the last physics step's values, as
         # dm_control's step leaves them (it brings positions and velocities up to
         # date, not accelerations).
-        acc = int(mujoco.mjtStage.mjSTAGE_ACC)
-        self._acc = np.concatenate([
-            np.arange(m.sensor_adr[s], m.sensor_adr[s] + m.sensor_dim[s])
-            for s in range(m.nsensor) if m.sensor_needstage[s] == acc
-        ] + [np.zeros(0, int)])  # fmt: skip
+        acc = m.sensor_needstage == int(mujoco.mjtStage.mjSTAGE_ACC)
+        self._acc = np.flatnonzero(np.repeat(acc, m.sensor_dim))  # sensordata order
 
     def reset(self, start: Start) -> State:
         """The batch at ``start`` (float64 fields ``(B, n)``), at rest, each position

@@ -239,6 +239,13 @@ def _sensor_component(model, entry, where: str) -> int:
     return int(model.sensor_adr[s]) + component(entry, dim, what, where)
 
 
+def is_position_servo(model: mujoco.MjModel, a: int) -> bool:
+    """Whether actuator ``a`` is a position servo: its force ``g (u - L)`` with a
+    gain ``g > 0`` (a ``<position>`` actuator, or a ``<general>`` one so biased)."""
+    gain, bias = float(model.actuator_gainprm[a, 0]), model.actuator_biasprm[a, 1]
+    return gain > 0 and abs(bias + gain) <= 1e-9 * gain
+
+
 def _transmission(model, a: int, name: str, where: str):
     """The terms ``((qpos address, dof address, coefficient), ...)`` whose sum is the
     length that actuator ``a`` drives (a hinge's or slide's coordinate, or a fixed
@@ -306,9 +313,8 @@ def _output(model, entry, where: str) -> dict:
     name = mujoco.mj_id2name(model, _OBJ.mjOBJ_ACTUATOR, a) or f"actuator {a}"
     terms, joint_name = _transmission(model, a, name, where)
     mode = entry.get("mode", "position")
-    if int(model.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE) and (
-        mode == "torque"
-    ):
+    filtered = int(model.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE)
+    if filtered and mode == "torque":
         raise MappingError(
             f"{where}: actuator {name!r} has activation dynamics: only a position "
             "servo may (mode 'position')"
@@ -327,7 +333,7 @@ def _output(model, entry, where: str) -> dict:
         for k in ("kp", "kd"):
             if k not in entry:
                 raise MappingError(f"{where}: a torque output needs '{k}'")
-    elif not (gain > 0 and abs(bias[1] + gain) <= 1e-9 * gain):
+    elif not is_position_servo(model, a):
         raise MappingError(
             f"{where}: actuator {name!r} is not a position servo (gain {gain:g}, "
             f"bias {bias[1]:g}); use mode 'torque' with kp and kd"

@@ -35,7 +35,7 @@ import numpy as np
 from onn_jax._src.network import BIPED_JOINTS, NetworkSpec
 from onn_jax._src.sim.engine import Action, Observation, State, make_state
 from onn_jax._src.sim.inputs import Push, Start
-from onn_jax._src.sim.robot import robot_map
+from onn_jax._src.sim.robot import is_position_servo, robot_map
 from onn_jax._src.sim.rollout import RolloutConfig, closed_loop
 from onn_jax._src.sim.tasks import DOMAINS, split_name
 
@@ -174,41 +174,37 @@ def suite_mapping(
     ]
     if domain == "walker":
         mapping = walker_mapping(kp, kd)
-    elif free:  # the quadruped: servos, a free root and the torso's own sensors
-        torso = [
-            {"sensor": name, "component": k, "scale": scale}
-            for name, scale in (
-                ("imu_accel", 0.1),
-                ("imu_gyro", 0.1),
-                ("velocimeter", 1.0),
-            )
-            for k in range(3)
-        ]
-        mapping = {
-            "outputs": [
-                {"actuator": model.actuator(a).name, "mode": "position"}
-                for a in range(model.nu)
-            ],
-            "sensors": torso,
-            "fall": [],
-            "forward": {"joint": model.joint(free[0]).name, "axis": [1.0, 0.0, 0.0]},
-            "push": {"body": "torso"},
-            "substeps": round(facts.control_dt / model.opt.timestep),
-        }
     else:
         outputs = []
         for a in range(model.nu):
-            joint = model.joint(int(model.actuator_trnid[a, 0])).name
-            outputs.append({"joint": joint, "mode": "torque", "kp": kp, "kd": kd})
-        mapping = {
-            "outputs": outputs,
-            "sensors": [
+            if is_position_servo(model, a):  # the quadruped's: control = set point
+                outputs.append({"actuator": model.actuator(a).name, "mode": "position"})
+            else:
+                joint = model.joint(int(model.actuator_trnid[a, 0])).name
+                outputs.append({"joint": joint, "mode": "torque", "kp": kp, "kd": kd})
+        if free:  # a free root: the torso's own sensors, forward along the world's x
+            torso = [
+                {"sensor": name, "component": k, "scale": scale}
+                for name, scale in (
+                    ("imu_accel", 0.1),
+                    ("imu_gyro", 0.1),
+                    ("velocimeter", 1.0),
+                )
+                for k in range(3)
+            ]
+            forward = {"joint": model.joint(free[0]).name, "axis": [1.0, 0.0, 0.0]}
+        else:
+            torso = [
                 {"joint": "rooty"},
                 {"joint": "rooty", "velocity": True},
                 {"sensor": "torso_subtreelinvel", "component": 0},
-            ],
+            ]
+            forward = {"joint": "rootx"}
+        mapping = {
+            "outputs": outputs,
+            "sensors": torso,
             "fall": [],
-            "forward": {"joint": "rootx"},
+            "forward": forward,
             "push": {"body": "torso"},
             "substeps": round(facts.control_dt / model.opt.timestep),
         }
