@@ -98,9 +98,8 @@ def main(argv=None) -> None:
     rows, rates = [], []
     path = None
     for name in args.tasks:
-        domain = name.split("-")[0]
-        mapping = suite.suite_mapping(domain, sensors=args.sensors)
-        model = suite.suite_model(domain)
+        mapping = suite.suite_mapping(name, sensors=args.sensors)
+        model = suite.suite_model(name)
         robot = make_robot(model, mapping)
         task = suite.suite_task(name, model)
 

@@ -16,6 +16,7 @@ import onn_jax as oj
 from onn_jax import cli, fitness
 from onn_jax._src.sim.model import biped_mapping, biped_model, biped_xml, standing_qpos
 from onn_jax._src.sim.rollout import actuator_power, control, output_coordinates
+from onn_jax._src.sim.signals import sensor_signals
 from onn_jax.sim import (
     FeedbackGains,
     MappingError,
@@ -406,6 +407,26 @@ def _edit(path, value):
         (("sensors", 0), {"joint": "tail"}, ["sensors[0].joint", "'tail'"]),
         (("sensors", 0), {"joint": "hip", "speed": 1}, ["sensors[0]", "'speed'"]),
         (("fall",), {"joint": "root_z"}, ["mapping.fall", "a list"]),
+        (
+            ("sensors", 0),
+            {"sensor": "torso_pos", "from": "gyro"},
+            ["sensors[0]", "'along' missing"],
+        ),
+        (
+            ("sensors", 0),
+            {"sensor": "torso_pos", "from": "gyro", "along": "sole_touch"},
+            ["sensors[0].along", "'sole_touch'", "expected a 3-vector"],
+        ),
+        (
+            ("sensors", 0),
+            {"sensor": "torso_pos", "from": "gyro", "along": "gyro", "component": 1},
+            ["sensors[0]", "takes no 'component'"],
+        ),
+        (
+            ("sensors", 0),
+            {"joint": "hip", "from": "gyro", "along": "gyro"},
+            ["sensors[0]", "'sensor' missing"],
+        ),
     ],
 )
 def test_a_bad_mapping_is_an_error_naming_the_entry(path, value, words):
@@ -654,9 +675,22 @@ def test_cli_control_needs_a_suite_task_or_a_robot_with_a_reward(tmp_path, capsy
         assert words in err and "Traceback" not in err, err
 
 
-def test_a_joint_sensor_reads_the_sine_or_cosine_of_its_coordinate():
-    from onn_jax._src.sim.rollout import sensor_signals
+def test_a_view_reads_one_sensors_place_from_anothers_along_a_third():
+    """``(p - r) . e`` of three 3-vector sensors, against NumPy on random data."""
+    mapping = dict(MAP, sensors=[
+        {"sensor": "torso_pos", "from": "gyro", "along": "gyro", "scale": 2.0},
+    ])  # fmt: skip
+    rmap = robot_map(HOPPER, mapping)
+    assert rmap.sensor_names == ("torso_pos from gyro along gyro",)
+    model = oj.sim.load_model(HOPPER)
+    p, r = (int(model.sensor(n).adr[0]) for n in ("torso_pos", "gyro"))
+    data = np.random.default_rng(0).normal(size=(4, model.nsensordata))
+    got = sensor_signals(rmap, jnp.zeros((4, 5)), jnp.zeros((4, 5)), jnp.asarray(data))
+    want = 2 * np.sum((data[:, p : p + 3] - data[:, r : r + 3]) * data[:, r : r + 3], 1)
+    np.testing.assert_allclose(got[:, 0], want, rtol=1e-5, atol=1e-5)
 
+
+def test_a_joint_sensor_reads_the_sine_or_cosine_of_its_coordinate():
     mapping = dict(MAP, sensors=[
         {"joint": "root_pitch", "function": "sin"},
         {"joint": "root_pitch", "function": "cos", "scale": 2.0},

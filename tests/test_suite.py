@@ -91,7 +91,8 @@ def test_tolerance_equals_dm_controls():
     x = np.linspace(-3, 4, 701)
     for args in ((1.2, np.inf, 0.6, "gaussian", 0.1), (1.0, np.inf, 0.5, "linear", 0.5),
                  (0.0, 0.0, 0.0, "gaussian", 0.1), (0.0, 0.0, 1.0, "quadratic", 0.0),
-                 (10.0, np.inf, 10.0, "linear", 0.0)):  # fmt: skip
+                 (10.0, np.inf, 10.0, "linear", 0.0),
+                 (0.0, 0.1, 0.5, "long_tail", 0.1)):  # fmt: skip
         lo, hi, margin, sigmoid, at = args
         want = rewards.tolerance(x, (lo, hi), margin, sigmoid, at)
         got = suite.tolerance(jnp.asarray(x), lo, hi, margin, sigmoid, at)
@@ -118,11 +119,18 @@ def _task_states(name, steps=30, seed=3):
         rewards_.append(step.reward)
     # And the standing pose driven forward at speeds across every task's slope (-1 to
     # 12 m/s): random actions from a fallen start hardly move the robots.
+    # The swimmer's reward is where its nose is: at qpos0 (heading 0), moved to 0 to
+    # 1.5 m beside the target.
     q, v = env.physics.model.qpos0.copy(), np.zeros(env.physics.model.nv)
     for speed in np.linspace(-1.0, 12.0, 14):
         with env.physics.reset_context():
             env.physics.data.qpos[:], env.physics.data.qvel[:] = q, v
-            if "rootx" in env.physics.named.data.qvel.axes.row.names:
+            if domain == "swimmer":
+                m = env.physics.named.model
+                nose = m.body_pos["head", :2] + m.geom_pos["nose", :2]
+                target = m.geom_pos["target", :2]
+                env.physics.data.qpos[:2] += target - nose + [(speed + 1) / 9, 0]
+            elif "rootx" in env.physics.named.data.qvel.axes.row.names:
                 env.physics.named.data.qvel["rootx"] = speed
             else:  # a free root, its frame the world's at qpos0
                 env.physics.named.data.qvel["root"][0] = speed
@@ -501,3 +509,59 @@ def test_a_suite_reward_written_as_mapping_terms_equals_dm_controls(name):
     inputs, want = _task_states(name)
     got = jax.vmap(task)(jax.tree.map(jnp.asarray, inputs))
     np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_the_swimmers_view_of_its_target_is_dm_controls():
+    """The default mapping's first two signals, the target seen from the nose along
+    the head's axes (a view of three sensors), equal dm_control's own
+    ``nose_to_target()`` on the suite's states (float32 of metre-sized values)."""
+    from onn_jax._src.sim.signals import sensor_signals
+
+    name = "swimmer-swimmer6"
+    model = suite.suite_model(name)
+    rmap = make_robot(model, suite.suite_mapping(name)).map
+    env = dm_suite.load("swimmer", "swimmer6", task_kwargs={"random": 2})
+    env.reset()
+    rng = np.random.default_rng(0)
+    got, want = [], []
+    for _ in range(20):
+        env.step(rng.uniform(-1, 1, env.action_spec().shape))
+        d = env.physics.data
+        x = (jnp.asarray(a, jnp.float32)[None] for a in (d.qpos, d.qvel, d.sensordata))
+        got.append(np.asarray(sensor_signals(rmap, *x))[0, :2])
+        want.append(env.physics.nose_to_target())
+    assert np.ptp(np.asarray(want)) > 0.01  # the swimmer turns and moves
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_the_swimmers_moved_starts_in_the_c_engine_loop_equal_dm_control():
+    """The swimmer's start is the episode's swimmer moved so that the model's target
+    sits where the episode's would (:func:`onn_jax.suite.suite_starts`): from it, 40
+    control steps of the project's loop on MuJoCo's C engine, with feedback from the
+    target's view, give dm_control's return of the episode itself (its physics and
+    reward, the target where it put it), to float32 sums. Seed 1's target is close,
+    so the return is far from zero."""
+    name = "swimmer-swimmer6"
+    model = suite.suite_model(name)
+    mapping = suite.suite_mapping(name, sensors="torso")
+    robot = make_robot(model, mapping)
+    spec = oj.sim.robot_spec(robot)
+    params = oj.init_params(jax.random.key(1), spec)
+    gains = oj.sim.FeedbackGains.zeros(spec, num_sensors=robot.map.num_sensors)
+    gains = gains._replace(pa=0.05 * jnp.ones_like(gains.pa))
+    n = 40
+    dm = suite.evaluate(spec, params, gains, task=name, episodes=2, steps=n, seed=0,
+                        mapping=mapping)  # fmt: skip
+    start = suite.suite_starts(name, [0, 1])
+    env = dm_suite.load("swimmer", "swimmer6", task_kwargs={"random": 1})
+    env.reset()
+    moved = (
+        model.geom("target").pos[:2] - env.physics.named.model.geom_pos["target", :2]
+    )
+    np.testing.assert_allclose(start.qpos[1, :2], env.physics.data.qpos[:2] + moved)
+    np.testing.assert_array_equal(start.qpos[1, 2:], env.physics.data.qpos[2:])
+    both = jax.tree.map(lambda x: jnp.stack([x, x]), (params, gains))
+    task = suite.suite_task(name, model)
+    c = rollout(robot, spec, both[0], n, both[1], engine="cpu", task=task, start=start)
+    assert float(dm.returns[1]) > 10
+    np.testing.assert_allclose(c.task_return, dm.returns, rtol=1e-5)

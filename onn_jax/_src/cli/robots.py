@@ -269,8 +269,8 @@ def suite_robot(name: str, sensors: str):
     from onn_jax._src.sim.tasks import DOMAINS, split_name
 
     domain, _ = split_name(name)
-    model = suite_model(domain)
-    mapping = suite_mapping(domain, sensors=sensors)
+    model = suite_model(name)
+    mapping = suite_mapping(name, sensors=sensors)
     robot = make_robot(model, mapping)
     return robot, mapping, suite_task(name, model), DOMAINS[domain]
 

@@ -31,11 +31,14 @@ A mapping (a dict, or a JSON file of one) names, in the model's own terms:
     {"sensor": "gyro", "component": 1, "scale": 1.0 | "1/weight"}
     {"joint": "root_pitch", "component": 0, "velocity": false, "scale": 1.0}
     {"joint": "root_pitch", "function": "sin" | "cos"}
+    {"sensor": "target_pos", "from": "nose_pos", "along": "head_xaxis"}
 
   a sensor's value, or a joint's coordinate (its velocity with ``"velocity": true``);
   ``"1/weight"`` divides by the robot's weight ``m g`` (for touch sensors). A hinge
   that turns all the way round is better read as the sine and cosine of its angle: the
-  raw angle of one orientation differs by ``2 pi`` from turn to turn.
+  raw angle of one orientation differs by ``2 pi`` from turn to turn. The last is a
+  view, ``(p - r) . e`` of three 3-vector sensors: where a target is, seen from the
+  nose, along the head's x axis (:mod:`sim.signals`).
 
 ``fall``, the conditions of being up (may be empty); a rollout has fallen once any
 fails or its state is not finite::
@@ -63,6 +66,7 @@ is one such robot: :func:`biped_mapping`.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -77,10 +81,10 @@ from onn_jax._src.sim.checks import (
     check_keys,
     check_list,
     check_range,
-    component,
     lookup,
     number,
 )
+from onn_jax._src.sim.signals import entry_source, joint_coordinate, parse_sensors
 
 _OBJ = mujoco.mjtObj
 _TRN_JOINT = int(mujoco.mjtTrn.mjTRN_JOINT)
@@ -88,15 +92,10 @@ _JNT = mujoco.mjtJoint
 _FREE, _BALL, _SLIDE, _HINGE = (
     int(getattr(_JNT, f"mjJNT_{k}")) for k in ("FREE", "BALL", "SLIDE", "HINGE")
 )
-# Coordinates a joint has in qpos and in qvel.
-_QPOS_WIDTH = {_FREE: 7, _BALL: 4, _SLIDE: 1, _HINGE: 1}
-_QVEL_WIDTH = {_FREE: 6, _BALL: 3, _SLIDE: 1, _HINGE: 1}
 G = 9.81  # m/s^2, for the "1/weight" sensor scale and the cost of transport
 _OUTPUT_KEYS = {
     "joint", "actuator", "mode", "kp", "kd", "ki", "setpoint_range", "scale", "offset",
 }  # fmt: skip
-_SENSOR_KEYS = {"sensor", "joint", "component", "velocity", "scale", "function"}
-_FUNCTIONS = ("sin", "cos")
 _FALL_KEYS = {"joint", "sensor", "component", "range"}
 _TOP_KEYS = {
     "outputs", "sensors", "fall", "forward", "push", "substeps", "integral_limit",
@@ -217,26 +216,6 @@ def load_mapping(mapping) -> dict:
     if not isinstance(data, dict):
         raise MappingError(f"mapping {mapping} must hold a JSON object")
     return data
-
-
-def _joint_coordinate(model, entry, where: str, velocity: bool = False) -> int:
-    """The qpos (or, with ``velocity``, qvel) address of a joint's ``component``."""
-    j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
-    kind, name = int(model.jnt_type[j]), entry["joint"]
-    if velocity:
-        count, start = _QVEL_WIDTH[kind], model.jnt_dofadr
-        what = f"joint {name!r} has {count} velocity coordinate(s)"
-    else:
-        count, start = _QPOS_WIDTH[kind], model.jnt_qposadr
-        what = f"joint {name!r} has {count} coordinate(s)"
-    return int(start[j]) + component(entry, count, what, where)
-
-
-def _sensor_component(model, entry, where: str) -> int:
-    s = lookup(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
-    dim = int(model.sensor_dim[s])
-    what = f"sensor {entry['sensor']!r} has {dim} value(s)"
-    return int(model.sensor_adr[s]) + component(entry, dim, what, where)
 
 
 def is_position_servo(model: mujoco.MjModel, a: int) -> bool:
@@ -366,25 +345,10 @@ def _output(model, entry, where: str) -> dict:
     )
 
 
-def _source(model, entry, where: str) -> tuple[str, int]:
-    if ("joint" in entry) == ("sensor" in entry):
-        raise MappingError(f"{where}: give exactly one of 'joint' and 'sensor'")
-    velocity = entry.get("velocity", False)
-    if not isinstance(velocity, bool):
-        raise MappingError(f"{where}.velocity: true or false, got {velocity!r}")
-    if velocity and "joint" not in entry:
-        raise MappingError(f"{where}.velocity: only for a joint")
-    if velocity:
-        return "qvel", _joint_coordinate(model, entry, where, velocity=True)
-    if "joint" in entry:
-        return "qpos", _joint_coordinate(model, entry, where)
-    return "sensor", _sensor_component(model, entry, where)
-
-
 def _forward(model, entry, where="mapping.forward"):
     entry = check_keys(entry, {"joint", "sensor", "axis"}, where)
     if "axis" not in entry:
-        source, index = _source(model, entry, where)
+        source, index = entry_source(model, entry, where)
         if source == "qpos":
             j = lookup(model, _OBJ.mjOBJ_JOINT, entry["joint"], f"{where}.joint")
             if int(model.jnt_type[j]) != _SLIDE:
@@ -427,33 +391,16 @@ def robot_map(model, mapping) -> RobotMap:
     if len(set(used)) != len(used):
         raise MappingError("mapping.outputs: an actuator is driven by two outputs")
     mass = float(np.sum(model.body_mass))
-    names, sources, scale, functions = [], [], [], []
-    for i, e in enumerate(check_list(mapping, "sensors", required=False, empty=True)):
-        where = f"mapping.sensors[{i}]"
-        e = check_keys(e, _SENSOR_KEYS, where)
-        sources.append(_source(model, e, where))
-        s = e.get("scale", 1.0)
-        scale.append(1.0 / (mass * G) if s == "1/weight" else number(s, where))
-        function = e.get("function", "")
-        if function and (function not in _FUNCTIONS or sources[-1][0] != "qpos"):
-            on = {"qvel": " on a velocity", "sensor": " on a sensor"}
-            raise MappingError(
-                f"{where}.function: 'sin' or 'cos' of a joint's coordinate, got "
-                f"{function!r}{on.get(sources[-1][0], '')}"
-            )
-        functions.append(function)
-        what = e.get("sensor") or e["joint"] + (
-            " velocity" if e.get("velocity") else ""
-        )
-        what = f"{function}({what})" if function else what
-        names.append(f"{what}[{e.get('component', 0)}]")
+    signals = parse_sensors(
+        model, check_list(mapping, "sensors", required=False, empty=True), mass * G
+    )
     fall = []
     for i, e in enumerate(check_list(mapping, "fall", required=False, empty=True)):
         where = f"mapping.fall[{i}]"
         e = check_keys(e, _FALL_KEYS, where)
         if "range" not in e:
             raise MappingError(f"{where}: 'range' is missing")
-        source, k = _source(model, e, where)
+        source, k = entry_source(model, e, where)
         fall.append((source, k, *check_range(e["range"], f"{where}.range")))
     if "forward" not in mapping:
         raise MappingError("mapping: 'forward' is missing")
@@ -480,10 +427,10 @@ def robot_map(model, mapping) -> RobotMap:
     fields = {k: tuple(o[k] for o in outputs) for k in outputs[0]}
     return RobotMap(
         **fields,
-        sensor_names=tuple(names),
-        sensor_source=tuple(sources),
-        sensor_scale=tuple(scale),
-        sensor_function=tuple(functions),
+        sensor_names=signals.names,
+        sensor_source=signals.sources,
+        sensor_scale=signals.scales,
+        sensor_function=signals.functions,
         fall=tuple(fall),
         forward=forward,
         push_body=body,
@@ -533,7 +480,7 @@ def _stand(model, qpos, entry, where="mapping.stand_on"):
         if k not in entry:
             raise MappingError(f"{where}: '{k}' is missing")
     ground = lookup(model, _OBJ.mjOBJ_GEOM, entry["geom"], f"{where}.geom")
-    index = _joint_coordinate(model, entry, where)
+    index = joint_coordinate(model, entry, where)
     others = [
         g
         for g in range(model.ngeom)
@@ -583,8 +530,14 @@ def make_robot(
         raise MappingError(f"qpos0 must have shape ({model.nq},), got {qpos0.shape}")
     if impl not in ("jax", "warp"):
         raise ValueError(f"impl must be 'jax' or 'warp', got {impl!r}")
+    put = model
+    if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT:
+        # MJX refuses geom pairs it cannot collide even where contacts are off (the
+        # swimmer's): with none that can touch, it has none to refuse.
+        put = copy.copy(model)
+        put.geom_contype[:] = put.geom_conaffinity[:] = 0
     try:
-        mjx_model = mjx.put_model(model, device=jax.local_devices()[0], impl=impl)
+        mjx_model = mjx.put_model(put, device=jax.local_devices()[0], impl=impl)
     except RuntimeError as err:
         if impl == "warp":
             raise ValueError(

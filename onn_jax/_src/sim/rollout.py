@@ -74,6 +74,7 @@ from onn_jax._src.sim.model import (
     biped_model,
 )
 from onn_jax._src.sim.robot import G, Robot, RobotMap, make_robot
+from onn_jax._src.sim.signals import sensor_signals
 from onn_jax._src.training.config import ENGINES
 
 
@@ -182,20 +183,6 @@ def prepare_rollout(spec, config, robot, params, num_steps, gains):
     return params, FeedbackGains(
         *(None if g is None else jnp.asarray(g, jnp.float32) for g in gains)
     )
-
-
-def sensor_signals(rmap: RobotMap, qpos, qvel, sensordata) -> Array:
-    """``(..., S)``: the mapped signals (sensors' values, joints' coordinates, their
-    sines or cosines, or velocities) times their scales."""
-    arrays = {"qpos": qpos, "qvel": qvel, "sensor": sensordata}
-    if not rmap.sensor_source:
-        return jnp.zeros(qpos.shape[:-1] + (0,), qpos.dtype)
-    apply = {"": lambda x: x, "sin": jnp.sin, "cos": jnp.cos}
-    values = jnp.stack([
-        apply[f](arrays[s][..., i])
-        for (s, i), f in zip(rmap.sensor_source, rmap.sensor_function, strict=True)
-    ], axis=-1)  # fmt: skip
-    return values * jnp.asarray(rmap.sensor_scale, values.dtype)
 
 
 class Accumulator(NamedTuple):

@@ -1,6 +1,7 @@
 """The DeepMind control suite's locomotion domains as robots (the walker, the cheetah,
-the hopper, the quadruped), their tasks' rewards in JAX (:mod:`sim.tasks`), their own
-episodes' starts, and the evaluation of a controller in ``dm_control`` itself.
+the hopper, the quadruped, the swimmer), their tasks' rewards in JAX
+(:mod:`sim.tasks`), their own episodes' starts, and the evaluation of a controller in
+``dm_control`` itself.
 
 The models come from the installed ``dm-control`` package (the ``control-suite``
 extra) at run time. A domain's default mapping drives each of its motors through a PD
@@ -15,11 +16,15 @@ the quadruped's twelve position servos (a yaw joint and two tendons a leg, lift 
 extend, each filtered) with the network's output as their control. The quadruped has
 a free root: its sensors are the torso's accelerometer and gyro (times 0.1) and its
 velocimeter (at rest the accelerometer reads gravity in the torso's frame, the
-orientation a controller needs to right itself).
+orientation a controller needs to right itself). The swimmer (6 or 15 links, a motor
+between each two) swims in a plane toward a target placed at random each episode:
+its sensors are the target seen from its nose in its head's frame (a view of the
+model's ``target_pos``, ``nose_pos`` and head-axis sensors, :mod:`sim.signals`),
+and its head's velocity and turn rate.
 
 An episode is 1000 control steps (the walker's of 25 ms, ten 2.5 ms physics steps
-each; the cheetah's of 10 ms; the hopper's and the quadruped's of 20 ms); its return
-is the sum of the rewards (at most 1000).
+each; the cheetah's of 10 ms; the hopper's and the quadruped's of 20 ms; the
+swimmer's of 30 ms); its return is the sum of the rewards (at most 1000).
 """
 
 from __future__ import annotations
@@ -56,12 +61,22 @@ def _suite():
     return suite
 
 
-def suite_model(domain: str = "walker") -> mujoco.MjModel:
-    """A suite domain's ``MjModel`` (``walker``, ``cheetah``, ``hopper`` or
-    ``quadruped``), from the installed ``dm_control`` package; the quadruped's as its
-    walk and run build it (no walls, ball, terrain or rangefinders)."""
-    if domain not in DOMAINS:
-        raise ValueError(f"domain must be one of {sorted(DOMAINS)}, got {domain!r}")
+def _domain_task(name: str) -> tuple[str, str | None]:
+    """``(domain, task)`` of a domain (``"walker"``, task None) or a task's name."""
+    if "-" in name:
+        return split_name(name)
+    if name not in DOMAINS:
+        raise ValueError(f"domain must be one of {sorted(DOMAINS)}, got {name!r}")
+    return name, None
+
+
+def suite_model(name: str = "walker") -> mujoco.MjModel:
+    """A suite domain's ``MjModel``, from the installed ``dm_control`` package:
+    ``name`` a domain (``walker``, ``cheetah``, ``hopper``, ``quadruped``) or a
+    task's ``"DOMAIN-TASK"``, which the swimmer needs (its task is its number of
+    links); the quadruped's as its walk and run build it (no walls, ball, terrain or
+    rangefinders)."""
+    domain, task = _domain_task(name)
     _suite()
     module = importlib.import_module(f"dm_control.suite.{domain}")
     if domain == "quadruped":
@@ -69,6 +84,13 @@ def suite_model(domain: str = "walker") -> mujoco.MjModel:
 
         # The floor's size is only drawn (a plane collides everywhere).
         xml, assets = module.make_model(floor_size=10), common.ASSETS
+    elif domain == "swimmer":
+        if task is None:
+            raise ValueError(
+                "the swimmer's model is its task's: name 'swimmer-swimmer6' or "
+                "'swimmer-swimmer15'"
+            )
+        xml, assets = module.get_model_and_assets(int(task.removeprefix("swimmer")))
     else:
         xml, assets = module.get_model_and_assets()
     return mujoco.MjModel.from_xml_string(xml, assets)
@@ -83,7 +105,7 @@ def suite_task(name: str, model: mujoco.MjModel | None = None):
     """The reward of the suite's task ``name`` (``"DOMAIN-TASK"``, one of
     :data:`onn_jax.suite.TASKS`) for its domain's ``model``."""
     domain, task = split_name(name)
-    model = suite_model(domain) if model is None else model
+    model = suite_model(name) if model is None else model
     return DOMAINS[domain].task.of(model, task)
 
 
@@ -147,31 +169,41 @@ SENSORS = ("torso", "state")
 
 
 def suite_mapping(
-    domain: str,
+    name: str,
     kp: float | None = None,
     kd: float | None = None,
     sensors: str = "torso",
 ) -> dict:
-    """A suite domain's default mapping (module docstring): the walker's
-    (:func:`walker_mapping`), or every motor of the model in its order, with the
-    domain's PD gains unless ``kp``, ``kd`` are given (control units per rad and per
-    rad/s); substeps from the domain's control step.
+    """A suite domain's default mapping (module docstring; ``name`` a domain or a
+    task's name, as :func:`suite_model` takes): the walker's (:func:`walker_mapping`),
+    or every motor of the model in its order, with the domain's PD gains unless
+    ``kp``, ``kd`` are given (control units per rad and per rad/s); substeps from the
+    domain's control step.
 
     ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3; the
-    quadruped's: its accelerometer, gyro and velocimeter, 9), or ``"state"``, every
+    quadruped's: its accelerometer, gyro and velocimeter, 9; the swimmer's: the
+    target seen from its nose in its head's frame, and its head's velocity and turn
+    rate, 5), or ``"state"``, every
     joint's coordinate but the forward one (the sine and cosine of an unlimited
     hinge's, the torso's pitch) and every joint's velocity times 0.1 (velocities run
     about ten times the angles), the state a controller needs to right itself; a free
-    root's coordinates are left for the torso's sensors."""
+    root's coordinates, and the swimmer's (its place and heading in the pool), are
+    left for the torso's sensors."""
     if sensors not in SENSORS:
         raise ValueError(f"sensors must be 'torso' or 'state', got {sensors!r}")
+    domain, _ = _domain_task(name)
     facts = DOMAINS[domain]
     kp = facts.kp if kp is None else kp
     kd = facts.kd if kd is None else kd
-    model = suite_model(domain)
+    model = suite_model(name)
     free = [
         j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
     ]
+    # Joints the state leaves to the torso's sensors: a free root; the swimmer's root,
+    # its place and heading in the pool, which the target's view replaces.
+    left = free
+    if domain == "swimmer":
+        left = [model.joint(k).id for k in ("rootx", "rooty", "rootz")]
     if domain == "walker":
         mapping = walker_mapping(kp, kd)
     else:
@@ -193,6 +225,19 @@ def suite_mapping(
                 for k in range(3)
             ]
             forward = {"joint": model.joint(free[0]).name, "axis": [1.0, 0.0, 0.0]}
+        elif domain == "swimmer":  # where the target is, and how the head moves
+            torso = [
+                {"sensor": "target_pos", "from": "nose_pos", "along": f"head_{axis}"}
+                for axis in ("xaxis", "yaxis")
+            ] + [
+                {"sensor": name, "component": k, "scale": scale}
+                for name, k, scale in (
+                    ("head_vel", 0, 1.0),
+                    ("head_vel", 1, 1.0),
+                    ("head_gyro", 2, 0.1),
+                )
+            ]
+            forward = {"joint": "rootx"}
         else:
             torso = [
                 {"joint": "rooty"},
@@ -205,29 +250,29 @@ def suite_mapping(
             "sensors": torso,
             "fall": [],
             "forward": forward,
-            "push": {"body": "torso"},
+            "push": {"body": model.body(1).name},
             "substeps": round(facts.control_dt / model.opt.timestep),
         }
     if sensors == "state":
         coordinates = []
         for j in range(model.njnt):
-            name = model.joint(j).name
-            if name == "rootx" or j in free:  # a free root: the torso's sensors
+            joint = model.joint(j).name
+            if joint == "rootx" or j in left:
                 continue
             if (
                 model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
                 and not (model.jnt_limited[j])
             ):  # turns all the way round: its sine and cosine
-                coordinates += [{"joint": name, "function": f} for f in ("sin", "cos")]
+                coordinates += [{"joint": joint, "function": f} for f in ("sin", "cos")]
             else:
-                coordinates.append({"joint": name})
+                coordinates.append({"joint": joint})
         velocities = [
             {"joint": model.joint(j).name, "velocity": True, "scale": 0.1}
             for j in range(model.njnt)
-            if j not in free
+            if j not in left
         ]
         mapping["sensors"] = (
-            coordinates + velocities + (mapping["sensors"] if free else [])
+            coordinates + velocities + (mapping["sensors"] if left else [])
         )
     return mapping
 
@@ -246,20 +291,31 @@ def suite_starts(
     leaves them (``task_kwargs={"random": seed}``: random joint angles; the
     cheetah's after its 200 settling steps), or ``"upright"``, the model's standing
     pose with uniform noise ``+-noise`` (:func:`upright_state`, the generator
-    seeded ``seed``), as :func:`evaluate` draws them."""
+    seeded ``seed``), as :func:`evaluate` draws them.
+
+    The swimmer's episodes also place its target at random, in the model, where a
+    start (a state) cannot hold it: its start is the episode's swimmer moved by the
+    model's target's place less the episode's. The pool has no walls and its
+    contacts are off, so the physics does not depend on where the swimmer is: seen
+    from the swimmer, the moved start is the episode's, with the target where
+    :func:`suite_model` has it."""
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol must be 'suite' or 'upright', got {protocol!r}")
     suite = _suite()
     domain, task = split_name(name)
     qpos, qvel = [], []
-    model = suite_model(domain) if protocol == "upright" else None
+    model = suite_model(name)
     for seed in seeds:
         if protocol == "upright":
             q, v = upright_state(model, np.random.default_rng(int(seed)), noise)
         else:
             env = suite.load(domain, task, task_kwargs={"random": int(seed)})
             env.reset()
-            q, v = env.physics.data.qpos, env.physics.data.qvel
+            q, v = env.physics.data.qpos.copy(), env.physics.data.qvel
+            if domain == "swimmer":  # rootx and rooty, the first two coordinates
+                named = env.physics.named.model.geom_pos
+                target = model.geom("target").pos
+                q[:2] += target[:2] - named["target"][:2]
         qpos.append(np.array(q))
         qvel.append(np.array(v))
     return Start(np.stack(qpos), np.stack(qvel))
@@ -364,8 +420,8 @@ def evaluate(
             f"{facts.control_dt:g} s"
         )
     steps = facts.episode_steps if steps is None else steps
-    model = suite_model(domain)
-    rmap = robot_map(model, suite_mapping(domain) if mapping is None else mapping)
+    model = suite_model(name)
+    rmap = robot_map(model, suite_mapping(name) if mapping is None else mapping)
     one = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32)[None], (params, gains))
     push = Push(*(jnp.zeros(1) for _ in range(3)))
     returns = []

@@ -17,14 +17,16 @@ factor ``tolerance(x, [lo, hi], margin, sigmoid, value at the margin)``):
                       standing = tol(z_torso - z_foot, [0.6, 2], 0)  (centres of mass)
     quadruped walk, run = tol(R_zz(torso), [1, inf), 2, linear, 0)
                       tol(v_x', [v*, inf), v*, linear, 0.5),  v* = 0.5, 5 m/s
+    swimmer  swimmer6, swimmer15 = tol(|p_target - p_nose|, [0, r], 5 r, long_tail,
+                      0.1),  r the target's radius (the distance in the head's plane)
 
 with ``v_x`` the torso subtree's linear velocity (its sensor), ``v_x'`` the torso's
 own forward velocity in its frame (the quadruped's ``velocimeter``), ``u`` the
 controls.
 ``tolerance`` is 1 inside the bounds, else a sigmoid of the distance ``d`` to the
 nearer bound over the margin: ``exp(-d^2 ln(1 / a))`` (gaussian, ``a`` at ``d = 1``),
-``max(1 - d (1 - a), 0)`` (linear) or ``max(1 - d^2 (1 - a), 0)`` (quadratic); with a
-zero margin, 0 outside.
+``max(1 - d (1 - a), 0)`` (linear), ``max(1 - d^2 (1 - a), 0)`` (quadratic) or ``1 / (1
++ d^2 (1 / a - 1))`` (long_tail); with a zero margin, 0 outside.
 """
 
 from __future__ import annotations
@@ -56,8 +58,8 @@ class TaskInputs(NamedTuple):
 
 
 def tolerance(x, lo: float, hi: float, margin: float, sigmoid: str, at_margin: float):
-    """``dm_control.utils.rewards.tolerance`` for the gaussian, linear and quadratic
-    sigmoids (module docstring), of JAX or NumPy arrays."""
+    """``dm_control.utils.rewards.tolerance`` for the gaussian, linear, quadratic and
+    long_tail sigmoids (module docstring), of JAX or NumPy arrays."""
     inside = (x >= lo) & (x <= hi)
     if margin == 0:
         return jnp.where(inside, 1.0, 0.0)
@@ -70,9 +72,12 @@ def tolerance(x, lo: float, hi: float, margin: float, sigmoid: str, at_margin: f
     elif sigmoid == "quadratic":
         scaled = d * math.sqrt(1 - at_margin)
         value = jnp.where(jnp.abs(scaled) < 1, 1 - scaled**2, 0.0)
+    elif sigmoid == "long_tail":
+        value = 1 / (1 + d**2 * (1 / at_margin - 1))
     else:
         raise ValueError(
-            f"sigmoid must be 'gaussian', 'linear' or 'quadratic', got {sigmoid!r}"
+            "sigmoid must be 'gaussian', 'linear', 'quadratic' or 'long_tail', got "
+            f"{sigmoid!r}"
         )
     return jnp.where(inside, 1.0, value)
 
@@ -188,6 +193,39 @@ class QuadrupedTask:
         return upright * tolerance(speed, v, math.inf, v, "linear", 0.5)
 
 
+@dataclasses.dataclass(frozen=True)
+class SwimmerTask:
+    """The swimmer's reward (module docstring): near the target, the nose-to-target
+    vector in the head's frame as dm_control measures it, from the model's
+    ``nose_pos`` and ``target_pos`` sensors."""
+
+    head: int
+    nose_index: int
+    target_index: int
+    radius: float
+
+    @staticmethod
+    def of(model: mujoco.MjModel, task: str = "swimmer6") -> SwimmerTask:
+        links = int(model.nu) + 1
+        if task != f"swimmer{links}":
+            raise ValueError(
+                f"task must be 'swimmer{links}' for this {links}-link model, got "
+                f"{task!r}"
+            )
+        target = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "target"))
+        return SwimmerTask(
+            _body(model, "head"), _sensor(model, "nose_pos"),
+            _sensor(model, "target_pos"), float(model.geom_size[target, 0]),
+        )  # fmt: skip
+
+    def __call__(self, x: TaskInputs):
+        n, t = self.nose_index, self.target_index
+        seen = (x.sensordata[t : t + 3] - x.sensordata[n : n + 3]) @ x.xmat[self.head]
+        distance = jnp.sqrt(jnp.sum(seen[:2] ** 2))
+        r = self.radius
+        return tolerance(distance, 0.0, r, 5 * r, "long_tail", 0.1)
+
+
 class SuiteDomain(NamedTuple):
     """A suite domain's facts: its tasks' reward class, the control step (s), the
     episode's control steps, and the default mapping's PD gains (control units per
@@ -201,13 +239,14 @@ class SuiteDomain(NamedTuple):
 
 
 # Control steps and time limits as dm_control.suite's walker.py, cheetah.py,
-# hopper.py and quadruped.py set them; the PD gains make a 0.5 rad error about a
-# half-scale control (the quadruped's position servos need none).
+# hopper.py, quadruped.py and swimmer.py set them; the PD gains make a 0.5 rad error
+# about a half-scale control (the quadruped's position servos need none).
 DOMAINS = {
     "walker": SuiteDomain(WalkerTask, 0.025, 1000, 2.0, 0.1),
     "cheetah": SuiteDomain(CheetahTask, 0.01, 1000, 2.0, 0.05),
     "hopper": SuiteDomain(HopperTask, 0.02, 1000, 2.0, 0.05),
     "quadruped": SuiteDomain(QuadrupedTask, 0.02, 1000, 0.0, 0.0),
+    "swimmer": SuiteDomain(SwimmerTask, 0.03, 1000, 2.0, 0.05),
 }
 
 TASKS = SUITE_TASKS

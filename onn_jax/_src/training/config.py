@@ -415,7 +415,7 @@ CONTROL_METHODS = ("pso", "cma_es", "open_es")
 # The control suite's tasks that onn_jax builds in (sim.tasks gives their rewards).
 SUITE_TASKS = ("walker-stand", "walker-walk", "walker-run", "cheetah-run",
                "hopper-stand", "hopper-hop", "quadruped-walk",
-               "quadruped-run")  # fmt: skip
+               "quadruped-run", "swimmer-swimmer6", "swimmer-swimmer15")  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
