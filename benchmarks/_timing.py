@@ -37,6 +37,8 @@ def environment() -> dict:
         "device_kind": devices[0].device_kind,
         "device_count": len(devices),
         "host_cpus": os.cpu_count(),
+        # the cores this process may run on (a `taskset` gives fewer than the host's)
+        "usable_cpus": len(os.sched_getaffinity(0)),
         "platform": platform.platform(),
         "python": platform.python_version(),
         "versions": versions,

@@ -381,9 +381,12 @@ def control_rows():
     """One row a task and method of ``bench_control.py``: the held-out dm_control
     return after the same budget, parameters and starts."""
     out = []
-    for card, path, data in _files("control"):
+    for _card, path, data in _files("control"):
         date, command = _provenance("control", data)
-        cores = f"{data['environment']['host_cpus']}-core CPU"  # the C engine's host
+        env = data["environment"]
+        cores = f"{env['host_cpus']}-core CPU"  # the C engine's host
+        if env.get("usable_cpus", env["host_cpus"]) < env["host_cpus"]:  # a taskset
+            cores = f"{env['usable_cpus']} of a {cores}'s cores"
         for r in data.get("throughput", []):
             out.append(
                 (
@@ -406,7 +409,7 @@ def control_rows():
                 (
                     f"control {r['task']}, {_swarm(r)}: held-out dm_control return, "
                     "mean +- std (min)",
-                    card,
+                    cores,
                     f"{r['parameters']} parameters, {r['training_starts']} "
                     f"{'fresh ' if r.get('fresh_starts') else ''}training "
                     f"starts of {r['horizon_steps']} steps, "
