@@ -113,7 +113,8 @@ class RobotMap:
         ``servo_kp``; ``kp, kd, ki``; the output's ``out_scale`` and ``out_offset``; set
         point and control bounds; the actuator's ``gear``, ``gain``, ``bias (3,)`` and
         force bounds. Per signal ``s``: ``sensor_source`` ``(source, index)`` and
-        ``sensor_scale``, source ``"qpos"``, ``"qvel"`` or ``"sensor"``, and
+        ``sensor_scale``, source ``"qpos"``, ``"qvel"`` or ``"sensor"`` (or ``"view"``
+        and three sensors' addresses, :mod:`sim.signals`), and
     ``sensor_function`` (``""``, ``"sin"`` or ``"cos"`` of the value). ``fall``:
         ``(source, index, lo, hi)``. ``forward``: ``(source, indices, axis)``.
     """
