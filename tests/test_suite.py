@@ -283,6 +283,12 @@ def test_bad_evaluation_input_is_named():
         suite.WalkerTask.of(suite.walker_model(), "hop")
     with pytest.raises(ValueError, match="one of walker-stand"):
         suite.suite_task("walker-crawl")
+    with pytest.raises(ValueError, match="no upright protocol"):
+        suite.suite_starts("swimmer-swimmer6", [0], protocol="upright")
+    with pytest.raises(ValueError, match="'swimmer-swimmer6' or"):
+        suite.suite_model("swimmer")
+    with pytest.raises(ValueError, match="'swimmer6' for this 6-link"):
+        suite.suite_task("swimmer-swimmer15", suite.suite_model("swimmer-swimmer6"))
 
 
 def test_a_robots_network_follows_its_mapping_and_eulers_bound():

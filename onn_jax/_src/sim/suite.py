@@ -303,6 +303,11 @@ def suite_starts(
         raise ValueError(f"protocol must be 'suite' or 'upright', got {protocol!r}")
     suite = _suite()
     domain, task = split_name(name)
+    if domain == "swimmer" and protocol == "upright":
+        raise ValueError(
+            "the swimmer has no upright protocol (its episodes differ in where the "
+            "target is, which a start cannot hold): protocol='suite'"
+        )
     qpos, qvel = [], []
     model = suite_model(name)
     for seed in seeds:
