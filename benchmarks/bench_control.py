@@ -89,6 +89,8 @@ def main(argv=None) -> None:
     parser.add_argument("--horizon", type=int, default=300)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--sensors", choices=("torso", "state"), default="state")
+    parser.add_argument("--max-frequency", type=float, default=3.0,
+                        help="highest neuron frequency (Hz)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--name", default="control", help="results/NAME_<backend>_<device>.json"
@@ -124,7 +126,9 @@ def main(argv=None) -> None:
             )  # fmt: skip
             used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
             robot = make_robot(model, used)
-            spec = robot_spec(robot, neurons_per_joint=1 if label == "sine" else 2)
+            spec = robot_spec(
+                robot, 1 if label == "sine" else 2, max_frequency=args.max_frequency
+            )
             dims = control_box(spec, robot.map.num_sensors, config).lower.shape[0]
             began = time.perf_counter()
             res = train_control(

@@ -403,6 +403,8 @@ def control_rows():
                     path,
                 )
             )
+        band = data["config"].get("max_frequency", 3.0)  # older files: the default
+        band = f", neurons up to {band:g} Hz" if band != 3.0 else ""
         for r in data["rows"]:
             h = r["held_out"]
             out.append(
@@ -413,7 +415,7 @@ def control_rows():
                     f"{r['parameters']} parameters, {r['training_starts']} "
                     f"{'fresh ' if r.get('fresh_starts') else ''}training "
                     f"starts of {r['horizon_steps']} steps, "
-                    f"{r['wall_s'] / 60:.0f} min, {h['episodes']} episodes",
+                    f"{r['wall_s'] / 60:.0f} min, {h['episodes']} episodes{band}",
                     f"{h['mean']:.1f} +- {h['std']:.1f} ({h['min']:.1f})",
                     "",
                     date,
