@@ -187,9 +187,9 @@ def throughput(name, robot, task, batch: int, steps: int, seed: int) -> dict:
     k_params, k_gains = jax.random.split(jax.random.key(seed))
     params = oj.init_params(k_params, spec, (batch,))
     zeros = FeedbackGains.zeros(spec, (batch,), num_sensors=robot.map.num_sensors)
-    gains = FeedbackGains(*(
+    gains = FeedbackGains(*(  # the feedback's four arrays; no get-up mode
         0.1 * jax.random.normal(k, g.shape)
-        for k, g in zip(jax.random.split(k_gains, 4), zeros, strict=True)
+        for k, g in zip(jax.random.split(k_gains, 4), zeros[:4], strict=True)
     ))  # fmt: skip
     starts = suite.suite_starts(name, np.arange(1))  # one start, every rollout's
     task_returns(robot, spec, params, gains, task, starts, 2)  # compile

@@ -55,7 +55,7 @@ class CEngine:
         self._d0 = mujoco.MjData(m)
         # Sensors of the acceleration stage keep the last physics step's values, as
         # dm_control's step leaves them (it brings positions and velocities up to
-        # date, not accelerations).
+        # date, mj_step1, not accelerations).
         acc = m.sensor_needstage == int(mujoco.mjtStage.mjSTAGE_ACC)
         self._acc = np.flatnonzero(np.repeat(acc, m.sensor_dim))  # sensordata order
 
@@ -97,8 +97,11 @@ class CEngine:
         sens = sens.copy()
         last = sens[:, self._acc]
         for b in range(batch):
+            # What dm_control's step ends with: the position and velocity stages
+            # (kinematics, their sensors) at the new state, at about half the cost of
+            # a whole mj_forward; the acceleration stage keeps the physics step's.
             mujoco.mj_setState(m, d0, data[b], _FULL)
-            mujoco.mj_forward(m, d0)
+            mujoco.mj_step1(m, d0)
             xpos[b], xmat[b], xipos[b] = d0.xpos, d0.xmat, d0.xipos
             sens[b] = d0.sensordata
         sens[:, self._acc] = last
