@@ -287,3 +287,23 @@ def test_the_walker_throughput_table_marks_a_cut_row_and_pairs_warp_with_jax(
     ]
     assert rows[1][4] == "3.00x JAX, same run"
     assert perf.mjx_rows() == []  # the biped's table reads mjx_*.json of its own kind
+
+
+def test_the_control_benchmarks_throughput_counts_the_physics_it_ran(tmp_path):
+    """``bench_control.py --throughput``: the closed loop with the task's reward and
+    ``mujoco.rollout`` alone on the same batch and steps, rates counted from the sizes
+    (the hopper: four physics steps a 20 ms control step of 5 ms steps)."""
+    pytest.importorskip("dm_control")
+    bench = load("bench_control")
+    name = "hopper-stand"
+    from onn_jax import suite
+    from onn_jax.sim import make_robot
+
+    model = suite.suite_model(name)
+    robot = make_robot(model, suite.suite_mapping(name, sensors="torso"))
+    row = bench.throughput(name, robot, suite.suite_task(name, model), 3, 4, 0)
+    assert row["physics_steps"] == 3 * 4 * robot.map.substeps
+    assert row["closed_loop_steps_per_s"] > 0 and row["mujoco_rollout_steps_per_s"] > 0
+    assert row["of_mujoco_rollout"] == pytest.approx(
+        row["closed_loop_steps_per_s"] / row["mujoco_rollout_steps_per_s"]
+    )
