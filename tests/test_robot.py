@@ -577,6 +577,16 @@ def test_mapping_reward_terms_equal_their_closed_forms_on_mujoco_states():
             {"height": "torso", "bounds": [0, 1], "margin": 1, "value_at_margin": 0},
             ["value_at_margin"],
         ),
+        (
+            {
+                "height": "torso",
+                "bounds": [0, 1],
+                "margin": 1,
+                "sigmoid": "long_tail",
+                "value_at_margin": 0,
+            },
+            ["value_at_margin", "0 allowed for linear and quadratic"],
+        ),
         ({"speed": {}, "margin": 1}, ["need a 'target'"]),
         ({"speed": {"sensor": "speedo"}}, ["speed.sensor", "'speedo'"]),
         ({"speed": {"sensor": "gyro", "axis": [1, 0]}}, ["speed.axis", "3 numbers"]),

@@ -44,7 +44,7 @@ import numpy as np
 
 from onn_jax._src.sim.robot import MappingError, RobotMap, load_model, lookup, number
 from onn_jax._src.sim.rollout import actuator_power, output_coordinates
-from onn_jax._src.sim.tasks import TaskInputs, tolerance
+from onn_jax._src.sim.tasks import SIGMOIDS, TaskInputs, tolerance
 
 _OBJ = mujoco.mjtObj
 _KINDS = ("speed", "height", "upright", "control", "power", "alive", "sum", "product")
@@ -185,14 +185,14 @@ def _tolerance(entry, where: str, sigmoid: str) -> tuple:
     if margin < 0:
         raise MappingError(f"{where}.margin: must be >= 0, got {margin}")
     sigmoid = entry.get("sigmoid", sigmoid)
-    if sigmoid not in ("gaussian", "linear", "quadratic"):
-        raise MappingError(
-            f"{where}.sigmoid: 'gaussian', 'linear' or 'quadratic', got {sigmoid!r}"
-        )
+    if sigmoid not in SIGMOIDS:
+        raise MappingError(f"{where}.sigmoid: one of {SIGMOIDS}, got {sigmoid!r}")
     at = number(entry.get("value_at_margin", 0.1), f"{where}.value_at_margin")
-    if not 0 < at < 1 and not (at == 0 and sigmoid != "gaussian"):
+    # A gaussian's or long tail's value never reaches 0 at a finite distance.
+    if not 0 < at < 1 and not (at == 0 and sigmoid in ("linear", "quadratic")):
         raise MappingError(
-            f"{where}.value_at_margin: in (0, 1) (0 allowed but for gaussian), got {at}"
+            f"{where}.value_at_margin: in (0, 1) (0 allowed for linear and "
+            f"quadratic), got {at}"
         )
     return (margin, sigmoid, at)
 

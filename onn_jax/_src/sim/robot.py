@@ -89,8 +89,8 @@ from onn_jax._src.sim.signals import entry_source, joint_coordinate, parse_senso
 _OBJ = mujoco.mjtObj
 _TRN_JOINT = int(mujoco.mjtTrn.mjTRN_JOINT)
 _JNT = mujoco.mjtJoint
-_FREE, _BALL, _SLIDE, _HINGE = (
-    int(getattr(_JNT, f"mjJNT_{k}")) for k in ("FREE", "BALL", "SLIDE", "HINGE")
+_FREE, _SLIDE, _HINGE = (
+    int(getattr(_JNT, f"mjJNT_{k}")) for k in ("FREE", "SLIDE", "HINGE")
 )
 G = 9.81  # m/s^2, for the "1/weight" sensor scale and the cost of transport
 _OUTPUT_KEYS = {

@@ -183,12 +183,11 @@ def suite_mapping(
     ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3; the
     quadruped's: its accelerometer, gyro and velocimeter, 9; the swimmer's: the
     target seen from its nose in its head's frame, and its head's velocity and turn
-    rate, 5), or ``"state"``, every
-    joint's coordinate but the forward one (the sine and cosine of an unlimited
-    hinge's, the torso's pitch) and every joint's velocity times 0.1 (velocities run
-    about ten times the angles), the state a controller needs to right itself; a free
-    root's coordinates, and the swimmer's (its place and heading in the pool), are
-    left for the torso's sensors."""
+    rate, 5), or ``"state"``, every joint's coordinate but the forward one (the sine
+    and cosine of an unlimited hinge's, the torso's pitch) and every joint's velocity
+    times 0.1 (velocities run about ten times the angles), the state a controller needs
+    to right itself; a free root's coordinates, and the swimmer's (its place and
+    heading in the pool), are left for the torso's sensors."""
     if sensors not in SENSORS:
         raise ValueError(f"sensors must be 'torso' or 'state', got {sensors!r}")
     domain, _ = _domain_task(name)
@@ -230,8 +229,8 @@ def suite_mapping(
                 {"sensor": "target_pos", "from": "nose_pos", "along": f"head_{axis}"}
                 for axis in ("xaxis", "yaxis")
             ] + [
-                {"sensor": name, "component": k, "scale": scale}
-                for name, k, scale in (
+                {"sensor": sensor, "component": k, "scale": scale}
+                for sensor, k, scale in (
                     ("head_vel", 0, 1.0),
                     ("head_vel", 1, 1.0),
                     ("head_gyro", 2, 0.1),

@@ -57,6 +57,9 @@ class TaskInputs(NamedTuple):
     sensordata: Array
 
 
+SIGMOIDS = ("gaussian", "linear", "quadratic", "long_tail")
+
+
 def tolerance(x, lo: float, hi: float, margin: float, sigmoid: str, at_margin: float):
     """``dm_control.utils.rewards.tolerance`` for the gaussian, linear, quadratic and
     long_tail sigmoids (module docstring), of JAX or NumPy arrays."""
@@ -75,10 +78,7 @@ def tolerance(x, lo: float, hi: float, margin: float, sigmoid: str, at_margin: f
     elif sigmoid == "long_tail":
         value = 1 / (1 + d**2 * (1 / at_margin - 1))
     else:
-        raise ValueError(
-            "sigmoid must be 'gaussian', 'linear', 'quadratic' or 'long_tail', got "
-            f"{sigmoid!r}"
-        )
+        raise ValueError(f"sigmoid must be one of {SIGMOIDS}, got {sigmoid!r}")
     return jnp.where(inside, 1.0, value)
 
 
