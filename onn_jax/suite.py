@@ -1,5 +1,5 @@
-"""The DeepMind control suite's locomotion domains (walker, cheetah, hopper and
-quadruped): their models, their tasks' rewards in JAX, their episodes' starts, and the
+"""The DeepMind control suite's locomotion domains (walker, cheetah, hopper, quadruped
+and swimmer): their models, their tasks' rewards in JAX, their episodes' starts, and the
 evaluation of a controller by dm_control itself (needs the ``control-suite`` extra).
 
 Public API: the names in ``__all__``. The code lives in
@@ -25,6 +25,7 @@ from onn_jax._src.sim.tasks import (
     CheetahTask,
     HopperTask,
     QuadrupedTask,
+    SwimmerTask,
     TaskInputs,
     WalkerTask,
     tolerance,
@@ -39,6 +40,7 @@ __all__ = [
     "HopperTask",
     "QuadrupedTask",
     "SuiteReturns",
+    "SwimmerTask",
     "TaskInputs",
     "WalkerTask",
     "evaluate",
