@@ -249,19 +249,28 @@ def test_the_controller_in_dm_control_equals_the_c_engine_loop_and_mjx(walker):
     assert np.isfinite(j.task_return).all() and 0 < float(j.task_return[0]) <= n
 
 
+def _small_feedback_controller(name):
+    """The suite task ``name``'s model, torso mapping, robot, network, and a random
+    network with some feedback of every sensor (``pa = 0.05``)."""
+    model = suite.suite_model(name)
+    mapping = suite.suite_mapping(name, sensors="torso")
+    robot = make_robot(model, mapping)
+    spec = oj.sim.robot_spec(robot)
+    params = oj.init_params(jax.random.key(1), spec)
+    gains = oj.sim.FeedbackGains.zeros(spec, num_sensors=robot.map.num_sensors)
+    gains = gains._replace(pa=0.05 * jnp.ones_like(gains.pa))
+    return model, mapping, robot, spec, params, gains
+
+
 def test_the_quadrupeds_tendon_servos_in_the_c_engine_loop_equal_dm_control():
     """The quadruped (twelve filtered position servos, eight on fixed tendons, a free
     root) from the suite's own first episode: dm_control's physics and reward against
     the project's loop on MuJoCo's C engine from the same state, 40 control steps with
     some feedback of its torso's sensors. The same float64 physics and controls, so
     the returns agree to float32 sums."""
-    model = suite.suite_model("quadruped")
-    mapping = suite.suite_mapping("quadruped", sensors="torso")
-    robot = make_robot(model, mapping)
-    spec = oj.sim.robot_spec(robot)
-    params = oj.init_params(jax.random.key(1), spec)
-    gains = oj.sim.FeedbackGains.zeros(spec, num_sensors=robot.map.num_sensors)
-    gains = gains._replace(pa=0.05 * jnp.ones_like(gains.pa))
+    model, mapping, robot, spec, params, gains = _small_feedback_controller(
+        "quadruped-walk"
+    )
     n = 40
     dm = suite.evaluate(spec, params, gains, task="quadruped-walk", episodes=1,
                         steps=n, mapping=mapping)  # fmt: skip
@@ -548,13 +557,7 @@ def test_the_swimmers_moved_starts_in_the_c_engine_loop_equal_dm_control():
     reward, the target where it put it), to float32 sums. Seed 1's target is close,
     so the return is far from zero."""
     name = "swimmer-swimmer6"
-    model = suite.suite_model(name)
-    mapping = suite.suite_mapping(name, sensors="torso")
-    robot = make_robot(model, mapping)
-    spec = oj.sim.robot_spec(robot)
-    params = oj.init_params(jax.random.key(1), spec)
-    gains = oj.sim.FeedbackGains.zeros(spec, num_sensors=robot.map.num_sensors)
-    gains = gains._replace(pa=0.05 * jnp.ones_like(gains.pa))
+    model, mapping, robot, spec, params, gains = _small_feedback_controller(name)
     n = 40
     dm = suite.evaluate(spec, params, gains, task=name, episodes=2, steps=n, seed=0,
                         mapping=mapping)  # fmt: skip

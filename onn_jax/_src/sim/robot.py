@@ -84,7 +84,12 @@ from onn_jax._src.sim.checks import (
     lookup,
     number,
 )
-from onn_jax._src.sim.signals import entry_source, joint_coordinate, parse_sensors
+from onn_jax._src.sim.signals import (
+    entry_source,
+    joint_coordinate,
+    parse_sensors,
+    vector_address,
+)
 
 _OBJ = mujoco.mjtObj
 _TRN_JOINT = int(mujoco.mjtTrn.mjTRN_JOINT)
@@ -370,10 +375,7 @@ def _forward(model, entry, where="mapping.forward"):
             raise MappingError(f"{where}: 'axis' needs a free joint or a sensor")
         start = int(model.jnt_qposadr[j])
         return "qpos", (start, start + 1, start + 2), axis
-    s = lookup(model, _OBJ.mjOBJ_SENSOR, entry["sensor"], f"{where}.sensor")
-    if model.sensor_dim[s] != 3:
-        raise MappingError(f"{where}: sensor {entry['sensor']!r} is not a 3-vector")
-    start = int(model.sensor_adr[s])
+    start = vector_address(model, entry["sensor"], f"{where}.sensor")
     return "sensor", (start, start + 1, start + 2), axis
 
 

@@ -40,7 +40,7 @@ _QPOS_WIDTH = {int(_JNT.mjJNT_FREE): 7, int(_JNT.mjJNT_BALL): 4,
                int(_JNT.mjJNT_SLIDE): 1, int(_JNT.mjJNT_HINGE): 1}  # fmt: skip
 _QVEL_WIDTH = {int(_JNT.mjJNT_FREE): 6, int(_JNT.mjJNT_BALL): 3,
                int(_JNT.mjJNT_SLIDE): 1, int(_JNT.mjJNT_HINGE): 1}  # fmt: skip
-SENSOR_KEYS = {"sensor", "joint", "component", "velocity", "scale", "function",
+_SENSOR_KEYS = {"sensor", "joint", "component", "velocity", "scale", "function",
                "from", "along"}  # fmt: skip
 _FUNCTIONS = ("sin", "cos")
 _VIEW = ("from", "along")
@@ -78,7 +78,7 @@ def _sensor_component(model, entry, where: str) -> int:
     return int(model.sensor_adr[s]) + component(entry, dim, what, where)
 
 
-def _vector(model, name, where: str) -> int:
+def vector_address(model, name, where: str) -> int:
     """The first address of the 3-vector sensor ``name``."""
     s = lookup(model, _OBJ.mjOBJ_SENSOR, name, where)
     if int(model.sensor_dim[s]) != 3:
@@ -117,7 +117,7 @@ def _view(model, entry, where: str) -> tuple[str, tuple[int, int, int]]:
     if extra:
         raise MappingError(f"{where}: a view takes no {', '.join(map(repr, extra))}")
     return "view", tuple(
-        _vector(model, entry[k], f"{where}.{k}") for k in ("sensor", *_VIEW)
+        vector_address(model, entry[k], f"{where}.{k}") for k in ("sensor", *_VIEW)
     )
 
 
@@ -127,7 +127,7 @@ def parse_sensors(model, entries: list, weight: float) -> Signals:
     names, sources, scales, functions = [], [], [], []
     for i, e in enumerate(entries):
         where = f"mapping.sensors[{i}]"
-        e = check_keys(e, SENSOR_KEYS, where)
+        e = check_keys(e, _SENSOR_KEYS, where)
         viewed = any(k in e for k in _VIEW)
         read = _view if viewed else entry_source
         sources.append(read(model, e, where))

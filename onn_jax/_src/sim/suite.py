@@ -308,7 +308,8 @@ def suite_starts(
             "target is, which a start cannot hold): protocol='suite'"
         )
     qpos, qvel = [], []
-    model = suite_model(name)
+    # The model gives the upright pose, or the place the swimmer's starts move to.
+    model = suite_model(name) if protocol == "upright" or domain == "swimmer" else None
     for seed in seeds:
         if protocol == "upright":
             q, v = upright_state(model, np.random.default_rng(int(seed)), noise)
