@@ -91,6 +91,8 @@ def main(argv=None) -> None:
     parser.add_argument("--sensors", choices=("torso", "state"), default="state")
     parser.add_argument("--max-frequency", type=float, default=3.0,
                         help="highest neuron frequency (Hz)")  # fmt: skip
+    parser.add_argument("--engine", choices=("cpu", "mjx"), default="cpu",
+                        help="training's physics: the C engine or MJX")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--name", default="control", help="results/NAME_<backend>_<device>.json"
@@ -115,14 +117,17 @@ def main(argv=None) -> None:
             name, validation_seeds(args.seed, ControlConfig().validation)
         )
         for batch in args.throughput:
-            rates.append(throughput(name, robot, task, batch, args.steps, args.seed))
+            rates.append(
+                throughput(name, robot, task, batch, args.steps, args.seed, args.engine)
+            )
             print(rates[-1], flush=True)
             path = write_result(args.name, {"config": vars(args), "rows": rows,
                                             "throughput": rates})  # fmt: skip
         for label in args.methods:
             config = ControlConfig(
                 num_particles=args.particles, minutes=args.minutes,
-                starts=args.starts, horizon=args.horizon, **METHODS[label],
+                starts=args.starts, horizon=args.horizon, engine=args.engine,
+                **METHODS[label],
             )  # fmt: skip
             used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
             robot = make_robot(model, used)
@@ -153,6 +158,7 @@ def main(argv=None) -> None:
                 "restarts": res.restarts,
                 "rollouts": per_iteration * res.iterations,
                 "horizon_steps": args.horizon,
+                "engine": args.engine,
                 "training_starts": args.starts,
                 # fresh each iteration or one set; rows without it had one set.
                 "fresh_starts": config.fresh_starts,
@@ -179,10 +185,13 @@ def _best_of(fn, repeats: int = 3) -> float:
     return min(times)
 
 
-def throughput(name, robot, task, batch: int, steps: int, seed: int) -> dict:
+def throughput(
+    name, robot, task, batch: int, steps: int, seed: int, engine: str = "cpu"
+) -> dict:
     """Physics steps/s of ``batch`` closed-loop rollouts with the task's reward, and of
     ``mujoco.rollout`` alone on the same model, batch, start and physics steps
-    (random controls), on the host's threads."""
+    (random controls), on the host's threads; with ``engine="mjx"`` also the closed
+    loop on MJX (on the default device), its first call (compile and run) apart."""
     spec = robot_spec(robot)
     k_params, k_gains = jax.random.split(jax.random.key(seed))
     params = oj.init_params(k_params, spec, (batch,))
@@ -211,6 +220,24 @@ def throughput(name, robot, task, batch: int, steps: int, seed: int) -> dict:
     threads = [mujoco.MjData(model) for _ in range(min(batch, os.cpu_count() or 1))]
     raw = _best_of(lambda: mj_rollout.rollout(model, threads, state, ctrl))
     physics = batch * steps * substeps
+    mjx = {}
+    if engine == "mjx":
+        began = time.perf_counter()
+        jax.block_until_ready(
+            task_returns(robot, spec, params, gains, task, starts, steps, "mjx")
+        )
+        first = time.perf_counter() - began
+        run = _best_of(
+            lambda: jax.block_until_ready(
+                task_returns(robot, spec, params, gains, task, starts, steps, "mjx")
+            )
+        )
+        mjx = {
+            "mjx_device": jax.devices()[0].device_kind,
+            "mjx_first_call_s": first,
+            "mjx_closed_loop_steps_per_s": physics / run,
+            "mjx_of_closed_loop": loop / run,  # MJX's rate over the C engine loop's
+        }
     return {
         "task": name,
         "batch": batch,
@@ -220,6 +247,7 @@ def throughput(name, robot, task, batch: int, steps: int, seed: int) -> dict:
         "closed_loop_steps_per_s": physics / loop,
         "mujoco_rollout_steps_per_s": physics / raw,
         "of_mujoco_rollout": raw / loop,  # the closed loop's rate over the raw rate
+        **mjx,
     }
 
 

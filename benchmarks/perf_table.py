@@ -381,7 +381,7 @@ def control_rows():
     """One row a task and method of ``bench_control.py``: the held-out dm_control
     return after the same budget, parameters and starts."""
     out = []
-    for _card, path, data in _files("control"):
+    for card, path, data in _files("control"):
         date, command = _provenance("control", data)
         env = data["environment"]
         cores = f"{env['host_cpus']}-core CPU"  # the C engine's host
@@ -403,15 +403,35 @@ def control_rows():
                     path,
                 )
             )
+            if "mjx_closed_loop_steps_per_s" in r:  # the same loop on MJX, same run
+                out.append(
+                    (
+                        f"control step on MJX, {r['task']}: physics, controller and "
+                        "reward",
+                        r["mjx_device"],
+                        f"{r['batch']} rollouts x {r['control_steps']} control "
+                        f"steps; first call (compile and run) "
+                        f"{r['mjx_first_call_s']:.0f} s",
+                        f"{r['mjx_closed_loop_steps_per_s']:.3g} physics steps/s",
+                        f"{r['mjx_of_closed_loop']:.2f}x the C engine's loop on the "
+                        f"host's {r['threads']} threads, same run",
+                        date,
+                        command,
+                        path,
+                    )
+                )
         band = data["config"].get("max_frequency", 3.0)  # older files: the default
         band = f", neurons up to {band:g} Hz" if band != 3.0 else ""
         for r in data["rows"]:
             h = r["held_out"]
+            # MJX trained on the device; rows without the field used the C engine.
+            engine = r.get("engine", "cpu")
+            machine = cores if engine == "cpu" else f"{card}, {ENGINE[engine]}"
             out.append(
                 (
                     f"control {r['task']}, {_swarm(r)}: held-out dm_control return, "
                     "mean +- std (min)",
-                    cores,
+                    machine,
                     f"{r['parameters']} parameters, {r['training_starts']} "
                     f"{'fresh ' if r.get('fresh_starts') else ''}training "
                     f"starts of {r['horizon_steps']} steps, "

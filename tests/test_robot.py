@@ -427,6 +427,16 @@ def _edit(path, value):
             {"joint": "hip", "from": "gyro", "along": "gyro"},
             ["sensors[0]", "'sensor' missing"],
         ),
+        (
+            ("sensors", 0),
+            {"sensor": "torso_pos", "from": "gyro", "along": "gyro", "unit": 1},
+            ["sensors[0].unit", "true or false"],
+        ),
+        (
+            ("sensors", 0),
+            {"sensor": "torso_pos", "unit": True},
+            ["sensors[0]", "'from', 'along' missing"],
+        ),
     ],
 )
 def test_a_bad_mapping_is_an_error_naming_the_entry(path, value, words):
@@ -686,18 +696,30 @@ def test_cli_control_needs_a_suite_task_or_a_robot_with_a_reward(tmp_path, capsy
 
 
 def test_a_view_reads_one_sensors_place_from_anothers_along_a_third():
-    """``(p - r) . e`` of three 3-vector sensors, against NumPy on random data."""
+    """``(p - r) . e`` of three 3-vector sensors, and with ``unit`` that over ``|p -
+    r|``, against NumPy on random data; a point on the other reads 0, not NaN."""
+    view = {"sensor": "torso_pos", "from": "gyro", "along": "gyro"}
     mapping = dict(MAP, sensors=[
-        {"sensor": "torso_pos", "from": "gyro", "along": "gyro", "scale": 2.0},
+        dict(view, scale=2.0), dict(view, unit=True), dict(view, unit=False),
     ])  # fmt: skip
     rmap = robot_map(HOPPER, mapping)
-    assert rmap.sensor_names == ("torso_pos from gyro along gyro",)
+    assert rmap.sensor_names == (
+        "torso_pos from gyro along gyro",
+        "direction to torso_pos from gyro along gyro",
+        "torso_pos from gyro along gyro",
+    )
     model = oj.sim.load_model(HOPPER)
     p, r = (int(model.sensor(n).adr[0]) for n in ("torso_pos", "gyro"))
     data = np.random.default_rng(0).normal(size=(4, model.nsensordata))
+    data[3, p : p + 3] = data[3, r : r + 3]
     got = sensor_signals(rmap, jnp.zeros((4, 5)), jnp.zeros((4, 5)), jnp.asarray(data))
-    want = 2 * np.sum((data[:, p : p + 3] - data[:, r : r + 3]) * data[:, r : r + 3], 1)
-    np.testing.assert_allclose(got[:, 0], want, rtol=1e-5, atol=1e-5)
+    offset = data[:, p : p + 3] - data[:, r : r + 3]
+    along = np.sum(offset * data[:, r : r + 3], 1)
+    norm = np.linalg.norm(offset, axis=1)
+    np.testing.assert_allclose(got[:, 0], 2 * along, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(got[:3, 1], along[:3] / norm[:3], rtol=1e-5, atol=1e-6)
+    assert got[3, 1] == 0.0
+    np.testing.assert_array_equal(got[:, 2], got[:, 0] / 2)
 
 
 def test_a_joint_sensor_reads_the_sine_or_cosine_of_its_coordinate():

@@ -314,6 +314,41 @@ def test_a_robots_network_follows_its_mapping_and_eulers_bound():
         robot_spec(robot, max_frequency=30.0)
 
 
+def test_the_rhythmic_swarm_holds_one_rhythm_a_particle_in_the_box():
+    """Every first position lies in the box; neuron ``k`` of every joint runs at the
+    ``k + 1``-th harmonic of one frequency (clipped to the band); an odd particle's
+    shifts are ``d_0j = wrap(-phi j)``, so ``d_0j = j d_01`` modulo ``2 pi``; the
+    feedback lies within a quarter of its half-width, a sensor's reflex one value for
+    every joint; the draw is the key's."""
+    from onn_jax.sim import ControlConfig, control_box, rhythmic_draw, robot_spec
+
+    robot = make_robot(suite.suite_model("hopper"), suite.suite_mapping("hopper"))
+    spec = robot_spec(robot, neurons_per_joint=3)
+    s, j, p = robot.map.num_sensors, spec.num_joints, spec.num_params
+    box = control_box(spec, s, ControlConfig(get_up="gate"))
+    x = rhythmic_draw(jax.random.key(3), spec, box, 8, s)
+    np.testing.assert_array_equal(x, rhythmic_draw(jax.random.key(3), spec, box, 8, s))
+    assert x.shape == (8, box.lower.size)
+    assert bool(jnp.all((x >= box.lower) & (x <= box.upper)))
+    v1 = oj.network.unravel_params(spec, x[:, :p]).v1
+    f = v1[:, :1, :1]
+    assert float(jnp.ptp(f)) > 0  # the particles differ
+    want = jnp.minimum(f * jnp.arange(1, 4), spec.v1_max)
+    np.testing.assert_allclose(v1, jnp.broadcast_to(want, v1.shape), rtol=1e-6)
+    d = oj.network.unravel_params(spec, x[:, :p]).d
+    to = jnp.asarray([e[1] for e in spec.inter_edges], jnp.float32)
+    # float32 phases of a few radians: 1e-5 covers the wrap's rounding.
+    np.testing.assert_allclose(jnp.cos(d[1::2] - to * d[1::2, :1]), 1, atol=1e-5)
+    centre, half = (box.upper + box.lower)[p:] / 2, (box.upper - box.lower)[p:] / 2
+    assert bool(jnp.all(jnp.abs(x[:, p:] - centre) <= 0.25 * half + 1e-6))
+    reflex = x[:, p + 2 * s * j : p + 3 * s * j].reshape(8, s, j)
+    np.testing.assert_array_equal(
+        reflex, jnp.broadcast_to(reflex[..., :1], reflex.shape)
+    )
+    with pytest.raises(ValueError, match="swarm is PSO's"):
+        ControlConfig(method="cma_es", swarm="uniform")
+
+
 @pytest.mark.parametrize(
     "method, get_up",
     [("pso", "none"), ("cma_es", "none"), ("open_es", "none"), ("pso", "gate")],
@@ -527,9 +562,10 @@ def test_a_suite_reward_written_as_mapping_terms_equals_dm_controls(name):
 
 
 def test_the_swimmers_view_of_its_target_is_dm_controls():
-    """The default mapping's first two signals, the target seen from the nose along
-    the head's axes (a view of three sensors), equal dm_control's own
-    ``nose_to_target()`` on the suite's states (float32 of metre-sized values)."""
+    """The default mapping's first two signals, the direction to the target from the
+    nose along the head's axes (a view of three sensors, divided by its length),
+    equal dm_control's own ``nose_to_target()`` over its norm on the suite's states
+    (float32 of metre-sized values, the target never within 1 cm of the nose)."""
     from onn_jax._src.sim.signals import sensor_signals
 
     name = "swimmer-swimmer6"
@@ -544,7 +580,9 @@ def test_the_swimmers_view_of_its_target_is_dm_controls():
         d = env.physics.data
         x = (jnp.asarray(a, jnp.float32)[None] for a in (d.qpos, d.qvel, d.sensordata))
         got.append(np.asarray(sensor_signals(rmap, *x))[0, :2])
-        want.append(env.physics.nose_to_target())
+        v = env.physics.nose_to_target()
+        assert np.linalg.norm(v) > 0.01
+        want.append(v / np.linalg.norm(v))
     assert np.ptp(np.asarray(want)) > 0.01  # the swimmer turns and moves
     np.testing.assert_allclose(got, want, atol=1e-5)
 

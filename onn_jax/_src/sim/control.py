@@ -17,8 +17,11 @@ neuron's ``v1`` in the band, phases ``v2`` and ``d`` in ``[-pi, pi]``, biases in
 get-up mode of :mod:`sim.inputs` after them: its law ``K_r`` in ``+-reflex`` and
 ``r_0`` in ``+-bias``, the gate's weights and bias in ``+-gate``. Fitness, lower is
 better, is the negated mean task return over ``K`` training starts, the same ``K`` for
-every particle of an iteration. PSO keeps one set for the run (its personal bests
-compare across iterations) and returns its best particle. evosax's methods draw ``K``
+every particle of an iteration. PSO's swarm starts rhythmic (:func:`rhythmic_draw`):
+uniform in the box, a random ``theta`` is ``J N`` unrelated frequencies, no gait, and
+its feedback, at random gains, drowns the rhythm it would steer. PSO keeps one set
+for the run (its personal bests compare across iterations) and returns its best
+particle. evosax's methods draw ``K``
 fresh starts every iteration (``config.fresh_starts``): a best sample on one fixed set
 is chosen for that set's luck (the largest of many noisy means), so the controller
 returned is the search's mean ``m_t`` of the iteration ``t`` that scores best on ``V``
@@ -41,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from onn_jax._src import pso
-from onn_jax._src.network import NetworkSpec, ONNParams, ravel_params
+from onn_jax._src.network import NetworkSpec, ONNParams, ravel_params, unravel_params
 from onn_jax._src.pso import Bounds, PSOHyperparams
 from onn_jax._src.sim.inputs import FeedbackGains, Start
 from onn_jax._src.sim.learn import mode_size, pack, parameter_noise_enac, unpack
@@ -124,6 +127,54 @@ def control_box(spec: NetworkSpec, num_sensors: int, config: ControlConfig) -> B
         [flat(config.amplitude, spec.v1_max, math.pi, config.bias, math.pi), half]
     )
     return Bounds.box(jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32))
+
+
+def rhythmic_draw(
+    key,
+    spec: NetworkSpec,
+    bounds: Bounds,
+    num: int,
+    num_sensors: int,
+    quiet: float = 0.25,
+) -> jax.Array:
+    """``(num, D)`` first positions in ``bounds`` (:func:`control_box` of
+    ``num_sensors``), each particle one rhythm and one posture.
+
+    Uniform in the box, but: neuron ``k`` of every joint runs at the ``k + 1``-th
+    harmonic of one fundamental ``f`` drawn in the band, ``v1_jk = min((k + 1) f,
+    v1_max)`` (each joint's output periodic, the same period for all); the odd
+    particles' joint shifts are a wave travelling along the joints' order, ``d_ij =
+    wrap(-phi (j - i))`` for one ``phi`` uniform in ``[-pi, pi]`` (a chain's swimming
+    wave; two joints at ``phi = pi`` alternate); the feedback after the network's
+    ``P`` coordinates is uniform in ``quiet`` times its half-width about its centre,
+    and the set-point reflex of sensor ``s`` is one such draw for every joint
+    (``K_q[s, j] = K_q[s, 0]``: a sensor bends the whole body one way)."""
+    k_box, k_f, k_phi = jax.random.split(key, 3)
+    theta = pso.draw(k_box, num, bounds)
+    j, n, p = spec.num_joints, spec.neurons_per_joint, spec.num_params
+    lo, hi = bounds.lower, bounds.upper
+    net = unravel_params(spec, theta[:, :p])
+    lo_v1, hi_v1 = unravel_params(spec, jnp.stack([lo[:p], hi[:p]])).v1[:, 0, 0]
+    f = jax.random.uniform(k_f, (num, 1, 1), minval=lo_v1, maxval=hi_v1)
+    harmonics = jnp.minimum(f * jnp.arange(1, n + 1), hi_v1)
+    edges = jnp.asarray(spec.inter_edges, jnp.float32).reshape(-1, 2)
+    phi = jax.random.uniform(k_phi, (num, 1), minval=-math.pi, maxval=math.pi)
+    wave = jnp.mod(-phi * (edges[:, 1] - edges[:, 0]) + math.pi, 2 * math.pi) - math.pi
+    odd = (jnp.arange(num) % 2 == 1)[:, None]
+    net = net._replace(
+        v1=jnp.broadcast_to(harmonics, (num, j, n)),
+        v2=jnp.broadcast_to(net.v2[:, :1], (num, j, n)),
+        bias=net.bias * quiet,
+        d=jnp.where(odd, wave, net.d),
+    )
+    centre = (hi[p:] + lo[p:]) / 2
+    feedback = centre + quiet * (theta[:, p:] - centre)
+    k = num_sensors * j
+    reflex = feedback[:, 2 * k : 3 * k].reshape(num, num_sensors, j)
+    reflex = jnp.broadcast_to(reflex[..., :1], reflex.shape).reshape(num, k)
+    feedback = feedback.at[:, 2 * k : 3 * k].set(reflex)
+    out = jnp.concatenate([ravel_params(net), feedback], axis=-1)
+    return jnp.clip(out, lo, hi)
 
 
 def train_control(
@@ -213,7 +264,10 @@ def train_control(
                 "(get_up='none'): search with get_up='gate'"
             )
         first = jnp.clip(first, bounds.lower, bounds.upper)
-    search = (_pso if config.method == "pso" else _evosax)(fitness, bounds, config, hp)
+    if config.method == "pso":
+        search = _pso(fitness, bounds, config, hp, spec, num_sensors)
+    else:
+        search = _evosax(fitness, bounds, config, hp)
     state, best = search.init(k_init, first)
     pick = chosen(state, best, None)
     history = [float(pick[1])]
@@ -308,14 +362,21 @@ class _Search(NamedTuple):
     restart: object = None
 
 
-def _pso(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:
+def _pso(
+    fitness, bounds: Bounds, config: ControlConfig, hp, spec, num_sensors
+) -> _Search:
     """(NG-)PSO (Eq. 8-9) in the box, on a ring of ``config.neighbours`` a side
-    (0: the whole swarm); the eNAC direction where configured."""
+    (0: the whole swarm), from ``config.swarm``'s first positions; the eNAC direction
+    where configured."""
     swarm = pso.PSO(config.num_particles, bounds, neighbours=config.neighbours or None)
     r = (bounds.upper - bounds.lower) / 2
 
     def init(key, first):
         position = swarm.draw(key)
+        if config.swarm == "rhythmic":
+            position = rhythmic_draw(
+                key, spec, bounds, config.num_particles, num_sensors
+            )
         if first is not None:
             position = position.at[0].set(first)
         state = swarm.init(position, fitness(position))

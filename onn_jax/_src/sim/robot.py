@@ -31,14 +31,15 @@ A mapping (a dict, or a JSON file of one) names, in the model's own terms:
     {"sensor": "gyro", "component": 1, "scale": 1.0 | "1/weight"}
     {"joint": "root_pitch", "component": 0, "velocity": false, "scale": 1.0}
     {"joint": "root_pitch", "function": "sin" | "cos"}
-    {"sensor": "target_pos", "from": "nose_pos", "along": "head_xaxis"}
+    {"sensor": "target_pos", "from": "nose_pos", "along": "head_xaxis", "unit": false}
 
   a sensor's value, or a joint's coordinate (its velocity with ``"velocity": true``);
   ``"1/weight"`` divides by the robot's weight ``m g`` (for touch sensors). A hinge
   that turns all the way round is better read as the sine and cosine of its angle: the
   raw angle of one orientation differs by ``2 pi`` from turn to turn. The last is a
   view, ``(p - r) . e`` of three 3-vector sensors: where a target is, seen from the
-  nose, along the head's x axis (:mod:`sim.signals`).
+  nose, along the head's x axis (:mod:`sim.signals`); with ``"unit": true`` that
+  divided by the distance, the target's bearing.
 
 ``fall``, the conditions of being up (may be empty); a rollout has fallen once any
 fails or its state is not finite::
@@ -119,7 +120,7 @@ class RobotMap:
         point and control bounds; the actuator's ``gear``, ``gain``, ``bias (3,)`` and
         force bounds. Per signal ``s``: ``sensor_source`` ``(source, index)`` and
         ``sensor_scale``, source ``"qpos"``, ``"qvel"`` or ``"sensor"`` (or ``"view"``
-        and three sensors' addresses, :mod:`sim.signals`), and
+        or ``"direction"`` and three sensors' addresses, :mod:`sim.signals`), and
     ``sensor_function`` (``""``, ``"sin"`` or ``"cos"`` of the value). ``fall``:
         ``(source, index, lo, hi)``. ``forward``: ``(source, indices, axis)``.
     """

@@ -9,12 +9,17 @@ A signal ``s`` is one of
     s = scale sensordata[i]               a sensor's component
     s = scale (p - r) . e                 where a point is, seen from another, along
                                           an axis
+    s = scale (p - r) . e / |p - r|       the direction to it ("unit": true), a
+                                          bearing that does not grow with distance
 
 the last from three 3-vector sensors (``p``, ``r`` positions, ``e`` a unit axis, e.g.
 ``framepos`` and ``framexaxis``): ``{"sensor": "target_pos", "from": "nose_pos",
 "along": "head_xaxis"}`` is the target's place ahead of the nose in the head's frame,
 the egocentric view a goal needs, read from the model's own sensors so that any
-engine that fills ``sensordata`` (dm_control's included) reads the same value.
+engine that fills ``sensordata`` (dm_control's included) reads the same value. A
+controller steering by the view turns as much towards a far goal as it can; with
+``"unit": true`` it turns by the goal's bearing, the same at any distance (the norm
+floored at ``1e-6`` so that a goal reached reads 0, not a NaN).
 """
 
 from __future__ import annotations
@@ -41,16 +46,17 @@ _QPOS_WIDTH = {int(_JNT.mjJNT_FREE): 7, int(_JNT.mjJNT_BALL): 4,
 _QVEL_WIDTH = {int(_JNT.mjJNT_FREE): 6, int(_JNT.mjJNT_BALL): 3,
                int(_JNT.mjJNT_SLIDE): 1, int(_JNT.mjJNT_HINGE): 1}  # fmt: skip
 _SENSOR_KEYS = {"sensor", "joint", "component", "velocity", "scale", "function",
-               "from", "along"}  # fmt: skip
+               "from", "along", "unit"}  # fmt: skip
 _FUNCTIONS = ("sin", "cos")
 _VIEW = ("from", "along")
+_NORM_FLOOR = 1e-6
 
 
 class Signals(NamedTuple):
     """The resolved ``sensors`` entries: per signal its name, ``(source, index)``
-    (``"qpos"``, ``"qvel"`` or ``"sensor"`` and an address; ``"view"`` and the three
-    sensors' first addresses ``(p, r, e)``), scale and function (``""``, ``"sin"``,
-    ``"cos"``)."""
+    (``"qpos"``, ``"qvel"`` or ``"sensor"`` and an address; ``"view"`` or, with
+    ``unit``, ``"direction"`` and the three sensors' first addresses ``(p, r, e)``),
+    scale and function (``""``, ``"sin"``, ``"cos"``)."""
 
     names: tuple[str, ...]
     sources: tuple[tuple[str, int | tuple[int, int, int]], ...]
@@ -116,7 +122,10 @@ def _view(model, entry, where: str) -> tuple[str, tuple[int, int, int]]:
     extra = sorted({"joint", "component", "velocity", "function"} & set(entry))
     if extra:
         raise MappingError(f"{where}: a view takes no {', '.join(map(repr, extra))}")
-    return "view", tuple(
+    unit = entry.get("unit", False)
+    if not isinstance(unit, bool):
+        raise MappingError(f"{where}.unit: true or false, got {unit!r}")
+    return "direction" if unit else "view", tuple(
         vector_address(model, entry[k], f"{where}.{k}") for k in ("sensor", *_VIEW)
     )
 
@@ -128,7 +137,7 @@ def parse_sensors(model, entries: list, weight: float) -> Signals:
     for i, e in enumerate(entries):
         where = f"mapping.sensors[{i}]"
         e = check_keys(e, _SENSOR_KEYS, where)
-        viewed = any(k in e for k in _VIEW)
+        viewed = any(k in e for k in (*_VIEW, "unit"))
         read = _view if viewed else entry_source
         sources.append(read(model, e, where))
         s = e.get("scale", 1.0)
@@ -143,6 +152,7 @@ def parse_sensors(model, entries: list, weight: float) -> Signals:
         functions.append(function)
         if viewed:
             what = f"{e['sensor']} from {e['from']} along {e['along']}"
+            what = f"direction to {what}" if e.get("unit") else what
             names.append(what)
             continue
         what = e.get("sensor") or e["joint"] + (
@@ -163,9 +173,13 @@ def sensor_signals(rmap, qpos, qvel, sensordata) -> Array:
     apply = {"": lambda x: x, "sin": jnp.sin, "cos": jnp.cos}
 
     def one(s, i, f):
-        if s == "view":
+        if s in ("view", "direction"):
             p, r, e = (sensordata[..., k : k + 3] for k in i)
-            return jnp.sum((p - r) * e, axis=-1)
+            v = jnp.sum((p - r) * e, axis=-1)
+            if s == "view":
+                return v
+            norm = jnp.sqrt(jnp.sum((p - r) ** 2, axis=-1))
+            return v / jnp.maximum(norm, _NORM_FLOOR)
         return apply[f](arrays[s][..., i])
 
     values = jnp.stack([

@@ -226,7 +226,12 @@ def suite_mapping(
             forward = {"joint": model.joint(free[0]).name, "axis": [1.0, 0.0, 0.0]}
         elif domain == "swimmer":  # where the target is, and how the head moves
             torso = [
-                {"sensor": "target_pos", "from": "nose_pos", "along": f"head_{axis}"}
+                {
+                    "sensor": "target_pos",
+                    "from": "nose_pos",
+                    "along": f"head_{axis}",
+                    "unit": True,
+                }
                 for axis in ("xaxis", "yaxis")
             ] + [
                 {"sensor": sensor, "component": k, "scale": scale}

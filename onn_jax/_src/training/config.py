@@ -464,6 +464,12 @@ class ControlConfig:
         16, "held-aside starts that choose among the search's means (fresh training "
         "starts)", flag="--validation", low=1, metavar="V",
     )  # fmt: skip
+    swarm: str = _field(
+        "rhythmic", "PSO's first positions: 'rhythmic' (each particle one rhythm: a "
+        "frequency a neuron shared by every joint, half of them a wave travelling "
+        "along the joints, feedback in a quarter of its range) or 'uniform' in the "
+        "box", flag="--swarm", choices=("rhythmic", "uniform"),
+    )  # fmt: skip
     restart: int = _field(
         30, "evosax's methods: iterations without a better choice of controller "
         "after which the strategy starts again from the one chosen, at its initial "
@@ -509,6 +515,10 @@ class ControlConfig:
             )
         if self.neighbours != 1 and self.method != "pso":
             raise ValueError(f"neighbours is PSO's ring; method is {self.method!r}")
+        if self.swarm != "rhythmic" and self.method != "pso":
+            raise ValueError(
+                f"swarm is PSO's first positions; method is {self.method!r}"
+            )
         if self.restart != 30 and self.method == "pso":
             raise ValueError(f"restart is evosax's methods'; method is {self.method!r}")
         if self.training_starts == "fresh" and self.method == "pso":
