@@ -316,10 +316,10 @@ def test_a_robots_network_follows_its_mapping_and_eulers_bound():
 
 def test_the_rhythmic_swarm_holds_one_rhythm_a_particle_in_the_box():
     """Every first position lies in the box; neuron ``k`` of every joint runs at the
-    ``k + 1``-th harmonic of one frequency (clipped to the band); an odd particle's
-    shifts are ``d_0j = wrap(-phi j)``, so ``d_0j = j d_01`` modulo ``2 pi``; the
-    feedback lies within a quarter of its half-width, a sensor's reflex one value for
-    every joint; the draw is the key's."""
+    ``k + 1``-th harmonic of one frequency (clipped to the band) at one phase; an odd
+    particle's shifts are ``d_0j = wrap(-phi j)``, so ``d_0j = j d_01`` modulo ``2
+    pi``; the biases and the feedback lie within a quarter of their half-widths, a
+    sensor's reflex one value for every joint; the draw is the key's."""
     from onn_jax.sim import ControlConfig, control_box, rhythmic_draw, robot_spec
 
     robot = make_robot(suite.suite_model("hopper"), suite.suite_mapping("hopper"))
@@ -335,7 +335,11 @@ def test_the_rhythmic_swarm_holds_one_rhythm_a_particle_in_the_box():
     assert float(jnp.ptp(f)) > 0  # the particles differ
     want = jnp.minimum(f * jnp.arange(1, 4), spec.v1_max)
     np.testing.assert_allclose(v1, jnp.broadcast_to(want, v1.shape), rtol=1e-6)
-    d = oj.network.unravel_params(spec, x[:, :p]).d
+    net = oj.network.unravel_params(spec, x[:, :p])
+    np.testing.assert_array_equal(net.v2, jnp.broadcast_to(net.v2[:, :1], net.v2.shape))
+    top = oj.network.unravel_params(spec, box.upper[:p]).bias
+    assert bool(jnp.all(jnp.abs(net.bias) <= 0.25 * top + 1e-6))
+    d = net.d
     to = jnp.asarray([e[1] for e in spec.inter_edges], jnp.float32)
     # float32 phases of a few radians: 1e-5 covers the wrap's rounding.
     np.testing.assert_allclose(jnp.cos(d[1::2] - to * d[1::2, :1]), 1, atol=1e-5)

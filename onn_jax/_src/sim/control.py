@@ -21,11 +21,11 @@ every particle of an iteration. PSO's swarm starts rhythmic (:func:`rhythmic_dra
 uniform in the box, a random ``theta`` is ``J N`` unrelated frequencies, no gait, and
 its feedback, at random gains, drowns the rhythm it would steer. PSO keeps one set
 for the run (its personal bests compare across iterations) and returns its best
-particle. evosax's methods draw ``K``
-fresh starts every iteration (``config.fresh_starts``): a best sample on one fixed set
-is chosen for that set's luck (the largest of many noisy means), so the controller
-returned is the search's mean ``m_t`` of the iteration ``t`` that scores best on ``V``
-held-aside validation starts, ``argmin_t F_val(m_t)``. After ``config.restart``
+particle. evosax's methods draw ``K`` fresh starts every iteration
+(``config.fresh_starts``): a best sample on one fixed set is chosen for that set's
+luck (the largest of many noisy means), so the controller returned is the search's
+mean ``m_t`` of the iteration ``t`` that scores best on ``V`` held-aside validation
+starts, ``argmin_t F_val(m_t)``. After ``config.restart``
 iterations without a better choice, an evosax strategy starts again from the
 controller chosen with its initial standard deviation, as IPOP-CMA-ES restarts a
 stalled search (a shrunk step size samples too near the mean to find what is left to
@@ -142,13 +142,15 @@ def rhythmic_draw(
 
     Uniform in the box, but: neuron ``k`` of every joint runs at the ``k + 1``-th
     harmonic of one fundamental ``f`` drawn in the band, ``v1_jk = min((k + 1) f,
-    v1_max)`` (each joint's output periodic, the same period for all); the odd
-    particles' joint shifts are a wave travelling along the joints' order, ``d_ij =
+    v1_max)``, at one phase ``v2_jk = v2_0k`` (each joint's output periodic, the same
+    period and waveform for all, so that the joint shifts alone relate the joints);
+    the odd particles' shifts are a wave travelling along the joints' order, ``d_ij =
     wrap(-phi (j - i))`` for one ``phi`` uniform in ``[-pi, pi]`` (a chain's swimming
-    wave; two joints at ``phi = pi`` alternate); the feedback after the network's
-    ``P`` coordinates is uniform in ``quiet`` times its half-width about its centre,
-    and the set-point reflex of sensor ``s`` is one such draw for every joint
-    (``K_q[s, j] = K_q[s, 0]``: a sensor bends the whole body one way)."""
+    wave; two joints at ``phi = pi`` alternate); the biases and the feedback after
+    the network's ``P`` coordinates are uniform in ``quiet`` times their half-widths
+    about the box's centre (zero), and the set-point reflex of sensor ``s`` is one
+    such draw for every joint (``K_q[s, j] = K_q[s, 0]``: a sensor bends the whole
+    body one way)."""
     k_box, k_f, k_phi = jax.random.split(key, 3)
     theta = pso.draw(k_box, num, bounds)
     j, n, p = spec.num_joints, spec.neurons_per_joint, spec.num_params
@@ -372,11 +374,12 @@ def _pso(
     r = (bounds.upper - bounds.lower) / 2
 
     def init(key, first):
-        position = swarm.draw(key)
         if config.swarm == "rhythmic":
             position = rhythmic_draw(
                 key, spec, bounds, config.num_particles, num_sensors
             )
+        else:
+            position = swarm.draw(key)
         if first is not None:
             position = position.at[0].set(first)
         state = swarm.init(position, fitness(position))

@@ -465,10 +465,11 @@ class ControlConfig:
         "starts)", flag="--validation", low=1, metavar="V",
     )  # fmt: skip
     swarm: str = _field(
-        "rhythmic", "PSO's first positions: 'rhythmic' (each particle one rhythm: a "
-        "frequency a neuron shared by every joint, half of them a wave travelling "
-        "along the joints, feedback in a quarter of its range) or 'uniform' in the "
-        "box", flag="--swarm", choices=("rhythmic", "uniform"),
+        "rhythmic", "PSO's first positions: 'rhythmic' (each particle one rhythm: "
+        "one fundamental and its harmonics for every joint, half of them a wave "
+        "travelling along the joints, biases and feedback in a quarter of their "
+        "range) or 'uniform' in the box", flag="--swarm",
+        choices=("rhythmic", "uniform"),
     )  # fmt: skip
     restart: int = _field(
         30, "evosax's methods: iterations without a better choice of controller "
