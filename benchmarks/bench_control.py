@@ -93,6 +93,8 @@ def main(argv=None) -> None:
                         help="highest neuron frequency (Hz)")  # fmt: skip
     parser.add_argument("--engine", choices=("cpu", "mjx"), default="cpu",
                         help="training's physics: the C engine or MJX")  # fmt: skip
+    parser.add_argument("--swarm", choices=("rhythmic", "uniform"),
+                        default="rhythmic", help="PSO's first positions")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--name", default="control", help="results/NAME_<backend>_<device>.json"
@@ -124,10 +126,11 @@ def main(argv=None) -> None:
             path = write_result(args.name, {"config": vars(args), "rows": rows,
                                             "throughput": rates})  # fmt: skip
         for label in args.methods:
+            pso = METHODS[label]["method"] == "pso"
             config = ControlConfig(
                 num_particles=args.particles, minutes=args.minutes,
                 starts=args.starts, horizon=args.horizon, engine=args.engine,
-                **METHODS[label],
+                **METHODS[label], **({"swarm": args.swarm} if pso else {}),
             )  # fmt: skip
             used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
             robot = make_robot(model, used)
@@ -163,7 +166,9 @@ def main(argv=None) -> None:
                 # fresh each iteration or one set; rows without it had one set.
                 "fresh_starts": config.fresh_starts,
                 # PSO's ring (0: the whole swarm); rows without it predate the ring.
-                "neighbours": config.neighbours if config.method == "pso" else None,
+                "neighbours": config.neighbours if pso else None,
+                # PSO's first positions; PSO rows without it drew them uniformly.
+                "swarm": config.swarm if pso else None,
                 "wall_s": wall,
                 "train_return": res.train_return,
                 "held_out": held_out,

@@ -370,11 +370,16 @@ def suite_rows():
 
 def _swarm(row) -> str:
     """A control row's method, with PSO's neighbourhood: the whole swarm where the
-    row does not say (it was measured before the ring existed), or the ring's."""
+    row does not say (it was measured before the ring existed), or the ring's; and
+    its rhythmic first positions where it had them."""
     if row["method"] not in ("PSO", "NG-PSO", "sine"):
         return row["method"]
     k = row.get("neighbours") or 0
-    return f"{row['method']} ({f'ring of {k} a side' if k else 'whole swarm'})"
+    # Rows without the field drew uniformly, but for those that record their engine:
+    # the rhythmic start and the engine field came in one change, the swarm's later.
+    drawn = row.get("swarm") or ("rhythmic" if "engine" in row else "uniform")
+    swarm = {"rhythmic": ", rhythmic start", "uniform": ""}[drawn]
+    return f"{row['method']} ({f'ring of {k} a side' if k else 'whole swarm'}{swarm})"
 
 
 def control_rows():
