@@ -178,8 +178,9 @@ def sensor_signals(rmap, qpos, qvel, sensordata) -> Array:
             v = jnp.sum((p - r) * e, axis=-1)
             if s == "view":
                 return v
-            norm = jnp.sqrt(jnp.sum((p - r) ** 2, axis=-1))
-            return v / jnp.maximum(norm, _NORM_FLOOR)
+            # Floored under the root, so that its gradient stays finite at 0 too.
+            norm = jnp.sqrt(jnp.maximum(jnp.sum((p - r) ** 2, axis=-1), _NORM_FLOOR**2))
+            return v / norm
         return apply[f](arrays[s][..., i])
 
     values = jnp.stack([

@@ -18,9 +18,9 @@ a free root: its sensors are the torso's accelerometer and gyro (times 0.1) and 
 velocimeter (at rest the accelerometer reads gravity in the torso's frame, the
 orientation a controller needs to right itself). The swimmer (6 or 15 links, a motor
 between each two) swims in a plane toward a target placed at random each episode:
-its sensors are the target seen from its nose in its head's frame (a view of the
-model's ``target_pos``, ``nose_pos`` and head-axis sensors, :mod:`sim.signals`),
-and its head's velocity and turn rate.
+its sensors are the target's direction from its nose in its head's frame (a unit
+view of the model's ``target_pos``, ``nose_pos`` and head-axis sensors,
+:mod:`sim.signals`), and its head's velocity and turn rate.
 
 An episode is 1000 control steps (the walker's of 25 ms, ten 2.5 ms physics steps
 each; the cheetah's of 10 ms; the hopper's and the quadruped's of 20 ms; the
@@ -182,12 +182,12 @@ def suite_mapping(
 
     ``sensors``: ``"torso"``, its pitch, pitch rate and forward speed (3; the
     quadruped's: its accelerometer, gyro and velocimeter, 9; the swimmer's: the
-    target seen from its nose in its head's frame, and its head's velocity and turn
-    rate, 5), or ``"state"``, every joint's coordinate but the forward one (the sine
-    and cosine of an unlimited hinge's, the torso's pitch) and every joint's velocity
-    times 0.1 (velocities run about ten times the angles), the state a controller needs
-    to right itself; a free root's coordinates, and the swimmer's (its place and
-    heading in the pool), are left for the torso's sensors."""
+    target's direction from its nose in its head's frame, and its head's velocity
+    and turn rate, 5), or ``"state"``, every joint's coordinate but the forward one
+    (the sine and cosine of an unlimited hinge's, the torso's pitch) and every joint's
+    velocity times 0.1 (velocities run about ten times the angles), the state a
+    controller needs to right itself; a free root's coordinates, and the swimmer's
+    (its place and heading in the pool), are left for the torso's sensors."""
     if sensors not in SENSORS:
         raise ValueError(f"sensors must be 'torso' or 'state', got {sensors!r}")
     domain, _ = _domain_task(name)
