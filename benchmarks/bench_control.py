@@ -93,8 +93,10 @@ def main(argv=None) -> None:
                         help="highest neuron frequency (Hz)")  # fmt: skip
     parser.add_argument("--engine", choices=("cpu", "mjx"), default="cpu",
                         help="training's physics: the C engine or MJX")  # fmt: skip
-    parser.add_argument("--swarm", choices=("rhythmic", "uniform"),
-                        default="rhythmic", help="PSO's first positions")  # fmt: skip
+    parser.add_argument("--swarm", choices=("uniform", "rhythmic"),
+                        default="uniform", help="PSO's first positions")  # fmt: skip
+    parser.add_argument("--neighbours", type=int, default=1,
+                        help="PSO's ring, a side (0: the whole swarm)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--name", default="control", help="results/NAME_<backend>_<device>.json"
@@ -130,7 +132,8 @@ def main(argv=None) -> None:
             config = ControlConfig(
                 num_particles=args.particles, minutes=args.minutes,
                 starts=args.starts, horizon=args.horizon, engine=args.engine,
-                **METHODS[label], **({"swarm": args.swarm} if pso else {}),
+                **METHODS[label],
+                **({"swarm": args.swarm, "neighbours": args.neighbours} if pso else {}),
             )  # fmt: skip
             used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
             robot = make_robot(model, used)

@@ -350,7 +350,7 @@ def test_the_rhythmic_swarm_holds_one_rhythm_a_particle_in_the_box():
         reflex, jnp.broadcast_to(reflex[..., :1], reflex.shape)
     )
     with pytest.raises(ValueError, match="swarm is PSO's"):
-        ControlConfig(method="cma_es", swarm="uniform")
+        ControlConfig(method="cma_es", swarm="rhythmic")
 
 
 @pytest.mark.parametrize(

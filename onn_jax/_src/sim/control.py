@@ -17,20 +17,19 @@ neuron's ``v1`` in the band, phases ``v2`` and ``d`` in ``[-pi, pi]``, biases in
 get-up mode of :mod:`sim.inputs` after them: its law ``K_r`` in ``+-reflex`` and
 ``r_0`` in ``+-bias``, the gate's weights and bias in ``+-gate``. Fitness, lower is
 better, is the negated mean task return over ``K`` training starts, the same ``K`` for
-every particle of an iteration. PSO's swarm starts rhythmic (:func:`rhythmic_draw`):
-uniform in the box, a random ``theta`` is ``J N`` unrelated frequencies, no gait, and
-its feedback, at random gains, drowns the rhythm it would steer. PSO keeps one set
-for the run (its personal bests compare across iterations) and returns its best
-particle. evosax's methods draw ``K`` fresh starts every iteration
+every particle of an iteration. PSO's swarm starts uniform in the box, or rhythmic
+(:func:`rhythmic_draw`): a uniform ``theta`` is ``J N`` unrelated frequencies, no
+gait, and its feedback, at random gains, drowns the rhythm it would steer. PSO keeps
+one set for the run (its personal bests compare across iterations) and returns its
+best particle. evosax's methods draw ``K`` fresh starts every iteration
 (``config.fresh_starts``): a best sample on one fixed set is chosen for that set's
 luck (the largest of many noisy means), so the controller returned is the search's
 mean ``m_t`` of the iteration ``t`` that scores best on ``V`` held-aside validation
-starts, ``argmin_t F_val(m_t)``. After ``config.restart``
-iterations without a better choice, an evosax strategy starts again from the
-controller chosen with its initial standard deviation, as IPOP-CMA-ES restarts a
-stalled search (a shrunk step size samples too near the mean to find what is left to
-gain). The reported score is the mean over held-out starts, which neither the
-search nor the choice saw.
+starts, ``argmin_t F_val(m_t)``. After ``config.restart`` iterations without a
+better choice, an evosax strategy starts again from the controller chosen with its
+initial standard deviation, as IPOP-CMA-ES restarts a stalled search (a shrunk step
+size samples too near the mean to find what is left to gain). The reported score is
+the mean over held-out starts, which neither the search nor the choice saw.
 """
 
 from __future__ import annotations

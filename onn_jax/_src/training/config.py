@@ -465,11 +465,10 @@ class ControlConfig:
         "starts)", flag="--validation", low=1, metavar="V",
     )  # fmt: skip
     swarm: str = _field(
-        "rhythmic", "PSO's first positions: 'rhythmic' (each particle one rhythm: "
-        "one fundamental and its harmonics for every joint, half of them a wave "
-        "travelling along the joints, biases and feedback in a quarter of their "
-        "range) or 'uniform' in the box", flag="--swarm",
-        choices=("rhythmic", "uniform"),
+        "uniform", "PSO's first positions: 'uniform' in the box, or 'rhythmic' (each "
+        "particle one rhythm: one fundamental and its harmonics for every joint, half "
+        "of them a wave travelling along the joints, biases and feedback in a quarter "
+        "of their range)", flag="--swarm", choices=("uniform", "rhythmic"),
     )  # fmt: skip
     restart: int = _field(
         30, "evosax's methods: iterations without a better choice of controller "
@@ -516,7 +515,7 @@ class ControlConfig:
             )
         if self.neighbours != 1 and self.method != "pso":
             raise ValueError(f"neighbours is PSO's ring; method is {self.method!r}")
-        if self.swarm != "rhythmic" and self.method != "pso":
+        if self.swarm != "uniform" and self.method != "pso":
             raise ValueError(
                 f"swarm is PSO's first positions; method is {self.method!r}"
             )
