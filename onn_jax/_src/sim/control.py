@@ -151,10 +151,12 @@ def rhythmic_draw(
     such draw for every joint (``K_q[s, j] = K_q[s, 0]``: a sensor bends the whole
     body one way)."""
     k_box, k_f, k_phi = jax.random.split(key, 3)
-    theta = pso.draw(k_box, num, bounds)
     j, n, p = spec.num_joints, spec.neurons_per_joint, spec.num_params
     lo, hi = bounds.lower, bounds.upper
-    net = unravel_params(spec, theta[:, :p])
+    theta = pso.draw(k_box, num, bounds)
+    centre = (hi[p:] + lo[p:]) / 2
+    theta = theta.at[:, p:].set(centre + quiet * (theta[:, p:] - centre))
+    net, gains = unpack(spec, theta, num_sensors)
     lo_v1, hi_v1 = unravel_params(spec, jnp.stack([lo[:p], hi[:p]])).v1[:, 0, 0]
     f = jax.random.uniform(k_f, (num, 1, 1), minval=lo_v1, maxval=hi_v1)
     harmonics = jnp.minimum(f * jnp.arange(1, n + 1), hi_v1)
@@ -168,13 +170,9 @@ def rhythmic_draw(
         bias=net.bias * quiet,
         d=jnp.where(odd, wave, net.d),
     )
-    centre = (hi[p:] + lo[p:]) / 2
-    feedback = centre + quiet * (theta[:, p:] - centre)
-    k = num_sensors * j
-    reflex = feedback[:, 2 * k : 3 * k].reshape(num, num_sensors, j)
-    reflex = jnp.broadcast_to(reflex[..., :1], reflex.shape).reshape(num, k)
-    feedback = feedback.at[:, 2 * k : 3 * k].set(reflex)
-    out = jnp.concatenate([ravel_params(net), feedback], axis=-1)
+    reflex = gains.setpoint
+    gains = gains._replace(setpoint=jnp.broadcast_to(reflex[..., :1], reflex.shape))
+    out = jax.vmap(lambda q, g: pack(q, g, reflex=True))(net, gains)
     return jnp.clip(out, lo, hi)
 
 
