@@ -95,8 +95,11 @@ def main(argv=None) -> None:
                         help="training's physics: the C engine or MJX")  # fmt: skip
     parser.add_argument("--swarm", choices=("uniform", "rhythmic"),
                         default="uniform", help="PSO's first positions")  # fmt: skip
-    parser.add_argument("--neighbours", type=int, default=1,
+    parser.add_argument("--neighbours", type=int, default=0,
                         help="PSO's ring, a side (0: the whole swarm)")  # fmt: skip
+    parser.add_argument("--family", type=float, default=None,
+                        help="PSO's share of the budget in the gait family "
+                        "(default ControlConfig's)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--name", default="control", help="results/NAME_<backend>_<device>.json"
@@ -133,7 +136,8 @@ def main(argv=None) -> None:
                 num_particles=args.particles, minutes=args.minutes,
                 starts=args.starts, horizon=args.horizon, engine=args.engine,
                 **METHODS[label],
-                **({"swarm": args.swarm, "neighbours": args.neighbours} if pso else {}),
+                **({"swarm": args.swarm, "neighbours": args.neighbours,
+                    "family": args.family} if pso else {}),
             )  # fmt: skip
             used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
             robot = make_robot(model, used)
@@ -172,6 +176,8 @@ def main(argv=None) -> None:
                 "neighbours": config.neighbours if pso else None,
                 # PSO's first positions; PSO rows without it drew them uniformly.
                 "swarm": config.swarm if pso else None,
+                # PSO's share in the gait family; PSO rows without it had none.
+                "family": config.family_share if pso else None,
                 "wall_s": wall,
                 "train_return": res.train_return,
                 "held_out": held_out,

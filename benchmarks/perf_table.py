@@ -371,7 +371,7 @@ def suite_rows():
 def _swarm(row) -> str:
     """A control row's method, with PSO's neighbourhood: the whole swarm where the
     row does not say (it was measured before the ring existed), or the ring's; and
-    its rhythmic first positions where it had them."""
+    its rhythmic first positions and its gait-family stage where it had them."""
     if row["method"] not in ("PSO", "NG-PSO", "sine"):
         return row["method"]
     k = row.get("neighbours") or 0
@@ -379,6 +379,9 @@ def _swarm(row) -> str:
     # the rhythmic start and the engine field came in one change, the swarm's later.
     drawn = row.get("swarm") or ("rhythmic" if "engine" in row else "uniform")
     swarm = {"rhythmic": ", rhythmic start", "uniform": ""}[drawn]
+    share = row.get("family") or 0  # rows without it searched the whole box alone
+    if share:
+        swarm += f", gait family for {share:.0%} of the budget"
     return f"{row['method']} ({f'ring of {k} a side' if k else 'whole swarm'}{swarm})"
 
 

@@ -35,6 +35,7 @@ from onn_jax._src.sim.engine import (
     Observation,
     State,
 )
+from onn_jax._src.sim.family import family_box, family_size, family_theta
 from onn_jax._src.sim.inputs import (
     FeedbackGains,
     Push,
@@ -110,6 +111,9 @@ __all__ = [
     "biped_model",
     "biped_xml",
     "control_box",
+    "family_box",
+    "family_size",
+    "family_theta",
     "load_controller",
     "load_mapping",
     "load_model",

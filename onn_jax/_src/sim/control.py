@@ -17,10 +17,13 @@ neuron's ``v1`` in the band, phases ``v2`` and ``d`` in ``[-pi, pi]``, biases in
 get-up mode of :mod:`sim.inputs` after them: its law ``K_r`` in ``+-reflex`` and
 ``r_0`` in ``+-bias``, the gate's weights and bias in ``+-gate``. Fitness, lower is
 better, is the negated mean task return over ``K`` training starts, the same ``K`` for
-every particle of an iteration. PSO's swarm starts uniform in the box, or rhythmic
-(:func:`rhythmic_draw`): a uniform ``theta`` is ``J N`` unrelated frequencies, no
-gait, and its feedback, at random gains, drowns the rhythm it would steer. PSO keeps
-one set for the run (its personal bests compare across iterations) and returns its
+every particle of an iteration. A uniform ``theta`` is ``J N`` unrelated
+frequencies, no gait, and its feedback, at random gains, drowns the rhythm it would
+steer: so PSO first searches the gait family (:mod:`sim.family`, every point one
+rhythm) for ``config.family`` of the budget, then the whole box from the family's
+personal bests; its swarm in the box starts there, or uniform or rhythmic
+(:func:`rhythmic_draw`) without the family stage. PSO keeps one set of training
+starts for the run (its personal bests compare across iterations) and returns its
 best particle. evosax's methods draw ``K`` fresh starts every iteration
 (``config.fresh_starts``): a best sample on one fixed set is chosen for that set's
 luck (the largest of many noisy means), so the controller returned is the search's
@@ -45,6 +48,7 @@ import numpy as np
 from onn_jax._src import pso
 from onn_jax._src.network import NetworkSpec, ONNParams, ravel_params, unravel_params
 from onn_jax._src.pso import Bounds, PSOHyperparams
+from onn_jax._src.sim.family import family_box, family_theta
 from onn_jax._src.sim.inputs import FeedbackGains, Start
 from onn_jax._src.sim.learn import mode_size, pack, parameter_noise_enac, unpack
 from onn_jax._src.sim.robot import Robot
@@ -228,6 +232,7 @@ def train_control(
             "draw and validation, or training_starts='fixed'"
         )
     began = time.perf_counter()
+    budget = 60 * config.minutes
     current = [starts]  # this iteration's training starts
 
     def fitness(theta, on=None):
@@ -239,8 +244,8 @@ def train_control(
     def chosen(state, best, last):
         """The controller to return and its fitness: the best sample, or the
         search's mean where it validates better than ``last``'s."""
-        if not fresh:
-            return best
+        if not fresh:  # the better of this stage's best and an earlier stage's
+            return best if last is None or best[1] < last[1] else last
         mean = search.mean(state)
         f = fitness(mean[None], validation)[0]
         return (mean, f) if last is None or f < last[1] else last
@@ -264,7 +269,7 @@ def train_control(
             )
         first = jnp.clip(first, bounds.lower, bounds.upper)
     if config.method == "pso":
-        search = _pso(fitness, bounds, config, hp, spec, num_sensors)
+        search = _pso(fitness, bounds, config, hp, spec, num_sensors, first is not None)
     else:
         search = _evosax(fitness, bounds, config, hp)
     state, best = search.init(k_init, first)
@@ -275,7 +280,11 @@ def train_control(
         key, k_gen = jax.random.split(key)
         if fresh:
             current[0] = draw(it + 1)
-        state, best = search.step(k_gen, state, best)
+        spent = max(it / config.iterations, (time.perf_counter() - began) / budget)
+        if search.then is not None and spent >= search.share:
+            search, state, best = search.then(k_gen, state)
+        else:
+            state, best = search.step(k_gen, state, best)
         it += 1
         pick = chosen(state, best, pick)
         history.append(float(pick[1]))
@@ -287,7 +296,7 @@ def train_control(
         elapsed = time.perf_counter() - began
         if callback is not None and callback(it, history[-1], elapsed):
             break
-        if elapsed > 60 * config.minutes:
+        if elapsed > budget:
             break
     best_p, best_g = unpack(spec, pick[0], num_sensors)
     return ControlResult(
@@ -353,45 +362,102 @@ class _Search(NamedTuple):
     ``step(key, state, best) -> (state, best)``, ``best = (theta, fitness)`` the best
     scored so far; ``first``, a warm start or None; ``mean(state) -> theta``, the
     centre of the search's distribution, and ``restart(key, theta) -> state``, the
-    search begun again there (both None for PSO)."""
+    search begun again there (both None for PSO); ``then(key, state) -> (search,
+    state, best)``, the search that follows this one once ``share`` of the budget (its
+    iterations and minutes) is spent, begun from this one's state (None: none
+    follows)."""
 
     init: object
     step: object
     mean: object = None
     restart: object = None
+    share: float | None = None
+    then: object = None
 
 
 def _pso(
-    fitness, bounds: Bounds, config: ControlConfig, hp, spec, num_sensors
+    fitness, bounds: Bounds, config: ControlConfig, hp, spec, num_sensors, warm: bool
 ) -> _Search:
-    """(NG-)PSO (Eq. 8-9) in the box, on a ring of ``config.neighbours`` a side
-    (0: the whole swarm), from ``config.swarm``'s first positions; the eNAC direction
-    where configured."""
+    """(NG-)PSO (Eq. 8-9) in the box, the whole swarm or a ring of
+    ``config.neighbours`` a side, from ``config.swarm``'s first positions; the eNAC
+    direction where configured. With ``config.family`` and no warm start (``warm``
+    false), the swarm first searches the gait family (:mod:`sim.family`) for that
+    share of the budget, then the whole box from the family's personal bests
+    (:func:`_handover`); a warm start is the user's rhythm, searched in the box
+    alone."""
+
+    def draw(key):
+        if config.swarm == "rhythmic":
+            return rhythmic_draw(key, spec, bounds, config.num_particles, num_sensors)
+        return pso.draw(key, config.num_particles, bounds)
+
+    whole, start = _swarm(fitness, bounds, config, hp, draw)
+    if warm or not config.family_share:
+        return whole
+    box = family_box(spec, num_sensors, bounds)
+
+    def lift(z):
+        return family_theta(spec, num_sensors, bounds, z)
+
+    family, _ = _swarm(
+        lambda z: fitness(lift(z)), box, config, hp,
+        lambda key: pso.draw(key, config.num_particles, box), lift,
+    )  # fmt: skip
+
+    def then(key, state):
+        bests, best = lift(state.pbest), lift(state.gbest[None])
+        return (whole, *_handover(key, start, bounds, bests, best))
+
+    return family._replace(share=config.family_share, then=then)
+
+
+# The whole box's swarm starts at the family's personal bests, each but the best
+# moved by this fraction of the box's half-widths at random: a swarm that agreed on a
+# coordinate (every one the family fixes) would never move it.
+HANDOVER_SPREAD = 0.05
+
+
+def _handover(key, start, bounds: Bounds, bests, best) -> tuple:
+    """``start``'s swarm (state and best) from the family's personal bests ``bests
+    (N, D)`` and best ``best (1, D)``, lifted into the box: particle 0 the best, the
+    others the personal bests each moved by ``HANDOVER_SPREAD`` (above)."""
+    half = (bounds.upper - bounds.lower) / 2
+    noise = jax.random.uniform(key, bests.shape, minval=-1.0, maxval=1.0)
+    moved = bests + HANDOVER_SPREAD * half * noise
+    position = jnp.clip(moved, bounds.lower, bounds.upper)
+    return start(position.at[0].set(best[0]))
+
+
+def _swarm(fitness, bounds: Bounds, config: ControlConfig, hp, draw, lift=None):
+    """One PSO swarm in ``bounds``, first positions ``draw(key) -> (N, D)``: its
+    :class:`_Search` (a warm start particle 0) and ``start(positions) -> (state,
+    best)``, the swarm at rest there; its best reported through ``lift`` (the whole
+    box's ``theta`` of a point of ``bounds``; default the point)."""
     swarm = pso.PSO(config.num_particles, bounds, neighbours=config.neighbours or None)
     r = (bounds.upper - bounds.lower) / 2
+    lift = (lambda x: x) if lift is None else lift
+
+    def best(state):
+        return lift(state.gbest[None])[0], state.gbest_fitness
+
+    def start(position):
+        state = swarm.init(position, fitness(position))
+        return state, best(state)
 
     def init(key, first):
-        if config.swarm == "rhythmic":
-            position = rhythmic_draw(
-                key, spec, bounds, config.num_particles, num_sensors
-            )
-        else:
-            position = swarm.draw(key)
-        if first is not None:
-            position = position.at[0].set(first)
-        state = swarm.init(position, fitness(position))
-        return state, (state.gbest, state.gbest_fitness)
+        position = draw(key)
+        return start(position if first is None else position.at[0].set(first))
 
-    def step(key, state, best):
+    def step(key, state, _):
         k_move, k_ng = jax.random.split(key)
         direction = None
         if config.estimator == "enac":
             direction = parameter_noise_enac(k_ng, fitness, state.position, r, config)
         pos, state = swarm.ask(k_move, state, hp, direction)
         state, _ = swarm.tell(pos, fitness(pos), state)
-        return state, (state.gbest, state.gbest_fitness)
+        return state, best(state)
 
-    return _Search(init, step)
+    return _Search(init, step), start
 
 
 def _evosax(fitness, bounds: Bounds, config: ControlConfig, hp) -> _Search:

@@ -449,8 +449,9 @@ class ControlConfig:
         flag="--estimator", choices=("enac", "none"),
     )  # fmt: skip
     neighbours: int = _field(
-        1, "PSO's ring: particles a side whose best each particle follows (0: the "
-        "whole swarm's best, the paper's)", flag="--neighbours", low=0, metavar="K",
+        0, "PSO's neighbourhood: 0, the whole swarm's best (the paper's), or a ring "
+        "of K particles a side whose best each particle follows",
+        flag="--neighbours", low=0, metavar="K",
     )  # fmt: skip
     training_starts: str | None = _field(
         None, "'fresh': K new training starts every iteration, the controller "
@@ -469,6 +470,13 @@ class ControlConfig:
         "particle one rhythm: one fundamental and its harmonics for every joint, half "
         "of them a wave travelling along the joints, biases and feedback in a quarter "
         "of their range)", flag="--swarm", choices=("uniform", "rhythmic"),
+    )  # fmt: skip
+    family: float | None = _field(
+        None, "PSO's share of the budget (iterations and minutes) spent in the gait "
+        "family first (every joint one waveform at one frequency, shifted along the "
+        "joints; a posture; one reflex a sensor), then the whole box from its bests "
+        "(0: the whole box from the start, 1: the family alone; default 0.5 for "
+        "PSO)", flag="--family", low=0.0, high=1.0, metavar="SHARE",
     )  # fmt: skip
     restart: int = _field(
         30, "evosax's methods: iterations without a better choice of controller "
@@ -513,12 +521,14 @@ class ControlConfig:
             raise ValueError(
                 f"estimator='enac' is PSO's term; method is {self.method!r}"
             )
-        if self.neighbours != 1 and self.method != "pso":
+        if self.neighbours and self.method != "pso":
             raise ValueError(f"neighbours is PSO's ring; method is {self.method!r}")
         if self.swarm != "uniform" and self.method != "pso":
             raise ValueError(
                 f"swarm is PSO's first positions; method is {self.method!r}"
             )
+        if self.family is not None and self.method != "pso":
+            raise ValueError(f"family is PSO's first stage; method is {self.method!r}")
         if self.restart != 30 and self.method == "pso":
             raise ValueError(f"restart is evosax's methods'; method is {self.method!r}")
         if self.training_starts == "fresh" and self.method == "pso":
@@ -534,6 +544,14 @@ class ControlConfig:
         if self.training_starts is None:
             return self.method != "pso"
         return self.training_starts == "fresh"
+
+    @property
+    def family_share(self) -> float:
+        """PSO's share of the budget in the gait family (``family``, or 0.5 for PSO
+        by default; 0 for evosax's methods)."""
+        if self.family is None:
+            return 0.5 if self.method == "pso" else 0.0
+        return self.family
 
     @property
     def label(self) -> str:
