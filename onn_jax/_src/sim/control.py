@@ -48,7 +48,12 @@ import numpy as np
 from onn_jax._src import pso
 from onn_jax._src.network import NetworkSpec, ONNParams, ravel_params, unravel_params
 from onn_jax._src.pso import Bounds, PSOHyperparams
-from onn_jax._src.sim.family import family_box, family_theta
+from onn_jax._src.sim.family import (
+    family_box,
+    family_theta,
+    harmonics,
+    travelling_wave,
+)
 from onn_jax._src.sim.inputs import FeedbackGains, Start
 from onn_jax._src.sim.learn import mode_size, pack, parameter_noise_enac, unpack
 from onn_jax._src.sim.robot import Robot
@@ -162,17 +167,14 @@ def rhythmic_draw(
     theta = theta.at[:, p:].set(centre + quiet * (theta[:, p:] - centre))
     net, gains = unpack(spec, theta, num_sensors)
     lo_v1, hi_v1 = unravel_params(spec, jnp.stack([lo[:p], hi[:p]])).v1[:, 0, 0]
-    f = jax.random.uniform(k_f, (num, 1, 1), minval=lo_v1, maxval=hi_v1)
-    harmonics = jnp.minimum(f * jnp.arange(1, n + 1), hi_v1)
-    edges = jnp.asarray(spec.inter_edges, jnp.float32).reshape(-1, 2)
-    phi = jax.random.uniform(k_phi, (num, 1), minval=-math.pi, maxval=math.pi)
-    wave = jnp.mod(-phi * (edges[:, 1] - edges[:, 0]) + math.pi, 2 * math.pi) - math.pi
+    f = jax.random.uniform(k_f, (num,), minval=lo_v1, maxval=hi_v1)
+    phi = jax.random.uniform(k_phi, (num,), minval=-math.pi, maxval=math.pi)
     odd = (jnp.arange(num) % 2 == 1)[:, None]
     net = net._replace(
-        v1=jnp.broadcast_to(harmonics, (num, j, n)),
+        v1=harmonics(spec, f, hi_v1),
         v2=jnp.broadcast_to(net.v2[:, :1], (num, j, n)),
         bias=net.bias * quiet,
-        d=jnp.where(odd, wave, net.d),
+        d=jnp.where(odd, travelling_wave(spec, phi), net.d),
     )
     reflex = gains.setpoint
     gains = gains._replace(setpoint=jnp.broadcast_to(reflex[..., :1], reflex.shape))

@@ -31,6 +31,22 @@ from onn_jax._src.pso import Bounds
 from onn_jax._src.sim.learn import pack, unpack
 
 
+def harmonics(spec: NetworkSpec, f, v1_max) -> jax.Array:
+    """``v1 (N, J, n)``: neuron ``k`` of every joint at ``min((k + 1) f, v1_max)``,
+    for fundamentals ``f (N,)``."""
+    n = spec.neurons_per_joint
+    v1 = jnp.minimum(f[:, None, None] * jnp.arange(1, n + 1), v1_max)
+    return jnp.broadcast_to(v1, (f.shape[0], spec.num_joints, n))
+
+
+def travelling_wave(spec: NetworkSpec, phi) -> jax.Array:
+    """The joint shifts ``d (N, E)`` of a wave along the joints' order, ``d_ij =
+    wrap(-phi (j - i))`` on every coupling edge ``(i, j)``, for lags ``phi (N,)``."""
+    edges = jnp.asarray(spec.inter_edges, jnp.float32).reshape(-1, 2)
+    lag = edges[:, 1] - edges[:, 0]
+    return jnp.mod(-phi[:, None] * lag + math.pi, 2 * math.pi) - math.pi
+
+
 def family_size(spec: NetworkSpec, num_sensors: int) -> int:
     """The family's coordinates: ``2 + 2 n + J + S``."""
     return 2 + 2 * spec.neurons_per_joint + spec.num_joints + num_sensors
@@ -68,17 +84,14 @@ def family_theta(
     centre = jnp.broadcast_to((lo + hi) / 2, (num,) + lo.shape)
     net, gains = unpack(spec, centre, num_sensors)
     v1_max = unravel_params(spec, hi[: spec.num_params]).v1[0, 0]
-    f, phi = z[:, 0, None, None], z[:, 1:2]
     a, psi = z[:, 2 : 2 + n], z[:, 2 + n : 2 + 2 * n]
     b, r = z[:, 2 + 2 * n : 2 + 2 * n + j], z[:, 2 + 2 * n + j :]
-    edges = jnp.asarray(spec.inter_edges, z.dtype).reshape(-1, 2)
-    lag = edges[:, 1] - edges[:, 0]
     net = net._replace(
         w=jnp.broadcast_to(a[:, None], (num, j, n)),
-        v1=jnp.broadcast_to(jnp.minimum(f * jnp.arange(1, n + 1), v1_max), (num, j, n)),
+        v1=harmonics(spec, z[:, 0], v1_max),
         v2=jnp.broadcast_to(psi[:, None], (num, j, n)),
         bias=b,
-        d=jnp.mod(-phi * lag + math.pi, 2 * math.pi) - math.pi,
+        d=travelling_wave(spec, z[:, 1]),
     )
     setpoint = jnp.broadcast_to(r[:, :, None], gains.pa.shape[:-1])
     gains = gains._replace(setpoint=setpoint)
