@@ -521,6 +521,8 @@ def test_cli_control_then_evaluate_score_the_same_held_out_episodes(
     with open(f"{ev}/evaluation.json") as f:
         again = json.load(f)
     assert again["mean"] == pytest.approx(info["evaluation"]["mean"], rel=1e-12)
+    assert again["returns"] == pytest.approx(info["evaluation"]["returns"], rel=1e-12)
+    assert np.mean(again["returns"]) == pytest.approx(again["mean"], rel=1e-12)
     assert "mean return" in capsys.readouterr().out
 
 

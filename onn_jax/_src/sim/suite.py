@@ -347,10 +347,12 @@ class SuiteReturns(NamedTuple):
     task: str
 
     def summary(self) -> dict:
+        """Mean, std, min and max, and every episode's return in episode order (a
+        mean hides which starts a controller fails from)."""
         r = self.returns
         return {"task": self.task, "protocol": self.protocol, "episodes": len(r),
                 "mean": float(r.mean()), "std": float(r.std()), "min": float(r.min()),
-                "max": float(r.max())}  # fmt: skip
+                "max": float(r.max()), "returns": [float(x) for x in r]}  # fmt: skip
 
 
 class SuiteEngine:
