@@ -432,7 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate",
         help="score a controller in a control-suite task's own episodes",
         description="Run a controller in dm_control (its physics, reward and "
-        "episodes) and write evaluation.json with the mean, std and min return.",
+        "episodes) and write evaluation.json with the mean, std, min and max return "
+        "and each episode's, in episode order.",
     )
     ev.add_argument("--suite", required=True, choices=TASKS, help="DOMAIN-TASK")
     ev.add_argument("--params", required=True, metavar="FILE", help="controller .npz")
