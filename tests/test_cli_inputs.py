@@ -267,6 +267,25 @@ def test_ctrl_c_while_python_imports_is_one_line_and_130(tmp_path, delay):
     assert sum("interrupted" in line for line in lines) == 1, lines
 
 
+@pytest.mark.parametrize("code", (0, 130))
+def test_an_interrupt_is_said_once(code, monkeypatch, capsys):
+    """A command that caught a Ctrl-C and said so (train saves its state and returns
+    130) gets no second line from ``main``; one that finished although a Ctrl-C came
+    (Python dropped it) is reported as interrupted, 130."""
+    from onn_jax._src.cli import commands, console
+
+    def gait(args):
+        console.INTERRUPTED.set()
+        if code:
+            print("interrupted: state saved", file=sys.stderr)
+        return code
+
+    monkeypatch.setattr(commands, "gait", gait)
+    assert cli.main(["gait", "--out", "unused"]) == 130
+    err = capsys.readouterr().err
+    assert err.count("interrupted") == 1, err
+
+
 def test_a_ctrl_c_that_python_dropped_stops_training_at_the_next_chunk():
     from onn_jax._src.cli import console
 

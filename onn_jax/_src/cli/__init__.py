@@ -49,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with console.interrupts():
             code = args.func(args)
-        if console.INTERRUPTED.is_set():  # a Ctrl-C that Python dropped on the way
+        # A Ctrl-C that Python dropped on the way; a command that returns 130 or 143
+        # caught it and has said so already (train's "state saved").
+        if console.INTERRUPTED.is_set() and code not in (130, 143):
             raise KeyboardInterrupt
         return code
     except KeyboardInterrupt:
