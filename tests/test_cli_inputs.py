@@ -281,7 +281,10 @@ def test_an_interrupt_is_said_once(code, monkeypatch, capsys):
         return code
 
     monkeypatch.setattr(commands, "gait", gait)
-    assert cli.main(["gait", "--out", "unused"]) == 130
+    try:
+        assert cli.main(["gait", "--out", "unused"]) == 130
+    finally:  # the flag outlives main; a later TrainProgress in this worker reads it
+        console.INTERRUPTED.clear()
     err = capsys.readouterr().err
     assert err.count("interrupted") == 1, err
 
