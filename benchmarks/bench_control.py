@@ -7,12 +7,12 @@ and OpenAI-ES), :func:`onn_jax.sim.train_control` searches the same box (the rob
 network and its feedback, :func:`onn_jax.sim.control_box`) from the same ``--starts``
 training starts of the suite's own episodes for ``--minutes``, then
 :func:`onn_jax.suite.evaluate` runs the best controller in ``dm_control`` on
-``--episodes`` held-out episodes (seeded from 0; training's from 1,000,000, each
-method's own way: PSO one set, evosax's methods fresh starts every iteration and the
-choice on validation starts, :func:`onn_jax.sim.training_seeds`). A row has
-the parameters, the rollouts run, the wall time, and the held-out return's mean, std
-and min. The ``sine`` row is the baseline: one O-neuron a joint and no feedback, an
-open-loop sine gait tuned by the same PSO on the same budget.
+``--episodes`` held-out episodes (seeded from ``--seed``; training's from 1,000,000,
+each method's own way: PSO one set, evosax's methods fresh starts every iteration,
+:func:`onn_jax.sim.training_seeds`; every method's choice on validation starts). A
+row has the parameters, the rollouts run, the wall time, and the held-out return's
+mean, std and min. The ``sine`` row is the baseline: one O-neuron a joint and no
+feedback, an open-loop sine gait tuned by the same PSO on the same budget.
 
 ``--throughput B1 B2 ...`` first measures the cost of a control step on MuJoCo's C
 engine: the closed loop (:func:`onn_jax.sim.task_returns`: physics, controller and
@@ -100,6 +100,10 @@ def main(argv=None) -> None:
     parser.add_argument("--family", type=float, default=None,
                         help="PSO's share of the budget in the gait family "
                         "(default ControlConfig's)")  # fmt: skip
+    parser.add_argument("--choose-on", choices=("validation", "training"),
+                        default="validation",
+                        help="PSO's choice of the controller returned "
+                        "(ControlConfig.choose_on)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--name", default="control", help="results/NAME_<backend>_<device>.json"
@@ -119,7 +123,7 @@ def main(argv=None) -> None:
             return suite.suite_starts(name, seeds)
 
         starts = draw(0)
-        # evosax's methods choose on these (ControlConfig's default count), PSO not.
+        # Every method chooses its controller on these (ControlConfig's count).
         validation = suite.suite_starts(
             name, validation_seeds(args.seed, ControlConfig().validation)
         )
@@ -137,7 +141,8 @@ def main(argv=None) -> None:
                 starts=args.starts, horizon=args.horizon, engine=args.engine,
                 **METHODS[label],
                 **({"swarm": args.swarm, "neighbours": args.neighbours,
-                    "family": args.family} if pso else {}),
+                    "family": args.family, "choose_on": args.choose_on}
+                   if pso else {}),
             )  # fmt: skip
             used = {**mapping, "sensors": []} if label in OPEN_LOOP else mapping
             robot = make_robot(model, used)
@@ -154,8 +159,6 @@ def main(argv=None) -> None:
             per_iteration = config.num_particles * args.starts
             if config.estimator == "enac":
                 per_iteration *= 1 + config.num_episodes
-            if config.fresh_starts:  # the mean's score on the validation starts
-                per_iteration += config.validation
             held_out = suite.evaluate(
                 spec, res.params, res.gains, task=name, episodes=args.episodes,
                 seed=args.seed, mapping=used,
@@ -166,7 +169,10 @@ def main(argv=None) -> None:
                 "parameters": dims,
                 "iterations": res.iterations,
                 "restarts": res.restarts,
-                "rollouts": per_iteration * res.iterations,
+                # with the candidates' scores on the validation starts
+                "rollouts": per_iteration * res.iterations
+                + config.validation * res.validations,
+                "chosen_on": config.choose_on,
                 "horizon_steps": args.horizon,
                 "engine": args.engine,
                 "training_starts": args.starts,

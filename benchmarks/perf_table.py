@@ -443,7 +443,9 @@ def control_rows():
                     f"{r['parameters']} parameters, {r['training_starts']} "
                     f"{'fresh ' if r.get('fresh_starts') else ''}training "
                     f"starts of {r['horizon_steps']} steps, "
-                    f"{r['wall_s'] / 60:.0f} min, {h['episodes']} episodes{band}",
+                    f"{r['wall_s'] / 60:.0f} min, chosen on the "
+                    f"{r.get('chosen_on', 'training')} starts, {h['episodes']} "
+                    f"episodes{band}",
                     f"{h['mean']:.1f} +- {h['std']:.1f} ({h['min']:.1f})",
                     "",
                     date,

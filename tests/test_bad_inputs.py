@@ -125,6 +125,11 @@ def _cases(f, out):
         ([*co, "--neighbours", "2", "--method", "cma_es"], "neighbours is PSO's ring"),
         ([*co, "--training-starts", "fresh"], "training_starts='fresh' is for evosax"),
         ([*co, "--training-starts", "every"], "--training-starts: invalid choice"),
+        (
+            [*co, "--method", "cma_es", "--choose-on", "training"],
+            "choose_on='training' needs fixed training starts",
+        ),
+        ([*co, "--choose-on", "best"], "--choose-on: invalid choice"),
         ([*co, "--method", "cma_es", "--validation", "0"], "--validation: must be"),
         # Files that are not what they say.
         ([*tr, "--trajectory", f["ms"]], "in milliseconds"),

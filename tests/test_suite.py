@@ -466,6 +466,48 @@ def test_fresh_training_starts_return_the_mean_that_validates_best():
         ControlConfig(restart=5)
 
 
+def test_pso_returns_the_best_that_validates_best():
+    """PSO on fixed training starts scores its best on the validation starts each
+    time the best improves and returns the one that validates best: its return is a
+    rollout's from the validation starts, no worse there than the last best (which
+    the same search, choosing on the training starts, returns), and the choice never
+    worsens; choosing on the training starts is refused with fresh ones."""
+    from onn_jax.sim import ControlConfig, make_robot, robot_spec, train_control
+
+    name = "hopper-hop"
+    model = suite.suite_model("hopper")
+    robot = make_robot(model, suite.suite_mapping("hopper"))
+    spec = robot_spec(robot)
+    task = suite.suite_task(name, model)
+    starts = suite.suite_starts(name, [100, 101])
+    validation = suite.suite_starts(name, [50, 51, 52])
+    config = ControlConfig(num_particles=4, iterations=4, starts=2, horizon=15)
+    assert config.choose_on == "validation" and not config.fresh_starts
+
+    def on_validation(res):
+        one = jax.tree.map(
+            lambda x: jnp.repeat(x[None], 3, axis=0), (res.params, res.gains)
+        )
+        m = rollout(robot, spec, one[0], 15, one[1], engine="cpu", task=task,
+                    start=validation)  # fmt: skip
+        return float(np.mean(m.task_return))
+
+    res = train_control(
+        jax.random.key(3), robot, spec, task, starts, config, validation=validation
+    )
+    assert 1 <= res.validations <= config.iterations + 1
+    assert np.all(np.diff(res.history) <= 0)
+    assert res.train_return == pytest.approx(on_validation(res), abs=1e-5)
+    last = train_control(
+        jax.random.key(3), robot, spec, task, starts,
+        dataclasses.replace(config, choose_on="training"), validation=validation,
+    )  # fmt: skip
+    assert last.validations == 0
+    assert res.train_return >= on_validation(last) - 1e-5
+    with pytest.raises(ValueError, match="choose_on='training' needs fixed"):
+        ControlConfig(method="cma_es", choose_on="training")
+
+
 def test_the_cli_draws_training_validation_and_held_out_seeds_apart():
     """The training starts of every iteration, the validation starts and the
     held-out episodes (seeded from 0) never share a seed, and a run's draws are the

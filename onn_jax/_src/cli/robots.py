@@ -422,10 +422,10 @@ def control(args: argparse.Namespace) -> int:
             f"drawing {config.starts} training starts of {t.name}", args.quiet
         ):
             starts = t.draw(seeds)
-            if config.fresh_starts:
+            if config.choose_on == "validation":
                 held_aside = validation_seeds(args.seed, config.validation)
                 validation = t.draw(held_aside)
-        chosen_on = "validation" if config.fresh_starts else "training"
+        chosen_on = config.choose_on
         if not args.quiet:
             each = "fresh each iteration" if config.fresh_starts else "fixed"
             print(

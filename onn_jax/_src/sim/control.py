@@ -25,10 +25,12 @@ personal bests; its swarm in the box starts there, or uniform or rhythmic
 (:func:`rhythmic_draw`) without the family stage. PSO keeps one set of training
 starts for the run (its personal bests compare across iterations) and returns its
 best particle. evosax's methods draw ``K`` fresh starts every iteration
-(``config.fresh_starts``): a best sample on one fixed set is chosen for that set's
-luck (the largest of many noisy means), so the controller returned is the search's
-mean ``m_t`` of the iteration ``t`` that scores best on ``V`` held-aside validation
-starts, ``argmin_t F_val(m_t)``. After ``config.restart`` iterations without a
+(``config.fresh_starts``). A best sample on one set of starts is chosen for that
+set's luck (the largest of many noisy means), so the controller returned is the
+candidate ``c_t`` of the iteration ``t`` that scores best on ``V`` held-aside
+validation starts, ``argmin_t F_val(c_t)``: evosax's mean ``m_t``, or PSO's best
+particle each time it improves (``config.choose_on``; "training" keeps the best
+sample on the fixed training starts). After ``config.restart`` iterations without a
 better choice, an evosax strategy starts again from the controller chosen with its
 initial standard deviation, as IPOP-CMA-ES restarts a stalled search (a shrunk step
 size samples too near the mean to find what is left to gain). The reported score is
@@ -92,9 +94,10 @@ def robot_spec(
 
 class ControlResult(NamedTuple):
     """The controller returned, its mean return on the starts that chose it (the
-    training starts, or the validation starts with fresh training starts), that
-    choice's fitness after the first draw and after every iteration, the iterations
-    run, the wall time (s) and the strategy's restarts."""
+    validation starts, or the training starts where none were given or
+    ``config.choose_on`` is ``"training"``), that choice's fitness after the first
+    draw and after every iteration, the iterations run, the wall time (s), the
+    strategy's restarts and the candidates scored on the validation starts."""
 
     params: ONNParams
     gains: FeedbackGains
@@ -103,6 +106,7 @@ class ControlResult(NamedTuple):
     iterations: int
     wall_time: float
     restarts: int = 0
+    validations: int = 0
 
 
 def control_box(spec: NetworkSpec, num_sensors: int, config: ControlConfig) -> Bounds:
@@ -218,8 +222,10 @@ def train_control(
       draw: with fresh training starts, ``draw(iteration) -> Start`` (fields ``(K,
         n)``), iteration ``i``'s starts for ``i >= 1``, from the same distribution
         as ``starts`` and never the validation's or the held-out's.
-      validation: with fresh training starts, the ``V`` starts (fields ``(V, n)``)
-        that choose the controller returned (module docstring).
+      validation: the ``V`` starts (fields ``(V, n)``) that choose the controller
+        returned (module docstring; needed with fresh training starts); None with
+        fixed ones, or ``config.choose_on="training"``: the best sample on the
+        training starts.
     """
     config = ControlConfig() if config is None else config
     c3 = 0.5 if config.estimator == "enac" else 0.0
@@ -243,14 +249,21 @@ def train_control(
         returns = task_returns(robot, spec, p, g, task, on, steps, config.engine)
         return -jnp.mean(returns, axis=1)
 
+    validate = validation is not None and config.choose_on == "validation"
+    scored = []  # the candidates scored on the validation starts, in order
+
     def chosen(state, best, last):
-        """The controller to return and its fitness: the best sample, or the
-        search's mean where it validates better than ``last``'s."""
-        if not fresh:  # the better of this stage's best and an earlier stage's
+        """The controller to return and its fitness: the best sample on the
+        training starts, or this iteration's candidate (the search's mean, or its
+        best sample) where it validates better than ``last``'s."""
+        if not validate:  # the better of this stage's best and an earlier stage's
             return best if last is None or best[1] < last[1] else last
-        mean = search.mean(state)
-        f = fitness(mean[None], validation)[0]
-        return (mean, f) if last is None or f < last[1] else last
+        candidate = search.mean(state) if fresh else best[0]
+        if scored and last is not None and jnp.array_equal(candidate, scored[-1]):
+            return last  # PSO's best unchanged: scored already
+        scored.append(candidate)
+        f = fitness(candidate[None], validation)[0]
+        return (candidate, f) if last is None or f < last[1] else last
 
     k_init, key = jax.random.split(key)
     first = None
@@ -303,7 +316,7 @@ def train_control(
     best_p, best_g = unpack(spec, pick[0], num_sensors)
     return ControlResult(
         best_p, best_g, -float(pick[1]), np.asarray(history), it,
-        time.perf_counter() - began, restarts,
+        time.perf_counter() - began, restarts, len(scored),
     )  # fmt: skip
 
 

@@ -454,16 +454,21 @@ class ControlConfig:
         flag="--neighbours", low=0, metavar="K",
     )  # fmt: skip
     training_starts: str | None = _field(
-        None, "'fresh': K new training starts every iteration, the controller "
-        "returned the search's mean that scores best on --validation held-aside "
-        "starts; 'fixed': one set for the run, the controller its best sample "
-        "(default: fresh for evosax's methods, fixed for PSO, whose personal bests "
-        "must compare across iterations)", flag="--training-starts",
+        None, "'fresh': K new training starts every iteration; 'fixed': one set "
+        "for the run (default: fresh for evosax's methods, fixed for PSO, whose "
+        "personal bests must compare across iterations)", flag="--training-starts",
         choices=("fresh", "fixed"),
     )  # fmt: skip
     validation: int = _field(
-        16, "held-aside starts that choose among the search's means (fresh training "
-        "starts)", flag="--validation", low=1, metavar="V",
+        16, "held-aside starts that choose the controller returned (--choose-on "
+        "validation)", flag="--validation", low=1, metavar="V",
+    )  # fmt: skip
+    choose_on: str = _field(
+        "validation", "'validation': the controller returned is the search's "
+        "candidate (evosax's mean each iteration, PSO's best each time it improves) "
+        "that scores best on --validation held-aside starts; 'training': the best "
+        "sample on the training starts (fixed training starts only)",
+        flag="--choose-on", choices=("validation", "training"),
     )  # fmt: skip
     swarm: str = _field(
         "uniform", "PSO's first positions: 'uniform' in the box, or 'rhythmic' (each "
@@ -531,6 +536,11 @@ class ControlConfig:
             raise ValueError(f"family is PSO's first stage; method is {self.method!r}")
         if self.restart != 30 and self.method == "pso":
             raise ValueError(f"restart is evosax's methods'; method is {self.method!r}")
+        if self.choose_on == "training" and self.fresh_starts:
+            raise ValueError(
+                "choose_on='training' needs fixed training starts: with fresh ones "
+                "no two samples are scored on the same starts"
+            )
         if self.training_starts == "fresh" and self.method == "pso":
             raise ValueError(
                 "training_starts='fresh' is for evosax's methods: PSO's personal "
