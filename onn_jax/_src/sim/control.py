@@ -23,14 +23,14 @@ steer: so PSO first searches the gait family (:mod:`sim.family`, every point one
 rhythm) for ``config.family`` of the budget, then the whole box from the family's
 personal bests; its swarm in the box starts there, or uniform or rhythmic
 (:func:`rhythmic_draw`) without the family stage. PSO keeps one set of training
-starts for the run (its personal bests compare across iterations) and returns its
-best particle. evosax's methods draw ``K`` fresh starts every iteration
-(``config.fresh_starts``). A best sample on one set of starts is chosen for that
-set's luck (the largest of many noisy means), so the controller returned is the
-candidate ``c_t`` of the iteration ``t`` that scores best on ``V`` held-aside
-validation starts, ``argmin_t F_val(c_t)``: evosax's mean ``m_t``, or PSO's best
-particle each time it improves (``config.choose_on``; "training" keeps the best
-sample on the fixed training starts). After ``config.restart`` iterations without a
+starts for the run (its personal bests compare across iterations); evosax's methods
+draw ``K`` fresh starts every iteration (``config.fresh_starts``). A best sample
+on one set of starts is chosen for that set's luck (the largest of many noisy
+means), so the controller returned is the candidate ``c_t`` of the iteration ``t``
+that scores best on ``V`` held-aside validation starts, ``argmin_t F_val(c_t)``:
+evosax's mean ``m_t``, or PSO's best particle each time it improves
+(``config.choose_on``; "training" keeps the best sample on the fixed training
+starts). After ``config.restart`` iterations without a
 better choice, an evosax strategy starts again from the controller chosen with its
 initial standard deviation, as IPOP-CMA-ES restarts a stalled search (a shrunk step
 size samples too near the mean to find what is left to gain). The reported score is
