@@ -250,18 +250,19 @@ def train_control(
         return -jnp.mean(returns, axis=1)
 
     validate = validation is not None and config.choose_on == "validation"
-    scored = []  # the candidates scored on the validation starts, in order
+    scored, previous = 0, None  # candidates scored on the validation starts; the last
 
     def chosen(state, best, last):
         """The controller to return and its fitness: the best sample on the
         training starts, or this iteration's candidate (the search's mean, or its
         best sample) where it validates better than ``last``'s."""
+        nonlocal scored, previous
         if not validate:  # the better of this stage's best and an earlier stage's
             return best if last is None or best[1] < last[1] else last
         candidate = search.mean(state) if fresh else best[0]
-        if scored and last is not None and jnp.array_equal(candidate, scored[-1]):
+        if previous is not None and jnp.array_equal(candidate, previous):
             return last  # PSO's best unchanged: scored already
-        scored.append(candidate)
+        scored, previous = scored + 1, candidate
         f = fitness(candidate[None], validation)[0]
         return (candidate, f) if last is None or f < last[1] else last
 
@@ -316,7 +317,7 @@ def train_control(
     best_p, best_g = unpack(spec, pick[0], num_sensors)
     return ControlResult(
         best_p, best_g, -float(pick[1]), np.asarray(history), it,
-        time.perf_counter() - began, restarts, len(scored),
+        time.perf_counter() - began, restarts, scored,
     )  # fmt: skip
 
 
